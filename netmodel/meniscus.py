@@ -1,0 +1,99 @@
+"""Menisci in cylindrical throats: Eq. 3 of the paper and the per-cluster curvature.
+
+A meniscus in a throat of radius r (m) with total curvature C (1/m) has receded from
+flat by the spherical-cap volume (Eq. 3)
+
+    dV(C; r) = (pi/3) (2/C)^3 (1 - s)^2 (2 + s),   s = sqrt(1 - (C/C*)^2),  C* = 2/r.
+
+Using 1 - s = x^2 / (1 + s) with x = C/C* = C r / 2 this is rewritten without any
+cancellation or 0/0 as
+
+    dV(C; r) = (pi/6) C r^4 (2 + s) / (1 + s)^2,
+
+which gives pi r^4 C / 8 for C -> 0 and the hemisphere (2/3) pi r^3 at C = C*.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def meniscus_volume(curvature, radius):
+    """Volume (m^3) receded from a flat meniscus at total curvature C (1/m) in a throat r (m).
+
+    Valid for 0 <= C <= 2/r; C is clipped to that range (a meniscus cannot pass its
+    hemisphere without invading).
+    """
+    curvature = np.asarray(curvature, dtype=float)
+    radius = np.asarray(radius, dtype=float)
+    x = np.clip(curvature * radius / 2.0, 0.0, 1.0)
+    c = 2.0 * x / radius
+    s = np.sqrt((1.0 - x) * (1.0 + x))
+    return (np.pi / 6.0) * c * radius**4 * (2.0 + s) / (1.0 + s) ** 2
+
+
+def meniscus_volume_dC(curvature, radius):
+    """d(meniscus_volume)/dC (m^4); infinite at the hemisphere C = 2/r."""
+    curvature = np.asarray(curvature, dtype=float)
+    radius = np.asarray(radius, dtype=float)
+    x = np.clip(curvature * radius / 2.0, 0.0, 1.0)
+    c = 2.0 * x / radius
+    s = np.sqrt((1.0 - x) * (1.0 + x))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        geo = np.where(s > 0, c * (3.0 + s) / (1.0 + s) ** 3 * (c * radius**2 / 4.0) / s, np.inf)
+    return (np.pi / 6.0) * radius**4 * ((2.0 + s) / (1.0 + s) ** 2 + geo)
+
+
+def cluster_max_radius(owner, radius, n_clusters):
+    """Largest meniscus radius (m) of every cluster; 0 where a cluster has no meniscus."""
+    rmax = np.zeros(n_clusters)
+    np.maximum.at(rmax, owner, radius)
+    return rmax
+
+
+def critical_deficit(owner, radius, n_clusters, rmax=None):
+    """V*_c (m^3): deficit at which the largest meniscus of cluster c is a hemisphere."""
+    if rmax is None:
+        rmax = cluster_max_radius(owner, radius, n_clusters)
+    c_star = 2.0 / rmax[owner]
+    return np.bincount(owner, meniscus_volume(c_star, radius), minlength=n_clusters)
+
+
+def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13, max_iter=100):
+    """Uniform curvature C_c (1/m) of every cluster, solving sum_m dV(C; r_m) = deficit_c.
+
+    The root lies in [0, 2 / max r_m]; C = 0 where deficit <= 0, and C = 2 / max r_m where
+    the deficit reaches the critical deficit. Safeguarded Newton on all clusters at once:
+    a Newton step that leaves the bracket is replaced by bisection, so convergence is
+    guaranteed; iteration stops once the bracket is below ``rtol`` of C*.
+    """
+    deficit = np.asarray(deficit, dtype=float)
+    if rmax is None:
+        rmax = cluster_max_radius(owner, radius, n_clusters)
+    has = rmax > 0
+    c_hi = np.where(has, 2.0 / np.where(has, rmax, 1.0), 0.0)
+    v_star = np.bincount(owner, meniscus_volume(c_hi[owner], radius), minlength=n_clusters)
+    active = has & (deficit > 0) & (deficit < v_star)
+    out = np.where(has & (deficit >= v_star), c_hi, 0.0)
+    if not active.any():
+        return out
+    lo = np.zeros(n_clusters)
+    hi = c_hi.copy()
+    # Start from the small-curvature law, which is a lower bound (dV is convex in C).
+    r4 = np.bincount(owner, radius**4, minlength=n_clusters)
+    c = np.where(active, np.minimum(8.0 * deficit / (np.pi * np.where(r4 > 0, r4, 1.0)), c_hi), 0.0)
+    for _ in range(max_iter):
+        f = np.bincount(owner, meniscus_volume(c[owner], radius), minlength=n_clusters) - deficit
+        df = np.bincount(owner, meniscus_volume_dC(c[owner], radius), minlength=n_clusters)
+        lo = np.where(active & (f <= 0), c, lo)
+        hi = np.where(active & (f > 0), c, hi)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = c - f / df
+        bad = ~np.isfinite(step) | (step <= lo) | (step >= hi)
+        c_new = np.where(bad, 0.5 * (lo + hi), step)
+        c = np.where(active, c_new, c)
+        done = (hi - lo <= rtol * c_hi) | (np.abs(f) <= 1e-15 * deficit)
+        active &= ~done
+        if not active.any():
+            break
+    return np.where(has & (deficit > 0) & (deficit < v_star), c, out)

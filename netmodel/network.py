@@ -1,0 +1,87 @@
+"""Square-lattice pore network: geometry, pore volume, initial throat radii.
+
+Layout (model spec §1). Pores (i, j), i = 0..nx-1 columns, j = 0..ny-1 rows, j = 0 at the
+open top face; flat pore index j * nx + i. Throat arrays:
+
+- vertical ``(ny, nx)``: entry [j, i] is the throat above pore (i, j); j = 0 is the
+  top-face throat to boundary-layer cell i, j >= 1 joins pores (i, j-1) and (i, j);
+- horizontal ``(ny, nx-1)``: entry [j, i] joins pores (i, j) and (i+1, j).
+
+The left, right and bottom faces carry no throats.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Network:
+    """Geometry of the medium and its boundary layer (lengths in m)."""
+
+    nx: int
+    ny: int
+    lattice_spacing: float  #: 2a, m
+    bl_rows: int
+
+    @property
+    def a(self) -> float:
+        """Half the lattice spacing (m)."""
+        return self.lattice_spacing / 2.0
+
+    @property
+    def pore_volume(self) -> float:
+        """Void of a cubic cell around a sphere of radius a: (8 - 4 pi / 3) a^3 (m^3)."""
+        return (8.0 - 4.0 * math.pi / 3.0) * self.a**3
+
+    @property
+    def porosity(self) -> float:
+        """Pore volume over cell volume (2a)^3: 1 - pi/6 (-)."""
+        return self.pore_volume / self.lattice_spacing**3
+
+    @property
+    def bl_height(self) -> float:
+        """Boundary-layer height delta = rows * 2a (m)."""
+        return self.bl_rows * self.lattice_spacing
+
+    @property
+    def depth(self) -> float:
+        """Medium depth L = ny * 2a (m)."""
+        return self.ny * self.lattice_spacing
+
+    @classmethod
+    def from_scene(cls, scene: dict) -> "Network":
+        net = scene["network"]
+        return cls(net["nx"], net["ny"], net["lattice_spacing"], scene["boundary_layer"]["rows"])
+
+    def throat_keys(self) -> tuple[np.ndarray, np.ndarray]:
+        """Deterministic tie-break keys (smaller wins) for vertical and horizontal throats.
+
+        Throats are ordered by the depth of their centre below the open face, then from
+        left to right: vertical throat (i, j) sits at depth 2j a and x = (2i+1) a,
+        horizontal throat (i, j) at depth (2j+1) a and x = (2i+2) a. The key is unique.
+        """
+        nx, ny = self.nx, self.ny
+        width = 2 * nx + 2
+        j, i = np.mgrid[0:ny, 0:nx]
+        key_v = (2 * j) * width + (2 * i + 1)
+        j, i = np.mgrid[0:ny, 0 : max(nx - 1, 0)]
+        key_h = (2 * j + 1) * width + (2 * i + 2)
+        return key_v.astype(np.int64), key_h.astype(np.int64)
+
+
+def initial_throat_radii(
+    network: Network, mean_radius: float, disorder: float, seed: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """Random initial radii r = r_bar (1 + lambda U), U ~ Uniform(-1, 1) per throat (m).
+
+    U is drawn once per seed (vertical throats first, then horizontal), so the same seed
+    gives the same spatial arrangement for every lambda (§2.3).
+    """
+    rng = np.random.default_rng(seed)
+    u_v = rng.uniform(-1.0, 1.0, size=(network.ny, network.nx))
+    u_h = rng.uniform(-1.0, 1.0, size=(network.ny, max(network.nx - 1, 0)))
+    return mean_radius * (1.0 + disorder * u_v), mean_radius * (1.0 + disorder * u_h)

@@ -1,0 +1,274 @@
+"""Scene files: the schema of every key, loading, ``--set`` overrides, validation, TOML output.
+
+A scene is a TOML document of sections and keys named after the model (see ``KEYS``).
+Anything not given takes its default, which together form the paper's default scene
+(Borgman & Holtzman 2020, §2.3). ``resolve_scene`` returns a plain nested dict of
+checked values; ``scene_to_toml`` writes it back so that a result file records exactly
+what was run.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable
+
+from .errors import SceneError
+
+
+@dataclass(frozen=True)
+class Key:
+    """One scene key: its section, name, type, default, unit, allowed range and meaning."""
+
+    section: str
+    name: str
+    kind: str  # "int" | "float" | "str" | "bool" | "float_list"
+    default: Any
+    unit: str
+    allowed: str
+    description: str
+    check: Callable[[Any], bool] | None = None
+    choices: tuple[str, ...] = ()
+
+    @property
+    def path(self) -> str:
+        return f"{self.section}.{self.name}"
+
+
+def _positive(v: float) -> bool:
+    return v > 0 and math.isfinite(v)
+
+
+def _unit_interval_list(v: list[float]) -> bool:
+    return all(0.0 < s < 1.0 for s in v)
+
+
+KEYS: tuple[Key, ...] = (
+    Key("network", "nx", "int", 100, "-", ">= 1",
+        "pores across the medium (columns)", lambda v: v >= 1),
+    Key("network", "ny", "int", 100, "-", ">= 1",
+        "pores in depth (rows); row 0 is the open top face", lambda v: v >= 1),
+    Key("network", "lattice_spacing", "float", 2e-6, "m", "> 0",
+        "pore-centre spacing 2a of the unstressed square lattice", _positive),
+    Key("network", "mean_throat_radius", "float", 0.4e-6, "m",
+        "> 0, and mean_throat_radius * (1 + lambda) < lattice_spacing / 2",
+        "mean initial throat radius r_bar", _positive),
+    Key("boundary_layer", "rows", "int", 100, "-", ">= 1",
+        "rows of air cells above the open face; BL height delta = rows * lattice_spacing",
+        lambda v: v >= 1),
+    Key("disorder", "lambda", "float", 0.1, "-", "0 <= lambda < 1",
+        "throat-size disorder: r = r_bar (1 + lambda U), U ~ Uniform(-1, 1) per throat",
+        lambda v: 0.0 <= v < 1.0),
+    Key("disorder", "seed", "int", 0, "-", ">= 0",
+        "seed of the realisation; the same seed gives the same U for every lambda",
+        lambda v: v >= 0),
+    Key("fluid", "surface_tension", "float", 0.07, "N/m", "> 0",
+        "liquid-air surface tension gamma", _positive),
+    Key("fluid", "vapour_diffusivity", "float", 2.07e-5, "m^2/s", "> 0",
+        "binary diffusion coefficient D of vapour in air", _positive),
+    Key("fluid", "saturated_vapour_density", "float", 0.0279, "kg/m^3", "> 0",
+        "saturated vapour density rho_v_sat", _positive),
+    Key("fluid", "liquid_density", "float", 1000.0, "kg/m^3", "> 0",
+        "liquid density rho_l", _positive),
+    Key("grains", "radius", "float", 1e-6, "m", "> 0",
+        "particle radius R (used by mechanics)", _positive),
+    Key("grains", "young_modulus", "float", 1e8, "Pa", "> 0",
+        "constrained Young modulus E of the Hertz law (used by mechanics)", _positive),
+    Key("grains", "eps0", "float", 0.05, "-", "0 < eps0 < 0.5",
+        "pre-compression strain: every contact starts overlapped by h0 = eps0 * lattice_spacing",
+        lambda v: 0.0 < v < 0.5),
+    Key("mechanics", "model", "str", "rigid", "-", "rigid",
+        "mechanics solver; 'rigid' builds no mechanics at all", choices=("rigid",)),
+    Key("stop", "at", "str", "breakthrough", "-", "breakthrough | saturation",
+        "stop at the first invasion of a bottom-row pore, or once S <= stop.saturation",
+        choices=("breakthrough", "saturation")),
+    Key("stop", "saturation", "float", 0.0, "-", "0 <= saturation < 1",
+        "target saturation when stop.at = 'saturation'", lambda v: 0.0 <= v < 1.0),
+    Key("output", "snapshots", "float_list", [], "-", "each 0 < S < 1",
+        "saturations at which to store the occupancy (breakthrough is always stored)",
+        _unit_interval_list),
+)
+
+KEY_INDEX: dict[str, Key] = {k.path: k for k in KEYS}
+SECTIONS: tuple[str, ...] = tuple(dict.fromkeys(k.section for k in KEYS))
+
+
+def default_scene() -> dict[str, dict[str, Any]]:
+    """The paper's default scene (§2.3) as a nested dict of fresh values."""
+    scene: dict[str, dict[str, Any]] = {s: {} for s in SECTIONS}
+    for k in KEYS:
+        scene[k.section][k.name] = list(k.default) if isinstance(k.default, list) else k.default
+    return scene
+
+
+def _suggest(name: str, candidates: list[str]) -> str:
+    close = difflib.get_close_matches(name, candidates, n=1, cutoff=0.5)
+    return f" (did you mean '{close[0]}'?)" if close else ""
+
+
+def _type_name(kind: str, key: Key) -> str:
+    return {
+        "int": "an integer",
+        "float": "a number",
+        "str": "one of " + ", ".join(repr(c) for c in key.choices),
+        "bool": "true or false",
+        "float_list": "a list of numbers",
+    }[kind]
+
+
+def _coerce(key: Key, value: Any) -> Any:
+    """Check the type of ``value`` for ``key`` and return it in canonical form."""
+    bad = SceneError(
+        f"{key.path} must be {_type_name(key.kind, key)}, got {value!r}"
+    )
+    if key.kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise bad
+        return int(value)
+    if key.kind == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise bad
+        value = float(value)
+        if not math.isfinite(value):
+            raise SceneError(f"{key.path} must be finite, got {value!r}; allowed: {key.allowed}")
+        return value
+    if key.kind == "str":
+        if not isinstance(value, str):
+            raise bad
+        if key.choices and value not in key.choices:
+            raise SceneError(
+                f"{key.path} = {value!r} is not allowed; allowed: "
+                + ", ".join(repr(c) for c in key.choices)
+                + _suggest(value, list(key.choices))
+            )
+        return value
+    if key.kind == "bool":
+        if not isinstance(value, bool):
+            raise bad
+        return value
+    if key.kind == "float_list":
+        if not isinstance(value, list) or any(
+            isinstance(v, bool) or not isinstance(v, (int, float)) for v in value
+        ):
+            raise bad
+        return [float(v) for v in value]
+    raise AssertionError(key.kind)
+
+
+def _merge(scene: dict[str, dict[str, Any]], doc: dict[str, Any], origin: str) -> None:
+    for section, body in doc.items():
+        if section not in SECTIONS:
+            raise SceneError(
+                f"unknown section [{section}] in {origin}{_suggest(section, list(SECTIONS))}; "
+                f"sections are: {', '.join(SECTIONS)}"
+            )
+        if not isinstance(body, dict):
+            raise SceneError(f"[{section}] in {origin} must be a table of keys, got {body!r}")
+        for name, value in body.items():
+            path = f"{section}.{name}"
+            key = KEY_INDEX.get(path)
+            if key is None:
+                raise SceneError(
+                    f"unknown key '{path}' in {origin}{_suggest(path, list(KEY_INDEX))}"
+                )
+            scene[section][name] = _coerce(key, value)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """Parse one ``--set section.key=value``. Strings may be given without quotes."""
+    if "=" not in text:
+        raise SceneError(f"--set {text!r} must have the form section.key=value")
+    path, raw = (s.strip() for s in text.split("=", 1))
+    key = KEY_INDEX.get(path)
+    if key is None:
+        raise SceneError(f"unknown key '{path}' in --set{_suggest(path, list(KEY_INDEX))}")
+    if key.kind == "str" and not (raw.startswith('"') or raw.startswith("'")):
+        return path, raw
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        raise SceneError(
+            f"{path} must be {_type_name(key.kind, key)}, got {raw!r}"
+        ) from None
+    return path, value
+
+
+def _check_ranges(scene: dict[str, dict[str, Any]]) -> None:
+    for key in KEYS:
+        value = scene[key.section][key.name]
+        if key.check is not None and not key.check(value):
+            raise SceneError(f"{key.path} = {value!r} is out of range; allowed: {key.allowed}")
+    net, dis = scene["network"], scene["disorder"]
+    r_max = net["mean_throat_radius"] * (1.0 + dis["lambda"])
+    if r_max >= net["lattice_spacing"] / 2:
+        raise SceneError(
+            f"network.mean_throat_radius = {net['mean_throat_radius']!r} is out of range; "
+            f"allowed: mean_throat_radius * (1 + lambda) < lattice_spacing / 2 "
+            f"= {net['lattice_spacing'] / 2!r} m"
+        )
+
+
+def resolve_scene(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
+    """Defaults, then the scene file (if any), then ``--set`` overrides; checked.
+
+    Raises :class:`SceneError` with a one-line message for every kind of bad input.
+    """
+    scene = default_scene()
+    if path is not None:
+        path = Path(path)
+        try:
+            text = path.read_text(encoding="utf-8")
+        except FileNotFoundError:
+            raise SceneError(f"scene file {str(path)!r} does not exist") from None
+        except (OSError, UnicodeDecodeError) as exc:
+            raise SceneError(f"scene file {str(path)!r} cannot be read: {exc}") from None
+        try:
+            doc = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise SceneError(f"scene file {str(path)!r} is not valid TOML: {exc}") from None
+        _merge(scene, doc, repr(str(path)))
+    for text in overrides:
+        dotted, value = parse_override(text)
+        section, name = dotted.split(".", 1)
+        _merge(scene, {section: {name: value}}, "--set")
+    _check_ranges(scene)
+    return scene
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(type(value))
+
+
+def scene_to_toml(scene: dict[str, dict[str, Any]]) -> str:
+    """The resolved scene as TOML text; floats are written so they read back exactly."""
+    lines: list[str] = []
+    for section in SECTIONS:
+        lines.append(f"[{section}]")
+        for key in KEYS:
+            if key.section == section:
+                lines.append(f"{key.name} = {_toml_value(scene[section][key.name])}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def keys_table() -> str:
+    """Markdown table of every key: name, unit, default, allowed range, meaning."""
+    rows = ["| key | unit | default | allowed | meaning |", "|---|---|---|---|---|"]
+    for k in KEYS:
+        rows.append(
+            f"| `{k.path}` | {k.unit} | `{_toml_value(k.default)}` | {k.allowed} | {k.description} |"
+        )
+    return "\n".join(rows)
