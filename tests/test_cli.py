@@ -1,0 +1,155 @@
+"""The command line: bad input is one `error:` line and exit 2; results are atomic."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from netmodel.scene import KEYS, keys_table, resolve_scene, scene_to_toml
+
+from conftest import run_cli
+
+SMALL = ["--set", "network.nx=10", "--set", "network.ny=10", "--set", "boundary_layer.rows=5"]
+
+
+def assert_one_error_line(proc, *fragments):
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("error: ")
+    assert "Traceback" not in proc.stderr
+    for f in fragments:
+        assert f in lines[0], (f, lines[0])
+
+
+@pytest.mark.parametrize("args, fragments", [
+    (["--set", "network.nxx=3"], ["network.nxx", "did you mean 'network.nx'"]),
+    (["--set", "disorder.lamda=0.1"], ["disorder.lamda", "disorder.lambda"]),
+    (["--set", "network.nx=abc"], ["network.nx", "integer"]),
+    (["--set", "network.nx=2.5"], ["network.nx", "integer"]),
+    (["--set", "disorder.lambda=1"], ["disorder.lambda", "0 <= lambda < 1"]),
+    (["--set", "disorder.lambda=-0.1"], ["disorder.lambda", "0 <= lambda < 1"]),
+    (["--set", "network.nx=0"], ["network.nx", ">= 1"]),
+    (["--set", "fluid.surface_tension=-0.07"], ["fluid.surface_tension", "> 0"]),
+    (["--set", "fluid.vapour_diffusivity=0"], ["fluid.vapour_diffusivity", "> 0"]),
+    (["--set", "grains.eps0=0"], ["grains.eps0"]),
+    (["--set", "mechanics.model=rigd"], ["mechanics.model", "'rigid'"]),
+    (["--set", "stop.at=never"], ["stop.at", "breakthrough"]),
+    (["--set", "output.snapshots=[0.5, 1.5]"], ["output.snapshots", "0 < S < 1"]),
+    (["--set", "network.mean_throat_radius=0.95e-6"], ["mean_throat_radius", "lattice_spacing / 2"]),
+    (["--set", "fluid.liquid_density=inf"], ["fluid.liquid_density", "finite"]),
+    (["--set", "network.nx"], ["section.key=value"]),
+])
+def test_bad_overrides(args, fragments, tmp_path):
+    proc = run_cli("run", "--out", str(tmp_path / "r.h5"), *args)
+    assert_one_error_line(proc, *fragments)
+    assert not os.listdir(tmp_path)
+
+
+@pytest.mark.parametrize("text, fragments", [
+    ("[network]\nnx = 10\nmystery = 1\n", ["network.mystery"]),
+    ("[netwrk]\nnx = 10\n", ["[netwrk]", "did you mean 'network'"]),
+    ("[network]\nnx = '10'\n", ["network.nx", "integer"]),
+    ("[network]\nnx = 10\n[disorder]\nlambda = 1.5\n", ["disorder.lambda"]),
+    ("[network\nnx = 10\n", ["not valid TOML"]),
+    ("network = 3\n", ["[network]", "table"]),
+])
+def test_bad_scene_files(text, fragments, tmp_path):
+    scene = tmp_path / "s.toml"
+    scene.write_text(text)
+    proc = run_cli("run", str(scene), "--out", str(tmp_path / "r.h5"))
+    assert_one_error_line(proc, *fragments)
+    assert not (tmp_path / "r.h5").exists()
+
+
+def test_unreadable_scene_files(tmp_path):
+    assert_one_error_line(run_cli("scene", str(tmp_path / "missing.toml")), "does not exist")
+    binary = tmp_path / "b.toml"
+    binary.write_bytes(b"\xff\xfe\x00[network]")
+    assert_one_error_line(run_cli("scene", str(binary)), "cannot be read")
+    assert_one_error_line(run_cli("scene", str(tmp_path)), "cannot be read")
+
+
+def test_output_checks(tmp_path):
+    out = tmp_path / "r.h5"
+    out.write_bytes(b"precious")
+    assert_one_error_line(run_cli("run", "--out", str(out), *SMALL), "exists", "--overwrite")
+    assert out.read_bytes() == b"precious"
+    assert_one_error_line(run_cli("run", "--out", str(tmp_path / "no" / "r.h5"), *SMALL),
+                          "does not exist")
+    assert_one_error_line(run_cli("run", "--out", str(tmp_path), *SMALL), "folder")
+    assert_one_error_line(run_cli("run", *SMALL), "--out")
+    assert_one_error_line(run_cli("frobnicate"), "invalid choice")
+
+
+def test_run_writes_complete_file_and_summary(tmp_path):
+    out = tmp_path / "r.h5"
+    proc = run_cli("run", "--out", str(out), *SMALL, "--set", "output.snapshots=[0.8]")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr == ""  # not a terminal: no progress bar
+    summary = proc.stdout.strip().splitlines()
+    assert len(summary) == 1
+    for word in ("events", "S_BT", "t~_BT", "e~_BT", "wall"):
+        assert word in summary[0]
+    with h5py.File(out) as h5:
+        assert h5.attrs["complete"]
+        assert h5.attrs["netmodel_version"]
+        scene = h5.attrs["scene"]
+        assert "nx = 10" in scene
+        n = len(h5["series/time_nd"])
+        for name in ("saturation", "rate_nd", "invaded_pore"):
+            assert h5["series"][name].shape == (n,)
+        assert h5["series/invaded_pore"][0] == -1 and h5["series/saturation"][0] == 1.0
+        assert h5["network/throat_radius_initial_vertical"].shape == (10, 10)
+        assert h5["network/throat_radius_initial_horizontal"].shape == (10, 9)
+        bt = h5["breakthrough"].attrs
+        assert bt["saturation"] == h5["series/saturation"][-1]
+        kinds = [h5["snapshots"][k].attrs["kind"] for k in sorted(h5["snapshots"], key=int)]
+        assert kinds == ["saturation", "breakthrough"]
+        assert h5["snapshots/0/liquid"].dtype == bool and h5["snapshots/0/liquid"].shape == (10, 10)
+    assert sorted(os.listdir(tmp_path)) == ["r.h5"]
+    # --overwrite replaces it
+    assert run_cli("run", "--out", str(out), *SMALL, "--overwrite").returncode == 0
+
+
+def test_scene_command_round_trips(tmp_path):
+    proc = run_cli("scene", "--set", "disorder.lambda=0.25", "--set", "mechanics.model=rigid")
+    assert proc.returncode == 0
+    path = tmp_path / "s.toml"
+    path.write_text(proc.stdout)
+    again = resolve_scene(path)
+    assert again["disorder"]["lambda"] == 0.25
+    assert scene_to_toml(again) == proc.stdout
+    default = run_cli("scene").stdout
+    assert "nx = 100" in default and "rows = 100" in default and "lambda = 0.1" in default
+
+
+def test_keys_table_lists_every_key():
+    proc = run_cli("keys")
+    assert proc.returncode == 0
+    assert proc.stdout.strip() == keys_table()
+    for key in KEYS:
+        assert f"`{key.path}`" in proc.stdout
+
+
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_interrupted_run_leaves_readable_incomplete_file(tmp_path, sig, code):
+    out = tmp_path / "r.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "netmodel", "run", "--out", str(out)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(4.0)  # past start-up, into the event loop of the 100 x 100 default scene
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == code, err
+    assert "complete = false" in err and "Traceback" not in err
+    with h5py.File(out) as h5:
+        assert not h5.attrs["complete"]
+        t = h5["series/time_nd"][()]
+        assert len(t) >= 2 and np.all(np.diff(t) >= 0)
+        assert len(h5["series/saturation"]) == len(t)
+    assert sorted(os.listdir(tmp_path)) == ["r.h5"]

@@ -1,0 +1,76 @@
+"""Eq. 3 of the paper: limits, monotonicity, and the per-cluster curvature solve."""
+
+import numpy as np
+import pytest
+
+from netmodel.meniscus import (cluster_curvature, critical_deficit, meniscus_volume,
+                               meniscus_volume_dC)
+
+R = np.array([0.2e-6, 0.4e-6, 0.5e-6, 0.72e-6])
+
+
+def eq3_textbook(c, r):
+    """Eq. 3 exactly as printed in the paper."""
+    s = np.sqrt(1 - (c / (2 / r)) ** 2)
+    return np.pi * (2 / c) ** 3 / 3 * (1 - s) ** 2 * (2 + s)
+
+
+def test_hemisphere_at_critical_curvature():
+    # At C = C* = 2/r the cap is a hemisphere, (2/3) pi r^3: an exact value, so only
+    # floating-point rounding (a few ulp) is allowed.
+    np.testing.assert_allclose(meniscus_volume(2 / R, R), 2 / 3 * np.pi * R**3, rtol=1e-14)
+
+
+def test_small_curvature_limit():
+    # For C -> 0, dV = pi r^4 C / 8 + O(C^3); the relative correction is O((C r / 2)^2),
+    # so at C r / 2 = 1e-6 the two agree to ~1e-12, and at C = 1e-300 (where the printed
+    # formula gives 0/0) the rewritten form is still exact.
+    c = 2e-6 / R
+    np.testing.assert_allclose(meniscus_volume(c, R), np.pi * R**4 * c / 8, rtol=1e-11)
+    tiny = meniscus_volume(1e-300, R)
+    assert np.all(np.isfinite(tiny))
+    np.testing.assert_allclose(tiny, np.pi * R**4 * 1e-300 / 8, rtol=1e-14)
+    assert meniscus_volume(0.0, 0.4e-6) == 0.0
+
+
+def test_matches_printed_formula_at_moderate_curvature():
+    # Away from both ends the printed Eq. 3 has no cancellation problem: the rewrite
+    # must agree with it to rounding (1e-13 covers the cancellation in 1 - s at x = 0.1).
+    for x in (0.1, 0.3, 0.6, 0.9, 0.999):
+        c = x * 2 / R
+        np.testing.assert_allclose(meniscus_volume(c, R), eq3_textbook(c, R), rtol=1e-13)
+
+
+def test_monotone_in_curvature():
+    c = np.linspace(0, 1, 2001)[:, None] * (2 / R)[None, :]
+    v = meniscus_volume(c, R[None, :])
+    assert np.all(np.diff(v, axis=0) > 0)
+
+
+def test_derivative_matches_finite_differences():
+    # Central differences have O(h^2) truncation error; with h = 1e-5 C the relative
+    # error is ~1e-10 times the curvature of dV, well below 1e-6.
+    for x in (0.05, 0.4, 0.8):
+        c = x * 2 / R
+        h = 1e-5 * c
+        fd = (meniscus_volume(c + h, R) - meniscus_volume(c - h, R)) / (2 * h)
+        np.testing.assert_allclose(meniscus_volume_dC(c, R), fd, rtol=1e-6)
+
+
+def test_cluster_curvature_inverts_the_volume_sum():
+    rng = np.random.default_rng(3)
+    owner = np.repeat(np.arange(4), [1, 3, 10, 50])
+    r = rng.uniform(0.36e-6, 0.44e-6, owner.size)
+    rmax = np.zeros(4)
+    np.maximum.at(rmax, owner, r)
+    vstar = critical_deficit(owner, r, 4)
+    targets = np.array([0.0, 0.2, 0.7, 0.999999]) * vstar
+    targets[0] = -1e-20  # negative deficit: flat menisci
+    c = cluster_curvature(targets, owner, r, 4)
+    assert c[0] == 0.0
+    back = np.bincount(owner, meniscus_volume(c[owner], r), minlength=4)
+    # the solve stops at a bracket of 1e-13 C*; the volume sum is then exact to ~1e-12
+    np.testing.assert_allclose(back[1:], targets[1:], rtol=1e-10)
+    assert np.all(c <= 2 / rmax)
+    at_critical = cluster_curvature(vstar * 1.5, owner, r, 4)
+    np.testing.assert_allclose(at_critical, 2 / rmax, rtol=0)

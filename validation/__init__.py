@@ -1,0 +1,1 @@
+"""validation: comparison reports of netmodel against DEM (HTML with off-screen renders)."""
