@@ -95,6 +95,8 @@ def _run(args) -> int:
     scene = resolve_scene(args.scene, args.set)
     out = check_output(args.out, args.overwrite)
     scene_text = scene_to_toml(scene)
+    if scene["run"]["mode"] == "mechanics":
+        return _run_mechanics(scene, out, scene_text)
     model = DryingModel(scene)
     progress = _Progress()
 
@@ -119,6 +121,24 @@ def _run(args) -> int:
     progress.close()
     write_result(out, result, scene_text)
     print(_summary(result))
+    coupling = model.coupling
+    if coupling is not None and (coupling.unstable_events or coupling.unconverged_events):
+        sys.stderr.write(
+            f"warning: mechanics.model = {coupling.model_name!r}: "
+            f"{coupling.unconverged_events} events did not converge, "
+            f"{coupling.unstable_events} had a tangent that is not positive definite "
+            f"(see /series/mechanics_converged and /series/min_tangent_eigenvalue_over_K)\n")
+    return 0
+
+
+def _run_mechanics(scene, out, scene_text) -> int:
+    from .mechanics_run import run_mechanics, summary, write_mechanics_result
+
+    result = run_mechanics(scene)
+    write_mechanics_result(out, result, scene_text)
+    print(summary(result))
+    if not (result.attrs["converged"] and result.attrs["stable"]):
+        sys.stderr.write(f"warning: {summary(result)}\n")
     return 0
 
 

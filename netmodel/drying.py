@@ -65,6 +65,7 @@ class DryingResult:
     timing: dict[str, float]
     stop_reason: str
     complete: bool
+    mechanics: dict[str, np.ndarray] = field(default_factory=dict)
 
 
 class StalledError(NetmodelError):
@@ -87,12 +88,14 @@ class DryingModel:
     Parameters
     ----------
     scene : resolved scene dict (see :mod:`netmodel.scene`).
-    coupling : optional object with ``after_event(model)`` that may change
-        ``model.throat_radius_vertical`` / ``throat_radius_horizontal`` in place
-        (step v). ``None`` for a rigid medium: nothing is built or solved.
+    coupling : step (v). ``"auto"`` (default) builds a
+        :class:`~netmodel.coupling.MechanicsCoupling` for a deformable scene and nothing
+        at all for ``mechanics.model = "rigid"`` (the mechanics package is not even
+        imported). Any object with ``after_event(model)``, ``snapshot_fields(model)``,
+        ``series(n_rows)`` and ``fields()`` may be passed instead; ``None`` forces rigid.
     """
 
-    def __init__(self, scene: dict, coupling: Any = None):
+    def __init__(self, scene: dict, coupling: Any = "auto"):
         self.scene = scene
         self.network = net = Network.from_scene(scene)
         fluid = scene["fluid"]
@@ -109,6 +112,12 @@ class DryingModel:
         self.throat_radius_vertical = r_v.copy()
         self.throat_radius_horizontal = r_h.copy()
         self.key_v, self.key_h = net.throat_keys()
+        if isinstance(coupling, str) and coupling == "auto":
+            coupling = None
+            if scene["mechanics"]["model"] != "rigid":
+                from .coupling import MechanicsCoupling
+
+                coupling = MechanicsCoupling(scene)
         self.coupling = coupling
 
         # dimensionless scales (§3.2): e0 in m/s, t0 in s
@@ -270,7 +279,7 @@ class DryingModel:
         return float(q[self.alive].sum() / self.open_area / self.e0)
 
     def snapshot(self, kind: str, saturation: float, time_nd: float) -> Snapshot:
-        extra = self.coupling.snapshot_fields() if self.coupling is not None else {}
+        extra = self.coupling.snapshot_fields(self) if self.coupling is not None else {}
         return Snapshot(kind, saturation, time_nd, self.liquid.copy(), self.pressure(),
                         self.cluster.copy(), front_depth(self.liquid), extra)
 
@@ -286,6 +295,7 @@ class DryingModel:
         self._stop_reason = "interrupted"
         self._wall0 = wall0
         self.vapour_seconds = 0.0
+        self.mechanics_seconds = 0.0
 
         m, owner = self.menisci()
         t_v = _time.perf_counter()
@@ -321,7 +331,9 @@ class DryingModel:
             pore = int(m.liquid_pore[best[c]])
             self.invade(c, pore)
             if self.coupling is not None:
+                t_m = _time.perf_counter()
                 self.coupling.after_event(self)
+                self.mechanics_seconds += _time.perf_counter() - t_m
             m, owner = self.menisci()
             t_v = _time.perf_counter()
             q = self.rates(m, owner) if self.alive.any() else np.zeros(self.n_ids)
@@ -372,6 +384,12 @@ class DryingModel:
             "throat_radius_horizontal": self.throat_radius_horizontal,
         }
         final = {"liquid": self.liquid.copy(), "cluster": self.cluster.copy()}
+        mechanics = {}
+        if self.coupling is not None:
+            series.update(self.coupling.series(len(rows)))
+            mechanics = self.coupling.fields()
+            timing["mechanics_solve_s"] = getattr(self, "mechanics_seconds", 0.0)
         return DryingResult(series, list(getattr(self, "_snapshots", [])),
                             getattr(self, "_breakthrough", None), network, final, timing,
-                            self._stop_reason if complete else "interrupted", complete)
+                            getattr(self, "_stop_reason", "interrupted") if complete
+                            else "interrupted", complete, mechanics)

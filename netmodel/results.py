@@ -25,6 +25,7 @@ Layout (documented in the README; names are a stable contract)::
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from pathlib import Path
@@ -63,6 +64,10 @@ def _write(h5: h5py.File, result: DryingResult, scene_text: str) -> None:
         g.create_dataset("front_depth", data=snap.front_depth)
         for name, values in snap.extra.items():
             g.create_dataset(name, data=values)
+    if result.mechanics:
+        mech = h5.create_group("mechanics")
+        for name, values in result.mechanics.items():
+            mech.create_dataset(name, data=values)
     final = h5.create_group("final")
     for name, values in result.final.items():
         final.create_dataset(name, data=values, compression="gzip")
@@ -71,21 +76,28 @@ def _write(h5: h5py.File, result: DryingResult, scene_text: str) -> None:
         timing.attrs[name] = value
 
 
-def write_result(path: str | Path, result: DryingResult, scene_text: str) -> Path:
-    """Write ``result`` to ``path`` atomically: a temporary file in the same folder is
-    filled, flushed and then renamed, so ``path`` is never a half-written file."""
+@contextlib.contextmanager
+def atomic_h5(path: str | Path):
+    """Open a temporary HDF5 file beside ``path``; on success it is closed and renamed to
+    ``path``, on any error it is removed, so ``path`` is never a half-written file."""
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
     try:
         with h5py.File(tmp, "w") as h5:
-            _write(h5, result, scene_text)
+            yield h5
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    return path
+
+
+def write_result(path: str | Path, result: DryingResult, scene_text: str) -> Path:
+    """Write a drying ``result`` to ``path`` atomically (see :func:`atomic_h5`)."""
+    with atomic_h5(path) as h5:
+        _write(h5, result, scene_text)
+    return Path(path)
 
 
 def read_series(path: str | Path) -> dict[str, np.ndarray]:

@@ -80,9 +80,34 @@ KEYS: tuple[Key, ...] = (
     Key("grains", "eps0", "float", 0.05, "-", "0 < eps0 < 0.5",
         "pre-compression strain: every contact starts overlapped by h0 = eps0 * lattice_spacing",
         lambda v: 0.0 < v < 0.5),
-    Key("mechanics", "model", "str", "rigid", "-", "rigid",
-        "mechanics solver; 'rigid' builds no mechanics at all", choices=("rigid",)),
-    Key("stop", "at", "str", "breakthrough", "-", "breakthrough | saturation",
+    Key("mechanics", "model", "str", "rigid", "-", "rigid, paper, chain_exact, newton_2d",
+        "mechanics solver: 'rigid' builds no mechanics at all; 'paper' = decoupled chains, "
+        "one Taylor increment per event (Eqs. 5-6), the paper's model and the default for "
+        "deformable scenes; 'chain_exact' = exact Hertz equilibrium of every chain; "
+        "'newton_2d' = full 2-D Hertz equilibrium with real contact directions",
+        choices=("rigid", "paper", "chain_exact", "newton_2d")),
+    Key("mechanics", "substeps", "int", 1, "-", ">= 1",
+        "'paper' only: split each event's load increment into this many Taylor steps",
+        lambda v: v >= 1),
+    Key("mechanics", "aperture", "str", "eq7", "-", "eq7, exact",
+        "throat radius update: 'eq7' = the paper's linearised increment; 'exact' = "
+        "r_init + r_geo(h) - r_geo(h0) from the window geometry", choices=("eq7", "exact")),
+    Key("mechanics", "tolerance", "float", 1e-10, "-", "0 < tolerance < 1e-2",
+        "'newton_2d' only: force residual on free DOFs over the initial contact force",
+        lambda v: 0.0 < v < 1e-2),
+    Key("mechanics", "max_iterations", "int", 50, "-", ">= 1",
+        "'newton_2d' only: Newton iterations per event before it reports non-convergence",
+        lambda v: v >= 1),
+    Key("mechanics", "min_throat_radius", "float", 1e-9, "m", "> 0",
+        "throat radii are clipped at this floor (clips are counted per event)", _positive),
+    Key("run", "mode", "str", "drying", "-", "drying, mechanics",
+        "'drying': the coupled drying run; 'mechanics': only the mechanical equilibrium "
+        "under the pore pressures of run.pressure_file (no vapour, no drying)",
+        choices=("drying", "mechanics")),
+    Key("run", "pressure_file", "str", "", "-", "path to a .npy file, (ny, nx) Pa",
+        "pore gauge pressures for run.mode = 'mechanics' (relative paths are taken from "
+        "the scene file's folder)"),
+    Key("stop", "at", "str", "breakthrough", "-", "breakthrough, saturation",
         "stop at the first invasion of a bottom-row pore, or once S <= stop.saturation",
         choices=("breakthrough", "saturation")),
     Key("stop", "saturation", "float", 0.0, "-", "0 <= saturation < 1",
@@ -209,6 +234,26 @@ def _check_ranges(scene: dict[str, dict[str, Any]]) -> None:
             f"allowed: mean_throat_radius * (1 + lambda) < lattice_spacing / 2 "
             f"= {net['lattice_spacing'] / 2!r} m"
         )
+    mech, run = scene["mechanics"], scene["run"]
+    if mech["model"] != "rigid":
+        a = net["lattice_spacing"] / 2
+        if abs(scene["grains"]["radius"] - a) > 1e-9 * a:
+            raise SceneError(
+                f"grains.radius = {scene['grains']['radius']!r} is out of range for a "
+                f"deformable scene; allowed: lattice_spacing / 2 = {a!r} m (particles touch "
+                f"at the unstressed lattice spacing)"
+            )
+    if run["mode"] == "mechanics":
+        if mech["model"] == "rigid":
+            raise SceneError(
+                "mechanics.model = 'rigid' has nothing to solve with run.mode = 'mechanics'; "
+                "allowed: 'paper', 'chain_exact', 'newton_2d'"
+            )
+        if not run["pressure_file"]:
+            raise SceneError(
+                "run.pressure_file is required with run.mode = 'mechanics'; "
+                "allowed: a .npy file of pore pressures, shape (ny, nx), Pa"
+            )
 
 
 def resolve_scene(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
@@ -230,6 +275,9 @@ def resolve_scene(path: str | Path | None = None, overrides: list[str] = ()) -> 
         except tomllib.TOMLDecodeError as exc:
             raise SceneError(f"scene file {str(path)!r} is not valid TOML: {exc}") from None
         _merge(scene, doc, repr(str(path)))
+        pressure_file = scene["run"]["pressure_file"]
+        if pressure_file and not Path(pressure_file).is_absolute():
+            scene["run"]["pressure_file"] = str((path.parent / pressure_file).resolve())
     for text in overrides:
         dotted, value = parse_override(text)
         section, name = dotted.split(".", 1)

@@ -1,0 +1,288 @@
+"""Project-side API of the DEM cross-check: run YADE in a subprocess, return the equilibrium.
+
+:func:`run_dem` writes the :class:`~dem_check.packing.DemProblem` to an .npz in a temporary
+folder, runs ``/usr/bin/python3.11 dem_check/yade_worker.py in.npz out.npz PRECISION``
+with a hard timeout, reads the result back and maps every failure to one exception of
+:mod:`dem_check.errors`. YADE is never imported in this process.
+
+Axes: the project uses x to the right and y DOWN in the plane; the YADE scene uses
+X = x, Y = -y, Z = 0 (spheres in the plane Z = 0, blocked in Z). The conversion lives only
+in :func:`to_yade_axes` / :func:`from_yade_axes`; everything returned is in project axes.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DemBuckled, DemCrashed, DemNotConverged, DemTimeout, YadeMissing
+from .packing import DemProblem, grid_displacement, hertz_residual, problem_overlaps
+
+DEFAULT_INTERPRETER = "/usr/bin/python3.11"
+YADE_PY = "/usr/lib/x86_64-linux-gnu/yade-{precision}/py"
+PRECISIONS = ("double", "longdouble", "float128", "mpfr150")
+WORKER = Path(__file__).with_name("yade_worker.py")
+INSTALL_HINT = "install it with: apt-get install -y --no-install-recommends yade"
+
+# Convergence knobs (see DemSettings). The static answer does not depend on them.
+DEFAULT_DAMPING = 0.4
+DEFAULT_DENSITY = 2600.0
+
+
+@dataclass(frozen=True)
+class DemSettings:
+    """Numerical settings of a YADE run; none of them changes the static answer.
+
+    Attributes:
+        damping: NewtonIntegrator (Cundall, non-viscous) damping, 0..1.
+        density: sphere density (kg/m^3). Only rescales time: with O.dt tied to
+            PWaveTimeStep() the number of steps does not depend on it.
+        dt_factor: O.dt = dt_factor * utils.PWaveTimeStep().
+        buckle_threshold: "left the lattice" when any particle moved farther than this
+            many radii from its initial position.
+        chunk_steps: steps between two convergence checks.
+        threads: OMP_NUM_THREADS of the worker (1 is fastest for these small scenes).
+    """
+
+    damping: float = DEFAULT_DAMPING
+    density: float = DEFAULT_DENSITY
+    dt_factor: float = 0.5
+    buckle_threshold: float = 0.5
+    chunk_steps: int = 500
+    threads: int = 1
+
+    def __post_init__(self):
+        if not 0 <= self.damping < 1:
+            raise ValueError(f"damping {self.damping} must be in [0, 1)")
+        if not self.density > 0:
+            raise ValueError(f"density {self.density} must be > 0 kg/m^3")
+        if not 0 < self.dt_factor <= 1:
+            raise ValueError(f"dt_factor {self.dt_factor} must be in (0, 1]")
+        if not self.buckle_threshold > 0:
+            raise ValueError(f"buckle_threshold {self.buckle_threshold} must be > 0 (radii)")
+        if not (int(self.chunk_steps) == self.chunk_steps and self.chunk_steps >= 1):
+            raise ValueError(f"chunk_steps {self.chunk_steps} must be an integer >= 1")
+        if not (int(self.threads) == self.threads and self.threads >= 1):
+            raise ValueError(f"threads {self.threads} must be an integer >= 1")
+
+
+@dataclass
+class DemResult:
+    """DEM static equilibrium, project axes, SI units.
+
+    Attributes:
+        status: converged | not_converged | buckled.
+        message: one line from the worker.
+        displacement: (ny+1, nx+1, 2) displacement from the initial state (m).
+        overlap_horizontal: (ny+1, nx) overlaps of (I,J)-(I+1,J) (m); NaN for y-chains.
+        overlap_vertical: (ny, nx+1) overlaps of (I,J)-(I,J+1) (m); NaN for x-chains.
+        positions: (n, 2) final scene centres (m), body order of the problem.
+        residual: YADE residual: max |net force| on free DOFs / mean contact force, from
+            YADE's interaction forces at the last force evaluation.
+        residual_hertz: the same measure recomputed here from the final positions with the
+            model's Hertz law over the problem's neighbour pairs.
+        steps: time steps run; wall_time: seconds of stepping in the worker;
+        total_time: seconds of the whole subprocess (import, setup, stepping, output).
+        max_disp_over_R: max |u| / R at the end.
+        extra_contacts / missing_contacts: (k, 2) body-id pairs where YADE's contacts differ
+            from the neighbour pairs overlapping at the final positions (empty if none).
+        history: (k, 3) rows [step, residual, max|u|/R] at each convergence check.
+    """
+
+    status: str
+    message: str
+    displacement: np.ndarray
+    overlap_horizontal: np.ndarray
+    overlap_vertical: np.ndarray
+    positions: np.ndarray
+    residual: float
+    residual_hertz: float
+    steps: int
+    wall_time: float
+    total_time: float
+    dt: float
+    max_disp_over_R: float
+    n_contacts: int
+    extra_contacts: np.ndarray
+    missing_contacts: np.ndarray
+    history: np.ndarray
+    yade_version: str
+    precision: str
+    problem: DemProblem = field(repr=False)
+
+
+# ----------------------------------------------------------------------------- axes
+def to_yade_axes(v: np.ndarray) -> np.ndarray:
+    """Project (n, 2) [x, y-down] vectors -> YADE (n, 3) [X, Y-up, Z=0]."""
+    v = np.asarray(v, dtype=float)
+    return np.stack([v[:, 0], -v[:, 1], np.zeros(len(v))], axis=1)
+
+
+def from_yade_axes(v: np.ndarray) -> np.ndarray:
+    """YADE (n, 3) [X, Y-up, Z] vectors -> project (n, 2) [x, y-down] (Z dropped)."""
+    v = np.asarray(v, dtype=float)
+    return np.stack([v[:, 0], -v[:, 1]], axis=1)
+
+
+# ------------------------------------------------------------------------ availability
+def yade_py_path(precision: str = "double") -> Path:
+    """Folder of YADE's Python package for one precision build."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"precision {precision!r} must be one of {PRECISIONS}")
+    return Path(YADE_PY.format(precision=precision))
+
+
+def available_precisions() -> list[str]:
+    """YADE precision builds installed on this machine (by their Python folders)."""
+    return [p for p in PRECISIONS if (yade_py_path(p) / "yade" / "__init__.py").is_file()]
+
+
+def yade_available(precision: str = "double", interpreter: str = DEFAULT_INTERPRETER) -> bool:
+    """True if the system interpreter and YADE's module for ``precision`` are present.
+
+    A file check only (fast); a broken installation still surfaces as YadeMissing from
+    :func:`run_dem`.
+    """
+    return _missing_reason(precision, interpreter) is None
+
+
+def _missing_reason(precision: str, interpreter: str) -> str | None:
+    if not (os.path.isfile(interpreter) and os.access(interpreter, os.X_OK)):
+        return f"YADE interpreter {interpreter} not found; {INSTALL_HINT}"
+    py = yade_py_path(precision)
+    if not (py / "yade" / "__init__.py").is_file():
+        return f"YADE {precision} build not found at {py}; {INSTALL_HINT}"
+    return None
+
+
+# ------------------------------------------------------------------------------ run
+def _worker_input(problem: DemProblem, tolerance: float, max_steps: int, wall_cap_s: float,
+                  s: DemSettings) -> dict:
+    blocked = np.concatenate([problem.blocked, np.ones((problem.n_bodies, 1), bool)], axis=1)
+    return dict(positions=to_yade_axes(problem.positions), radius=problem.radius,
+                young=problem.young, blocked=blocked, forces=to_yade_axes(problem.forces),
+                pairs=problem.pairs.astype(np.int64), tolerance=tolerance,
+                max_steps=max_steps, wall_cap_s=wall_cap_s, buckle_threshold=s.buckle_threshold,
+                damping=s.damping, density=s.density, chunk_steps=s.chunk_steps,
+                dt_factor=s.dt_factor)
+
+
+def _worker_env(threads: int) -> dict:
+    """Environment of the system interpreter: no trace of the project's venv."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("PYTHONPATH", "PYTHONHOME", "VIRTUAL_ENV", "PYTHONSTARTUP")}
+    env["OMP_NUM_THREADS"] = str(threads)
+    return env
+
+
+def _last_line(text: str) -> str:
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+    return lines[-1] if lines else "(no output)"
+
+
+def _wall_cap(timeout_s: float) -> float:
+    """The worker's own wall-time cap: leaves time to import YADE and write the output."""
+    return max(0.0, timeout_s - max(2.0, 0.1 * timeout_s))
+
+
+def _as_str(x) -> str:
+    return str(np.asarray(x)[()])
+
+
+def _result(problem: DemProblem, out: dict, total_time: float, precision: str) -> DemResult:
+    positions = from_yade_axes(out["positions"])
+    u = grid_displacement(problem, positions)
+    h_hor, h_ver = problem_overlaps(problem, u)
+    return DemResult(
+        status=_as_str(out["status"]), message=_as_str(out["message"]), displacement=u,
+        overlap_horizontal=h_hor, overlap_vertical=h_ver, positions=positions,
+        residual=float(out["residual"]), residual_hertz=hertz_residual(problem, positions),
+        steps=int(out["steps"]), wall_time=float(out["wall_time"]), total_time=total_time,
+        dt=float(out["dt"]), max_disp_over_R=float(out["max_disp_over_R"]),
+        n_contacts=int(out["n_contacts"]), extra_contacts=np.asarray(out["extra_contacts"]),
+        missing_contacts=np.asarray(out["missing_contacts"]), history=np.asarray(out["history"]),
+        yade_version=_as_str(out["yade_version"]), precision=precision, problem=problem)
+
+
+def run_dem(problem: DemProblem, tolerance: float = 1e-12, timeout_s: float = 120.0,
+            max_steps: int = 1_000_000, precision: str = "double",
+            settings: DemSettings | None = None, interpreter: str = DEFAULT_INTERPRETER,
+            check: bool = True) -> DemResult:
+    """Static DEM equilibrium of ``problem`` computed by YADE.
+
+    Args:
+        problem: the packing (see :mod:`dem_check.packing`).
+        tolerance: stop when the residual (max |net force| on free DOFs / mean contact
+            force, dimensionless) is <= tolerance.
+        timeout_s: hard wall-time limit of the subprocess (s); the worker stops itself a
+            little earlier and reports how far it got.
+        max_steps: step cap.
+        precision: YADE build, one of ``PRECISIONS`` (only 'double' applies external
+            loads correctly in YADE 2023.02a; the others fail the worker's self-check).
+        settings: convergence knobs (:class:`DemSettings`).
+        interpreter: the system Python that can import YADE.
+        check: raise DemBuckled / DemNotConverged / DemTimeout (worker cap) when the run did
+            not converge; with False those runs are returned with their status instead.
+
+    Raises:
+        YadeMissing, DemTimeout, DemNotConverged, DemCrashed, DemBuckled (one-line
+        messages; the partial DemResult is attached as ``.result`` when there is one).
+    """
+    if not tolerance > 0:
+        raise ValueError(f"tolerance {tolerance} must be > 0")
+    if not timeout_s > 0:
+        raise ValueError(f"timeout_s {timeout_s} must be > 0 s")
+    if not (int(max_steps) == max_steps and max_steps >= 1):
+        raise ValueError(f"max_steps {max_steps} must be an integer >= 1")
+    settings = settings or DemSettings()
+    reason = _missing_reason(precision, interpreter)
+    if reason:
+        raise YadeMissing(reason)
+
+    with tempfile.TemporaryDirectory(prefix="dem_check_") as tmp:
+        in_path, out_path = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
+        np.savez(in_path, **_worker_input(problem, tolerance, int(max_steps),
+                                          _wall_cap(timeout_s), settings))
+        cmd = [interpreter, str(WORKER), in_path, out_path, precision]
+        t0 = time.monotonic()
+        try:
+            proc = subprocess.run(cmd, cwd=tmp, env=_worker_env(settings.threads),
+                                  stdin=subprocess.DEVNULL, capture_output=True, text=True,
+                                  errors="replace", timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            raise DemTimeout(f"YADE worker killed after the {timeout_s:g} s timeout "
+                             f"({problem.n_bodies} spheres, tolerance {tolerance:g})") from None
+        total = time.monotonic() - t0
+        if not os.path.isfile(out_path):
+            how = (f"killed by signal {-proc.returncode}" if proc.returncode < 0
+                   else f"exit code {proc.returncode}")
+            raise DemCrashed(f"YADE worker wrote no result ({how}): {_last_line(proc.stderr)}")
+        try:
+            with np.load(out_path, allow_pickle=False) as data:
+                out = {k: data[k] for k in data.files}
+        except Exception as exc:  # noqa: BLE001 - any unreadable output is a crash
+            raise DemCrashed(f"YADE worker output unreadable: {exc}") from None
+
+    status = _as_str(out["status"])
+    message = " ".join(_as_str(out["message"]).split())  # one line
+    if status == "yade_missing":
+        raise YadeMissing(f"{message}; {INSTALL_HINT}")
+    if status == "crashed":
+        raise DemCrashed(f"YADE worker crashed: {message}")
+    result = _result(problem, out, total, precision)
+    if not check or status == "converged":
+        return result
+    if status == "buckled":
+        raise DemBuckled(f"DEM packing buckled (left the lattice): max |u|/R = "
+                         f"{result.max_disp_over_R:.3g} after {result.steps} steps", result)
+    if _as_str(out["reason"]) == "wall_cap":
+        raise DemTimeout(f"YADE did not converge within the {timeout_s:g} s timeout: {message}",
+                         result)
+    raise DemNotConverged(f"YADE did not converge: {message}", result)
+

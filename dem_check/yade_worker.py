@@ -1,0 +1,256 @@
+"""YADE worker: static equilibrium of a sphere packing, run by the system interpreter.
+
+Usage::
+
+    /usr/bin/python3.11 yade_worker.py IN.npz OUT.npz [PRECISION]
+
+PRECISION is the YADE build (double, longdouble, float128, mpfr150; default double).
+This script is the only place that imports YADE. It must not import netmodel or h5py:
+it needs only the standard library, numpy and yade, all from the system interpreter.
+
+Input (IN.npz, YADE axes, SI units): ``positions`` (n, 3) m, ``radius`` m, ``young`` Pa
+(the model's Hertz E), ``blocked`` (n, 3) bool (translations x, y, z), ``forces`` (n, 3) N,
+``pairs`` (m, 2) int (the contacts the scene is meant to have), and the run settings
+``tolerance``, ``max_steps``, ``wall_cap_s``, ``buckle_threshold`` (in units of R),
+``damping``, ``density`` (kg/m^3), ``chunk_steps``, ``dt_factor``.
+
+Output (OUT.npz, always written unless the process is killed): ``status`` one of
+converged | not_converged | buckled | crashed | yade_missing, ``reason`` (for
+not_converged: step_cap | wall_cap), ``message``, final ``positions`` (n, 3) m, ``residual``,
+``steps``, ``wall_time`` s, ``history`` (k, 3) [step, residual, max|u|/R], the contact-set
+check ``extra_contacts`` / ``missing_contacts`` (k, 2) body ids, and YADE's version.
+
+Residual (dimensionless): max over free degrees of freedom of |sum of contact forces +
+external force|, divided by the mean magnitude of the contact forces. Contact forces come
+from YADE's interactions (phys.normalForce + phys.shearForce) at the last force evaluation;
+blocked degrees of freedom are left out, so wall reactions do not pollute it (unlike
+``unbalancedForce()``).
+"""
+
+import os
+import sys
+import time
+import traceback
+
+import numpy as np
+
+YADE_PY = "/usr/lib/x86_64-linux-gnu/yade-{precision}/py"
+
+# Tolerance of the force-container self-check: YADE's per-body total force must equal the
+# sum of its interaction forces plus the permanent external force up to summation rounding.
+CONTAINER_CHECK_RTOL = 1e-9
+
+
+def import_yade(precision):
+    """Import YADE's Python module for one precision build; return the names used here."""
+    sys.path.insert(0, YADE_PY.format(precision=precision))
+    import yade  # noqa: F401  (boots the plugins, puts O in builtins)
+    from yade import utils
+    from yade import wrapper
+    from yade.minieigenHP import Vector3
+    return yade, utils, wrapper, Vector3
+
+
+def blocked_string(flags):
+    """YADE blockedDOFs string for translation flags (x, y, z); rotations always blocked."""
+    return "".join(c for c, f in zip("xyz", flags) if f) + "XYZ"
+
+
+def build_scene(O, utils, w, Vector3, prob):
+    """Create material, spheres, permanent loads and engines; return the body ids."""
+    E = float(prob["young"])
+    R = float(prob["radius"])
+    # YADE's Hertz-Mindlin uses E* = E_mat / (2 (1 - nu^2)) and R* = R/2 for two equal
+    # spheres, so young = 2E with nu = 0 gives exactly f = (4/3) sqrt(R/2) E h^{3/2}.
+    mat = O.materials.append(w.FrictMat(young=2.0 * E, poisson=0.0, frictionAngle=0.0,
+                                        density=float(prob["density"])))
+    ids = []
+    for p, flags in zip(prob["positions"], prob["blocked"]):
+        b = utils.sphere(Vector3(float(p[0]), float(p[1]), float(p[2])), R, material=mat)
+        b.state.blockedDOFs = blocked_string(flags)
+        ids.append(O.bodies.append(b))
+    for i, f in zip(ids, prob["forces"]):
+        if np.any(f != 0):
+            O.forces.setPermF(i, Vector3(float(f[0]), float(f[1]), float(f[2])))
+    # Detection factors of exactly 1: an interaction exists only while spheres overlap, so
+    # an opening contact is erased (zero force, no tension) and re-detected when it closes.
+    # The collider's default verlet distance keeps bounding boxes enlarged by R/2, which is
+    # exact for displacements between collider runs (the collider re-runs when needed).
+    O.engines = [
+        w.ForceResetter(),
+        w.InsertionSortCollider([w.Bo1_Sphere_Aabb(aabbEnlargeFactor=1.0)]),
+        w.InteractionLoop([w.Ig2_Sphere_Sphere_ScGeom(interactionDetectionFactor=1.0)],
+                          [w.Ip2_FrictMat_FrictMat_MindlinPhys()],
+                          [w.Law2_ScGeom_MindlinPhys_Mindlin()]),
+        w.NewtonIntegrator(damping=float(prob["damping"])),
+    ]
+    O.dt = float(prob["dt_factor"]) * utils.PWaveTimeStep()
+    return ids
+
+
+def read_positions(O, ids):
+    """Current sphere centres (n, 3), float64 (m)."""
+    out = np.empty((len(ids), 3))
+    for k, i in enumerate(ids):
+        p = O.bodies[i].state.pos
+        out[k] = (float(p[0]), float(p[1]), float(p[2]))
+    return out
+
+
+def contact_state(O, ids, ext):
+    """Net force per body from the real interactions plus external loads.
+
+    Returns (net (n, 3) N, mean contact force magnitude N, list of (id1, id2) in contact).
+    """
+    index = {i: k for k, i in enumerate(ids)}
+    net = ext.copy()
+    mags = []
+    pairs = []
+    for inter in O.interactions:
+        if not inter.isReal:
+            continue
+        F = inter.phys.normalForce + inter.phys.shearForce
+        f = np.array([float(F[0]), float(F[1]), float(F[2])])
+        net[index[inter.id2]] += f  # id2 is pushed along +F, id1 along -F
+        net[index[inter.id1]] -= f
+        mags.append(np.linalg.norm(f))
+        pairs.append((min(inter.id1, inter.id2), max(inter.id1, inter.id2)))
+    mean = float(np.mean(mags)) if mags else 0.0
+    return net, mean, pairs
+
+
+def container_mismatch(O, ids, net, free, scale):
+    """Largest |YADE total force - (contact + external)| on free DOFs, relative to scale."""
+    worst = 0.0
+    for k, i in enumerate(ids):
+        if not free[k].any():
+            continue
+        F = O.forces.f(i)
+        f = np.array([float(F[0]), float(F[1]), float(F[2])])
+        worst = max(worst, float(np.max(np.abs((f - net[k])[free[k]]))))
+    return worst / scale
+
+
+def contact_set_check(pos, pairs_expected, pairs_real, R):
+    """Compare YADE's contacts with the expected neighbour pairs overlapping at ``pos``.
+
+    Returns (extra, missing): real interactions that are not expected pairs, and expected
+    pairs that overlap (h > 0) but have no interaction. Both (k, 2) int arrays.
+    """
+    expected = {(min(a, b), max(a, b)) for a, b in pairs_expected}
+    real = set(pairs_real)
+    extra = sorted(real - expected)
+    missing = []
+    for a, b in sorted(expected - real):
+        if 2 * R - np.linalg.norm(pos[a] - pos[b]) > 0:
+            missing.append((a, b))
+    return (np.array(extra, dtype=int).reshape(-1, 2), np.array(missing, dtype=int).reshape(-1, 2))
+
+
+def run(prob, precision):
+    """Build the scene and step until converged, buckled or capped; return output dict."""
+    t_start = time.monotonic()
+    try:
+        yade, utils, w, Vector3 = import_yade(precision)
+    except Exception as exc:  # noqa: BLE001 - any failure to import means YADE is unusable
+        return {"status": "yade_missing",
+                "message": f"cannot import YADE ({precision}) from "
+                           f"{YADE_PY.format(precision=precision)}: {exc}"}
+    O = w.Omega()
+    out = {"yade_version": str(yade.config.version),
+           "precision_name": str(getattr(yade.config, "highPrecisionName", precision))}
+    ids = build_scene(O, utils, w, Vector3, prob)
+    R = float(prob["radius"])
+    pos0 = read_positions(O, ids)
+    ext = np.asarray(prob["forces"], dtype=float)
+    free = ~np.asarray(prob["blocked"], dtype=bool)
+    tol = float(prob["tolerance"])
+    max_steps = int(prob["max_steps"])
+    wall_cap = float(prob["wall_cap_s"])
+    buckle = float(prob["buckle_threshold"])
+    chunk = max(1, int(prob["chunk_steps"]))
+    out.update(dt=float(O.dt), setup_time=time.monotonic() - t_start)
+
+    history = []
+    t0 = time.monotonic()
+    status, reason, message = "not_converged", "step_cap", ""
+    residual = float("inf")
+    mean_force = 0.0
+    real_pairs = []
+    while True:
+        n = min(chunk, max_steps - O.iter) if O.iter < max_steps else 0
+        if n > 0:
+            O.run(n, True)
+        pos = read_positions(O, ids)
+        if not np.all(np.isfinite(pos)):
+            status, message = "crashed", f"positions became non-finite at step {O.iter}"
+            break
+        net, mean_force, real_pairs = contact_state(O, ids, ext)
+        # Force scale: the mean contact force; without contacts the largest load (or 1 N).
+        scale = mean_force if mean_force > 0 else (float(np.max(np.abs(ext), initial=0.0)) or 1.0)
+        residual = float(np.max(np.abs(net[free]), initial=0.0)) / scale
+        max_u = float(np.max(np.linalg.norm(pos - pos0, axis=1), initial=0.0)) / R
+        history.append((O.iter, residual, max_u))
+        if O.iter > 0:
+            bad = container_mismatch(O, ids, net, free, scale)
+            if bad > CONTAINER_CHECK_RTOL:
+                status = "crashed"
+                message = (f"YADE {out['precision_name']} force container disagrees with contact + "
+                           f"external forces by {bad:.2e} of the mean contact force: this build "
+                           f"does not apply O.forces.setPermF loads; use precision 'double'")
+                break
+        if max_u > buckle:
+            status = "buckled"
+            message = (f"the packing left the lattice: max |u|/R = {max_u:.3g} > {buckle:g} "
+                       f"at step {O.iter}")
+            break
+        if residual <= tol and O.iter > 0:
+            status, message = "converged", f"residual {residual:.3e} <= {tol:.1e}"
+            break
+        if O.iter >= max_steps:
+            status, reason = "not_converged", "step_cap"
+            message = f"step cap {max_steps} reached with residual {residual:.3e} > {tol:.1e}"
+            break
+        if time.monotonic() - t0 > wall_cap:
+            status, reason = "not_converged", "wall_cap"
+            message = (f"wall-time cap {wall_cap:.3g} s reached at step {O.iter} with residual "
+                       f"{residual:.3e} > {tol:.1e}")
+            break
+    extra, missing = contact_set_check(pos, prob["pairs"], real_pairs, R)
+    out.update(status=status, reason=reason if status == "not_converged" else "",
+               message=message, positions=pos, residual=residual, steps=int(O.iter),
+               wall_time=time.monotonic() - t0,
+               history=np.array(history, dtype=float).reshape(-1, 3),
+               mean_contact_force=mean_force, max_disp_over_R=history[-1][2] if history else 0.0,
+               n_contacts=len(real_pairs), extra_contacts=extra, missing_contacts=missing)
+    return out
+
+
+def write_output(path, out):
+    """Write the output dict as .npz atomically (temp file + rename)."""
+    tmp = path + ".tmp.npz"
+    arrays = {k: np.asarray(v) for k, v in out.items()}
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def main(argv):
+    if len(argv) not in (3, 4):
+        sys.stderr.write("usage: yade_worker.py IN.npz OUT.npz [PRECISION]\n")
+        return 2
+    in_path, out_path = argv[1], argv[2]
+    precision = argv[3] if len(argv) == 4 else "double"
+    try:
+        with np.load(in_path, allow_pickle=False) as data:
+            prob = {k: data[k] for k in data.files}
+        out = run(prob, precision)
+    except Exception as exc:  # noqa: BLE001 - the worker must always report
+        out = {"status": "crashed",
+               "message": f"{type(exc).__name__}: {exc}",
+               "traceback": traceback.format_exc()}
+    write_output(out_path, out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
