@@ -84,6 +84,10 @@ def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13,
     c = np.where(active, np.minimum(8.0 * deficit / (np.pi * np.where(r4 > 0, r4, 1.0)), c_hi), 0.0)
     for _ in range(max_iter):
         f = np.bincount(owner, meniscus_volume(c[owner], radius), minlength=n_clusters) - deficit
+        # converged where the volume sum matches to rounding: keep this c as it is
+        active &= ~(np.abs(f) <= 4e-16 * deficit * np.maximum(np.bincount(owner, minlength=n_clusters), 1))
+        if not active.any():
+            break
         df = np.bincount(owner, meniscus_volume_dC(c[owner], radius), minlength=n_clusters)
         lo = np.where(active & (f <= 0), c, lo)
         hi = np.where(active & (f > 0), c, hi)
@@ -91,9 +95,10 @@ def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13,
             step = c - f / df
         bad = ~np.isfinite(step) | (step <= lo) | (step >= hi)
         c_new = np.where(bad, 0.5 * (lo + hi), step)
-        c = np.where(active, c_new, c)
-        done = (hi - lo <= rtol * c_hi) | (np.abs(f) <= 1e-15 * deficit)
-        active &= ~done
+        # a bracket narrower than rtol C*: its midpoint is the answer
+        narrow = active & (hi - lo <= rtol * c_hi)
+        active &= ~narrow
+        c = np.where(active, c_new, np.where(narrow, 0.5 * (lo + hi), c))
         if not active.any():
             break
     return np.where(has & (deficit > 0) & (deficit < v_star), c, out)

@@ -74,3 +74,28 @@ def test_cluster_curvature_inverts_the_volume_sum():
     assert np.all(c <= 2 / rmax)
     at_critical = cluster_curvature(vstar * 1.5, owner, r, 4)
     np.testing.assert_allclose(at_critical, 2 / rmax, rtol=0)
+
+
+def test_cluster_curvature_many_clusters_near_and_far_from_critical():
+    # Regression: a Newton iterate that lands on the root must be kept, not replaced by a
+    # bisection midpoint. Deficits spread over (0, V*) including 1 - 1e-9 of V*, where the
+    # slope of dV(C) at the largest throat diverges.
+    rng = np.random.default_rng(11)
+    sizes = rng.integers(1, 40, 300)
+    owner = np.repeat(np.arange(300), sizes)
+    r = rng.uniform(0.2e-6, 0.6e-6, owner.size)
+    vstar = critical_deficit(owner, r, 300)
+    frac = np.concatenate([rng.uniform(0, 1, 290), 1 - np.logspace(-12, -3, 10)])
+    c = cluster_curvature(frac * vstar, owner, r, 300)
+    target = frac * vstar
+    vol = lambda cc: np.bincount(owner, meniscus_volume(cc[owner], r), minlength=300)
+    # Either the volume sum matches to rounding, or the root is bracketed within the
+    # solver's curvature tolerance (1e-13 C*): near C* the volume has a square-root
+    # singularity, so there the curvature, which is what the pressure needs, is the
+    # accurate quantity.
+    c_star = 2 / np.maximum.reduceat(r, np.r_[0, np.cumsum(sizes)[:-1]])
+    volume_ok = np.abs(vol(c) - target) <= 1e-12 * target
+    width = 2e-13 * c_star
+    bracket_ok = (vol(c - width) <= target) & (vol(np.minimum(c + width, c_star)) >= target)
+    assert np.all(volume_ok | bracket_ok)
+    assert volume_ok[:290].mean() > 0.95  # away from C* the volume itself is matched
