@@ -1,0 +1,121 @@
+"""Step (v) of the event loop: pore pressures -> particle forces -> overlaps -> throat radii.
+
+Built only for deformable scenes (``mechanics.model`` other than ``"rigid"``); a rigid
+scene constructs none of this. After each invasion the drying model's new pressures are
+handed to the selected solver, the new contact overlaps change the throat radii (Eq. 7 or
+the exact window geometry), and the drying loop then re-checks every cluster against its
+new critical deficit, so deformation-triggered invasions happen at the same time.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import NetmodelError
+from .mechanics import Lattice, make_solver, tangent_min_eigenvalue_over_K, update_throat_radii
+
+
+class MechanicsFailure(NetmodelError):
+    """A mechanics solver produced a non-finite state; the run stops and says so."""
+
+
+def lattice_from_scene(scene: dict) -> Lattice:
+    net, grains = scene["network"], scene["grains"]
+    return Lattice(net["nx"], net["ny"], net["lattice_spacing"] / 2, grains["radius"],
+                   grains["young_modulus"], grains["eps0"])
+
+
+def solver_from_scene(scene: dict, lattice: Lattice):
+    mech = scene["mechanics"]
+    model = mech["model"]
+    options: dict = {}
+    if model == "paper":
+        options["substeps"] = mech["substeps"]
+    elif model == "newton_2d":
+        options["tolerance"] = mech["tolerance"]
+        options["max_iterations"] = mech["max_iterations"]
+    return make_solver(model, lattice, **options)
+
+
+#: per-event series written under /series (row 0 is the pre-stressed initial state)
+SERIES = ("open_contacts", "max_displacement_over_R", "mechanics_fallbacks",
+          "clipped_throats", "mechanics_converged", "mechanics_residual")
+
+
+class MechanicsCoupling:
+    """Two-way coupling of a :class:`~netmodel.drying.DryingModel` with a mechanics solver."""
+
+    def __init__(self, scene: dict):
+        self.scene = scene
+        self.lattice = lattice_from_scene(scene)
+        self.solver = solver_from_scene(scene, self.lattice)
+        self.model_name = scene["mechanics"]["model"]
+        self.aperture = scene["mechanics"]["aperture"]
+        self.min_radius = scene["mechanics"]["min_throat_radius"]
+        h, v = self.lattice.initial_overlaps()
+        self.overlap_horizontal, self.overlap_vertical = h.copy(), v.copy()
+        self.displacement = np.zeros(self.lattice.particle_shape)
+        lam0 = np.nan
+        if self.model_name == "newton_2d":
+            lam0 = tangent_min_eigenvalue_over_K(self.lattice)  # the pre-stressed state
+        self.rows: list[tuple] = [(0, 0.0, 0, 0, True, 0.0, lam0)]
+        self.unstable_events = 0
+        self.unconverged_events = 0
+
+    def after_event(self, model) -> None:
+        """Solve the new equilibrium and update ``model``'s throat radii in place."""
+        res = self.solver.solve(model.pressure())
+        if not (np.all(np.isfinite(res.displacement))
+                and np.all(np.isfinite(res.overlap_horizontal))
+                and np.all(np.isfinite(res.overlap_vertical))):
+            raise MechanicsFailure(
+                f"mechanics.model = {self.model_name!r} produced non-finite displacements "
+                f"after event {len(self.rows)}; try 'chain_exact' or more mechanics.substeps"
+            )
+        clipped = update_throat_radii(
+            model.throat_radius_vertical, model.throat_radius_horizontal,
+            res.overlap_horizontal, res.overlap_vertical, mode=self.aperture,
+            a=self.lattice.a, R=self.lattice.R,
+            previous_overlap_horizontal=self.overlap_horizontal,
+            previous_overlap_vertical=self.overlap_vertical,
+            initial_radius_vertical=model.throat_radius_initial_vertical,
+            initial_radius_horizontal=model.throat_radius_initial_horizontal,
+            initial_overlap=self.lattice.h0, min_radius=self.min_radius)
+        self.overlap_horizontal = res.overlap_horizontal
+        self.overlap_vertical = res.overlap_vertical
+        self.displacement = res.displacement
+        self.unstable_events += int(not res.stable)
+        self.unconverged_events += int(not res.converged)
+        self.rows.append((res.open_contacts, res.max_displacement_over_R, res.fallbacks,
+                          clipped, bool(res.converged), res.residual,
+                          res.min_tangent_eigenvalue_over_K))
+
+    def fields(self, model=None) -> dict[str, np.ndarray]:
+        """Current mechanics fields, named as in the result file (``/mechanics/...``)."""
+        return {
+            "displacement": self.displacement.copy(),
+            "overlap_horizontal": self.overlap_horizontal.copy(),
+            "overlap_vertical": self.overlap_vertical.copy(),
+        }
+
+    def snapshot_fields(self, model) -> dict[str, np.ndarray]:
+        out = {f"mechanics/{k}": v for k, v in self.fields().items()}
+        out["throat_radius_vertical"] = model.throat_radius_vertical.copy()
+        out["throat_radius_horizontal"] = model.throat_radius_horizontal.copy()
+        return out
+
+    def series(self, n_rows: int) -> dict[str, np.ndarray]:
+        """Per-event mechanics series, truncated to the drying series' ``n_rows``."""
+        rows = self.rows[:n_rows]
+        cols = list(zip(*rows))
+        out = {
+            "open_contacts": np.array(cols[0], dtype=np.int64),
+            "max_displacement_over_R": np.array(cols[1], dtype=float),
+            "mechanics_fallbacks": np.array(cols[2], dtype=np.int64),
+            "clipped_throats": np.array(cols[3], dtype=np.int64),
+            "mechanics_converged": np.array(cols[4], dtype=bool),
+            "mechanics_residual": np.array(cols[5], dtype=float),
+        }
+        if self.model_name == "newton_2d":
+            out["min_tangent_eigenvalue_over_K"] = np.array(cols[6], dtype=float)
+        return out

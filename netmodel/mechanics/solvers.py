@@ -1,0 +1,562 @@
+"""Mechanics solvers with one interface: ``solver.solve(pressure) -> MechanicsResult``.
+
+Three models (spec §4), built by :func:`netmodel.mechanics.make_solver`:
+
+- ``PaperSolver`` ("paper"): the paper's Eqs. 5-6, incremental Taylor steps on
+  decoupled chains, with an honest fallback where a contact opens.
+- ``ChainExactSolver`` ("chain_exact"): exact Hertz equilibrium of the same
+  decoupled chains under the total loads.
+- ``Newton2DSolver`` ("newton_2d"): full 2-D Hertz equilibrium with rotating
+  bond normals and the geometric stiffness, plus a stability check.
+
+Each solver owns a :class:`MechanicsState` (displacement, contact overlaps and
+the pressure at the last solve), starting from the pre-stressed state (p = 0,
+every overlap h0, zero displacement). ``solve`` moves it to the new pressures.
+
+``residual`` in every result is the largest force imbalance on a free DOF
+divided by the initial contact force f(h0). For the chain models it is the
+imbalance of the chain (axis-aligned) equilibrium evaluated with the exact
+Hertz forces of the returned overlaps; for newton_2d it is the 2-D residual.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.linalg import splu
+import scipy.sparse as sp
+
+from .chains import (chain_displacement, chain_force_residual, solve_chains_exact,
+                     taylor_chain_increment)
+from .hertz import hertz_energy, hertz_stiffness
+from .lattice import Lattice
+from .newton2d import (contact_geometry, contact_topology, force_residual, min_eigenvalue,
+                       spd_factor, split_overlaps, tangent_inertia, tangent_matrix)
+
+__all__ = [
+    "MechanicsState",
+    "MechanicsResult",
+    "PaperSolver",
+    "ChainExactSolver",
+    "Newton2DSolver",
+]
+
+
+@dataclass
+class MechanicsState:
+    """Current mechanical state of a solver.
+
+    displacement: (ny+1, nx+1, 2) particle displacement from the initial
+    positions (m). overlap_horizontal: (ny+1, nx) and overlap_vertical:
+    (ny, nx+1) contact overlaps (m, > 0 compressed). pressure: (ny, nx) pore
+    gauge pressure at the last solve (Pa).
+    """
+
+    displacement: np.ndarray
+    overlap_horizontal: np.ndarray
+    overlap_vertical: np.ndarray
+    pressure: np.ndarray
+
+    @classmethod
+    def prestressed(cls, lattice: Lattice) -> "MechanicsState":
+        """The initial state: zero displacement, every overlap h0, p = 0."""
+        overlap_h, overlap_v = lattice.initial_overlaps()
+        return cls(displacement=np.zeros(lattice.particle_shape),
+                   overlap_horizontal=overlap_h, overlap_vertical=overlap_v,
+                   pressure=np.zeros(lattice.pore_shape))
+
+
+@dataclass(frozen=True)
+class MechanicsResult:
+    """Outcome of one ``solve`` (m unless stated).
+
+    Arrays are snapshots that later solves never change: read-only arrays shared
+    with ``solver.state`` (chain models) or private copies (newton_2d).
+    displacement (ny+1, nx+1, 2) from the initial positions; overlap_horizontal
+    (ny+1, nx); overlap_vertical (ny, nx+1). open_contacts: number of contacts
+    with h <= 0.
+    max_displacement_over_R: max particle |u| / R. fallbacks: chains the "paper"
+    scheme handed to the exact chain solver in this call (0 for other models).
+    converged: the model's equations were solved to its tolerance. residual: max
+    free-DOF force imbalance / f(h0) (see module docstring). iterations: "paper":
+    Taylor substeps; "chain_exact": Newton iterations of the slowest re-solved
+    chain (0 if no chain needed a root-find); "newton_2d": Newton iterations.
+    min_tangent_eigenvalue_over_K: smallest eigenvalue of the 2-D tangent / K(h0)
+    at the solution (newton_2d with stability="eigenvalue"; NaN otherwise).
+    stable: newton_2d: the 2-D tangent is positive definite; the chain models are
+    always True because their kinematics contain no buckling mode (use
+    ``tangent_min_eigenvalue_over_K`` for the 2-D stability of the lattice).
+    """
+
+    displacement: np.ndarray
+    overlap_horizontal: np.ndarray
+    overlap_vertical: np.ndarray
+    open_contacts: int
+    max_displacement_over_R: float
+    fallbacks: int
+    converged: bool
+    residual: float
+    iterations: int
+    min_tangent_eigenvalue_over_K: float
+    stable: bool
+
+
+def _validate_positive_int(name: str, value, minimum: int = 1) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"mechanics option {name} must be an integer >= {minimum}, "
+                         f"got {value!r}")
+    return int(value)
+
+
+def _validate_positive_float(name: str, value, upper: float | None = None) -> float:
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"mechanics option {name} must be a number > 0, got {value!r}") from None
+    if not (np.isfinite(number) and number > 0.0) or (upper is not None and number > upper):
+        allowed = f"in (0, {upper}]" if upper is not None else "> 0"
+        raise ValueError(f"mechanics option {name} must be {allowed}, got {value!r}")
+    return number
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array.setflags(write=False)
+    return array
+
+
+class _ChainSolverBase:
+    """Shared bookkeeping of the two chain models.
+
+    The ny+1 x-chains (particle rows J, bonds = horizontal contacts [J, :]) and
+    the nx+1 y-chains (particle columns I, bonds = vertical contacts [:, I]) are
+    stored chain-major in *blocks* of equal bond count: one block holding both
+    families when nx == ny (so every step is one vectorised pass), else one each.
+    A chain is re-solved only when its loads changed; the others keep their state
+    exactly (for "chain_exact" the answer depends only on the chain's own loads;
+    for "paper" a zero increment gives dh = 0). Every solve builds fresh state
+    arrays and marks them read-only; the result holds the same read-only arrays,
+    so a reference kept by the caller stays a valid snapshot.
+    """
+
+    model = ""
+
+    def __init__(self, lattice: Lattice) -> None:
+        if not isinstance(lattice, Lattice):
+            raise ValueError(f"lattice must be a netmodel.mechanics.Lattice, got {type(lattice)!r}")
+        self.lattice = lattice
+        nx, ny = lattice.nx, lattice.ny
+        n_x, n_y = ny + 1, nx + 1           # number of x- and y-chains
+        if nx == ny:
+            self._blocks = [((0, 0, n_x), (1, n_x, n_x + n_y))]
+            sizes = [(n_x + n_y, nx)]
+        else:
+            self._blocks = [((0, 0, n_x),), ((1, 0, n_y),)]
+            sizes = [(n_x, nx), (n_y, ny)]
+        # per block: cumulative loads (N), overlaps (m), displacements (m), residual (N)
+        self._cumulative = [np.zeros(size) for size in sizes]
+        self._overlap = [np.full(size, lattice.h0) for size in sizes]
+        self._u = [np.zeros((n, m - 1)) for n, m in sizes]
+        self._chain_residual = [np.zeros(n) for n, _ in sizes]
+        self._publish(np.zeros(lattice.pore_shape))
+
+    def _block_cumulative(self, pressure: np.ndarray) -> list[np.ndarray]:
+        families = self.lattice.chain_cumulative_loads(pressure)
+        if len(self._blocks) == 1:
+            return [np.concatenate(families)]
+        return list(families)
+
+    def _family(self, store: list[np.ndarray], family: int) -> np.ndarray:
+        for block, parts in enumerate(self._blocks):
+            for fam, start, stop in parts:
+                if fam == family:
+                    return store[block][start:stop]
+        raise AssertionError(family)
+
+    def _publish(self, pressure: np.ndarray) -> None:
+        lat = self.lattice
+        displacement = np.zeros(lat.particle_shape)
+        displacement[:, 1:lat.nx, 0] = self._family(self._u, 0)
+        displacement[1:lat.ny, :, 1] = self._family(self._u, 1).T
+        self.state = MechanicsState(
+            displacement=_frozen(displacement),
+            overlap_horizontal=_frozen(np.array(self._family(self._overlap, 0))),
+            overlap_vertical=_frozen(np.array(self._family(self._overlap, 1).T)),
+            pressure=_frozen(np.array(pressure, dtype=float)))
+
+    def _update(self, pressure, cumulative, updates) -> None:
+        """Store the re-solved chains (fresh arrays) and publish a new state.
+
+        cumulative: per block, the new cumulative loads; updates: per block,
+        (rows, overlap (len(rows), m)) of the re-solved chains.
+        """
+        lat = self.lattice
+        for block, (rows, overlap) in enumerate(updates):
+            if rows.size == 0:
+                continue
+            n_chains = self._overlap[block].shape[0]
+            every = rows.size == n_chains
+            u = chain_displacement(overlap, lat.h0)
+            loads = cumulative[block] if every else cumulative[block][rows]
+            residual = np.max(np.abs(chain_force_residual(overlap, None, lat.R, lat.E,
+                                                          cumulative=loads)),
+                              axis=1, initial=0.0)
+            if every:
+                self._overlap[block] = overlap
+                self._u[block] = u
+                self._chain_residual[block] = residual
+            else:
+                for store, values in ((self._overlap, overlap), (self._u, u),
+                                      (self._chain_residual, residual)):
+                    fresh = store[block].copy()
+                    fresh[rows] = values
+                    store[block] = fresh
+        self._cumulative = cumulative
+        self._publish(pressure)
+
+    def _result(self, *, fallbacks: int, converged: bool, iterations: int) -> MechanicsResult:
+        state = self.state
+        u = state.displacement.reshape(-1, 2)
+        open_contacts = sum(int(np.count_nonzero(h <= 0.0)) for h in self._overlap)
+        max_u = float(np.sqrt(np.max(u[:, 0] * u[:, 0] + u[:, 1] * u[:, 1]))) / self.lattice.R
+        worst = max(float(r.max(initial=0.0)) for r in self._chain_residual)
+        return MechanicsResult(
+            displacement=state.displacement, overlap_horizontal=state.overlap_horizontal,
+            overlap_vertical=state.overlap_vertical, open_contacts=open_contacts,
+            max_displacement_over_R=max_u, fallbacks=int(fallbacks), converged=bool(converged),
+            residual=worst / self.lattice.initial_contact_force, iterations=int(iterations),
+            min_tangent_eigenvalue_over_K=float("nan"), stable=True)
+
+
+def _changed_rows(new: np.ndarray, old: np.ndarray) -> np.ndarray:
+    """Indices of the chains (rows) whose cumulative loads differ."""
+    return np.flatnonzero(np.any(new != old, axis=1))
+
+
+class ChainExactSolver(_ChainSolverBase):
+    """Exact Hertz equilibrium of every decoupled chain under the current total loads.
+
+    Not incremental: the answer depends only on the pressure field. The previous
+    solution only seeds Newton: chains whose loads did not change are not
+    re-solved, and the others start from the linear (Taylor) prediction
+    f_0 = f_0,old - sum_b h'_b dC_b / sum_b h'_b. See
+    :func:`netmodel.mechanics.chains.solve_chains_exact` for the method and the
+    treatment of open contacts. Options: tolerance (relative accuracy of the
+    overlaps, default 1e-14), max_iterations (default 60).
+    """
+
+    model = "chain_exact"
+
+    def __init__(self, lattice: Lattice, *, tolerance: float = 1e-14,
+                 max_iterations: int = 60) -> None:
+        super().__init__(lattice)
+        self.tolerance = _validate_positive_float("tolerance", tolerance, upper=1e-3)
+        self.max_iterations = _validate_positive_int("max_iterations", max_iterations)
+        compliance_h0 = 1.0 / lattice.initial_contact_stiffness
+        self._wall_force = [np.full(h.shape[0], lattice.initial_contact_force)
+                            for h in self._overlap]
+        self._compliance = [np.full(h.shape, compliance_h0) for h in self._overlap]
+
+    def solve(self, pressure) -> MechanicsResult:
+        """Bring the state to the exact chain equilibrium under ``pressure`` (ny, nx), Pa."""
+        lat = self.lattice
+        p = lat.validate_pressure(pressure)
+        cumulative = self._block_cumulative(p)
+        updates = []
+        converged = True
+        iterations = 0
+        for block, cumul in enumerate(cumulative):
+            rows = _changed_rows(cumul, self._cumulative[block])
+            if rows.size == 0:
+                updates.append((rows, None))
+                continue
+            every = rows.size == cumul.shape[0]
+            new = cumul if every else cumul[rows]
+            change = new - (self._cumulative[block] if every else self._cumulative[block][rows])
+            compliance = self._compliance[block] if every else self._compliance[block][rows]
+            total = compliance.sum(axis=1)
+            wall_force = self._wall_force[block] if every else self._wall_force[block][rows]
+            with np.errstate(divide="ignore", invalid="ignore"):
+                predicted = wall_force - np.einsum("ij,ij->i", compliance, change) / total
+            guess = np.where(total > 0.0, predicted, wall_force)
+            solution = solve_chains_exact(None, lat.h0, lat.R, lat.E, cumulative=new,
+                                          wall_force_guess=guess, tolerance=self.tolerance,
+                                          max_iterations=self.max_iterations)
+            if every:
+                self._wall_force[block] = solution.wall_force
+                self._compliance[block] = solution.bond_compliance
+            else:
+                for store, values in ((self._wall_force, solution.wall_force),
+                                      (self._compliance, solution.bond_compliance)):
+                    fresh = store[block].copy()
+                    fresh[rows] = values
+                    store[block] = fresh
+            updates.append((rows, solution.overlap))
+            converged &= solution.converged
+            iterations = max(iterations, solution.iterations)
+        self._update(p, cumulative, updates)
+        return self._result(fallbacks=0, converged=converged, iterations=iterations)
+
+
+class PaperSolver(_ChainSolverBase):
+    """The paper's incremental scheme (Eqs. 5-6) on decoupled chains, with fallback.
+
+    Each solve applies dF = F(p_new) - F(p_last) in ``substeps`` equal Taylor
+    steps; every step re-evaluates K at the current overlaps and solves the
+    symmetric tridiagonal K du = dF of every chain whose load changed
+    (:func:`netmodel.mechanics.chains.taylor_chain_increment`, vectorised over
+    chains), then h += dh.
+
+    Fallback (contact opening). A chain leaves the Taylor scheme for this event
+    and is solved by the exact chain solver under the total loads F(p_new) when,
+    at any substep, (a) it already has an open contact (h <= 0, K = 0: its
+    tangent system is singular), or (b) the trial increment leaves the range
+    where the linearisation holds on some contact, |dh| >= linear_range * h
+    (the Taylor force error of a step is about |dh| / (4 h) of the force
+    change); since linear_range <= 1 this includes every step that would drive
+    a contact to h <= 0. The number of such chains is reported as
+    ``fallbacks``. Options: substeps (>= 1, default 1), linear_range (in (0, 1],
+    default 0.25).
+
+    ``residual`` is the exact-Hertz chain residual of the returned state, so it
+    measures the accumulated Taylor error (it does not fall to round-off).
+    """
+
+    model = "paper"
+
+    def __init__(self, lattice: Lattice, *, substeps: int = 1,
+                 linear_range: float = 0.25) -> None:
+        super().__init__(lattice)
+        self.substeps = _validate_positive_int("substeps", substeps)
+        self.linear_range = _validate_positive_float("linear_range", linear_range, upper=1.0)
+
+    def solve(self, pressure) -> MechanicsResult:
+        """Apply the load increment since the last solve; return the new state."""
+        lat = self.lattice
+        p = lat.validate_pressure(pressure)
+        cumulative = self._block_cumulative(p)
+        updates = []
+        fallbacks = 0
+        converged = True
+        for block, cumul in enumerate(cumulative):
+            rows = _changed_rows(cumul, self._cumulative[block])
+            if rows.size == 0:
+                updates.append((rows, None))
+                continue
+            every = rows.size == cumul.shape[0]
+            increment = cumul - self._cumulative[block]
+            h = self._overlap[block] if every else self._overlap[block][rows]
+            step_increment = (increment if every else increment[rows]) / self.substeps
+            flagged = np.zeros(rows.size, dtype=bool)
+            for _ in range(self.substeps):
+                stiffness = hertz_stiffness(h, lat.R, lat.E)
+                dh, singular = taylor_chain_increment(stiffness,
+                                                      cumulative_increment=step_increment)
+                flagged |= singular | np.any(np.abs(dh) >= self.linear_range * h, axis=1)
+                h = h + dh if not np.any(flagged) else np.where(flagged[:, None], h, h + dh)
+            if np.any(flagged):
+                chains = rows[flagged]
+                exact = solve_chains_exact(None, lat.h0, lat.R, lat.E,
+                                           cumulative=cumul[chains])
+                h[flagged] = exact.overlap
+                converged &= exact.converged
+                fallbacks += int(chains.size)
+            updates.append((rows, h))
+        self._update(p, cumulative, updates)
+        return self._result(fallbacks=fallbacks, converged=converged,
+                            iterations=self.substeps)
+
+
+STABILITY_CHECKS = ("eigenvalue", "inertia")
+
+#: diagonal shifts (in units of K(h0)) tried to make an indefinite tangent positive definite
+_ENERGY_SHIFTS = (1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
+#: shifts tried when a general (pivoted) factorisation is exactly singular
+_SINGULAR_SHIFTS = (1e-10, 1e-7, 1e-4, 1e-1)
+_SMALLEST_STEP = 2.0 ** -20
+
+
+class Newton2DSolver:
+    """Full 2-D Hertz equilibrium (rotating normals, geometric stiffness), Newton's method.
+
+    Residual r(u) = pressure forces + contact forces on the free DOFs (see
+    :mod:`netmodel.mechanics.newton2d`); it is minus the gradient of the
+    potential energy Pi(u) = sum_c W(h_c) - F . u (Hertz energies, dead pressure
+    loads), and the tangent K_t = -dr/du is its Hessian. Warm-started from the
+    last converged solve. Each iteration solves K_t du = r; the globalisation depends on
+    the tangent at the *start* of the solve:
+
+    - positive definite (the state is a stable equilibrium branch): modified
+      Newton on the energy. An indefinite K_t is shifted by s K(h0) I (s from
+      1e-6 up) until a sparse LDL^T certifies it positive definite, and the step
+      is backtracked (Armijo) on Pi, so the iteration descends to a stable
+      equilibrium, and near it takes pure Newton steps (quadratic convergence);
+    - not positive definite (the start is already an unstable stationary point,
+      e.g. the pre-stressed 16 x 16 lattice at eps0 = 0.05): plain Newton with a
+      backtracking line search on |r|_2 (the Newton direction is a descent
+      direction of |r|^2 for any nonsingular K_t), which continues the unstable
+      branch instead of escaping into an unmodelled collapse.
+
+    A singular K_t in the second case is regularised by small diagonal shifts.
+    Stops when max |r_free| / f(h0) <= tolerance (converged=True), or after
+    max_iterations or a failed line search (converged=False; the state then holds
+    the last iterate, which is finite, and the result says so; the next solve
+    starts again from the last converged state, not from that iterate).
+
+    Stability at the returned state: stability="eigenvalue" (default) computes
+    the smallest tangent eigenvalue (dense eigvalsh, or shift-invert Lanczos for
+    large lattices, see :func:`netmodel.mechanics.newton2d.min_eigenvalue`) and
+    sets stable = (eigenvalue > 0); stability="inertia" counts the negative
+    pivots of a sparse symmetric LDL^T instead (cheaper; eigenvalue NaN; falls
+    back to the eigenvalue when the factorisation cannot certify the inertia;
+    if neither certifies positive definiteness, stable=False).
+    An unstable stationary point is returned with stable=False: it satisfies the
+    force balance but is not a physical equilibrium of a frictionless packing.
+    Overlaps are the 2-D ones, h = 2a - |X_q - X_p|; only lattice neighbours
+    are contacts, so a collapsed state (|u| ~ R) is outside the model.
+    """
+
+    model = "newton_2d"
+
+    def __init__(self, lattice: Lattice, *, tolerance: float = 1e-10,
+                 max_iterations: int = 50, stability: str = "eigenvalue") -> None:
+        if not isinstance(lattice, Lattice):
+            raise ValueError(f"lattice must be a netmodel.mechanics.Lattice, got {type(lattice)!r}")
+        self.lattice = lattice
+        self.tolerance = _validate_positive_float("tolerance", tolerance, upper=1e-2)
+        self.max_iterations = _validate_positive_int("max_iterations", max_iterations)
+        if stability not in STABILITY_CHECKS:
+            raise ValueError(f"mechanics option stability must be one of {STABILITY_CHECKS}, "
+                             f"got {stability!r}")
+        self.stability = stability
+        self.state = MechanicsState.prestressed(lattice)
+        self._topology = contact_topology(lattice)
+        self._warm_start = self.state.displacement.copy()
+
+    # ---- pieces -------------------------------------------------------------
+    def _evaluate(self, u_flat, pressure_force_free):
+        """(free residual (N), geometry, potential energy (J), energy magnitude (J))."""
+        lat = self.lattice
+        free = self._topology.free_dofs
+        u = u_flat.reshape(lat.particle_shape)
+        geometry = contact_geometry(lat, u)
+        r = force_residual(lat, u, np.zeros(lat.particle_shape), geometry).reshape(-1)[free]
+        r += pressure_force_free
+        stored = hertz_energy(geometry.overlap, lat.R, lat.E)
+        work = float(np.dot(pressure_force_free, u_flat[free]))
+        stored_total = float(stored.sum())
+        return r, geometry, stored_total - work, stored_total + abs(work)
+
+    def _general_direction(self, tangent, residual):
+        identity = None
+        for shift in (0.0,) + _SINGULAR_SHIFTS:
+            if shift == 0.0:
+                matrix = tangent
+            else:
+                if identity is None:
+                    identity = sp.identity(tangent.shape[0], format="csc")
+                matrix = (tangent + shift * self.lattice.initial_contact_stiffness
+                          * identity).tocsc()
+            try:
+                du = splu(matrix).solve(residual)
+            except RuntimeError:
+                continue
+            if np.all(np.isfinite(du)):
+                return du
+        return None
+
+    def _descent_direction(self, tangent, residual, lu=None):
+        if lu is None:
+            lu = spd_factor(tangent)
+        if lu is None:
+            identity = sp.identity(tangent.shape[0], format="csc")
+            for shift in _ENERGY_SHIFTS:
+                lu = spd_factor((tangent + shift * self.lattice.initial_contact_stiffness
+                                  * identity).tocsc())
+                if lu is not None:
+                    break
+        if lu is None:
+            return None
+        du = lu.solve(residual)
+        return du if np.all(np.isfinite(du)) else None
+
+    # ---- driver ---------------------------------------------------------------
+    def solve(self, pressure) -> MechanicsResult:
+        """Iterate the 2-D Hertz equilibrium under ``pressure`` (ny, nx), Pa."""
+        lat = self.lattice
+        p = lat.validate_pressure(pressure)
+        free = self._topology.free_dofs
+        pressure_force_free = lat.pressure_forces(p).reshape(-1)[free]
+        force_scale = lat.initial_contact_force
+        u = self._warm_start.reshape(-1).copy()
+        r, geometry, energy, magnitude = self._evaluate(u, pressure_force_free)
+        residual = float(np.max(np.abs(r))) / force_scale if r.size else 0.0
+        iterations = 0
+        converged = residual <= self.tolerance
+        energy_mode = None
+        while not converged and iterations < self.max_iterations:
+            tangent = tangent_matrix(lat, u.reshape(lat.particle_shape), geometry)
+            first_factor = None
+            if energy_mode is None:
+                first_factor = spd_factor(tangent)
+                energy_mode = first_factor is not None
+            du = (self._descent_direction(tangent, r, first_factor) if energy_mode
+                  else self._general_direction(tangent, r))
+            if du is None:
+                break
+            slope = float(np.dot(r, du))                 # -dPi/dstep at step 0, J
+            norm0 = float(np.dot(r, r))
+            slack = 64.0 * np.finfo(float).eps * magnitude
+            step = 1.0
+            accepted = False
+            while step >= _SMALLEST_STEP:
+                trial = u.copy()
+                trial[free] += step * du
+                r_t, g_t, energy_t, magnitude_t = self._evaluate(trial, pressure_force_free)
+                norm = float(np.dot(r_t, r_t))
+                if np.isfinite(norm) and np.isfinite(energy_t):
+                    if energy_mode:
+                        accepted = energy_t <= energy - 1e-4 * step * slope + slack
+                    else:
+                        accepted = norm <= (1.0 - 1e-4 * step) * norm0
+                if accepted:
+                    break
+                step *= 0.5
+            if not accepted:
+                break
+            u, r, geometry, energy, magnitude = trial, r_t, g_t, energy_t, magnitude_t
+            iterations += 1
+            residual = float(np.max(np.abs(r))) / force_scale
+            converged = residual <= self.tolerance
+
+        displacement = u.reshape(lat.particle_shape)
+        if converged:
+            self._warm_start = displacement.copy()
+        overlap_h, overlap_v = split_overlaps(lat, geometry.overlap)
+        self.state = MechanicsState(displacement=displacement.copy(),
+                                    overlap_horizontal=overlap_h.copy(),
+                                    overlap_vertical=overlap_v.copy(), pressure=p.copy())
+        tangent = tangent_matrix(lat, displacement, geometry)
+        eigenvalue = float("nan")
+        inertia = tangent_inertia(tangent) if self.stability == "inertia" else None
+        if tangent.shape[0] == 0:
+            stable = True                        # no free DOF: nothing can move
+        elif inertia is not None:
+            stable = inertia == (0, 0)
+        else:
+            try:
+                eigenvalue = min_eigenvalue(tangent) / lat.initial_contact_stiffness
+                stable = bool(eigenvalue > 0.0)
+            except RuntimeError:
+                # Lanczos failed: certify by inertia if possible, never assume stability
+                inertia = tangent_inertia(tangent)
+                stable = inertia == (0, 0)
+        open_contacts = int(np.count_nonzero(geometry.overlap <= 0.0))
+        max_u = float(np.sqrt(np.max(np.einsum("...i,...i->...", displacement,
+                                               displacement)))) / lat.R
+        return MechanicsResult(
+            displacement=displacement.copy(), overlap_horizontal=overlap_h.copy(),
+            overlap_vertical=overlap_v.copy(), open_contacts=open_contacts,
+            max_displacement_over_R=max_u, fallbacks=0, converged=bool(converged),
+            residual=residual, iterations=iterations,
+            min_tangent_eigenvalue_over_K=eigenvalue, stable=bool(stable))

@@ -1,0 +1,168 @@
+"""Full 2-D Hertz equilibrium: tangent, residual, convergence and stability (spec §4)."""
+
+import numpy as np
+import pytest
+
+from mech_helpers import SEED, P_LIQUID, finger_pressure, make_lattice
+from netmodel.mechanics import make_solver, tangent_min_eigenvalue_over_K
+from netmodel.mechanics.newton2d import (force_residual, min_eigenvalue, tangent_inertia,
+                                         tangent_matrix)
+
+C_HERTZ_FACTOR = 4.0 / 3.0      # f = (4/3) sqrt(R/2) E h^{3/2}
+
+
+def independent_net_force(lattice, displacement, pressure):
+    """Net force on every particle, contact by contact in plain Python (no solver code).
+
+    Contacts are the lattice neighbour pairs; overlap h = 2a - |X_q - X_p|, Hertz force
+    along the current centre line, pushing the two particles apart.
+    """
+    c = C_HERTZ_FACTOR * np.sqrt(lattice.R / 2) * lattice.E
+    x = lattice.initial_positions + displacement
+    net = lattice.pressure_forces(pressure).copy()
+    pairs = []
+    for J in range(lattice.ny + 1):
+        for I in range(lattice.nx + 1):
+            if I < lattice.nx:
+                pairs.append(((J, I), (J, I + 1)))
+            if J < lattice.ny:
+                pairs.append(((J, I), (J + 1, I)))
+    for p, q in pairs:
+        d = x[q] - x[p]
+        length = np.hypot(d[0], d[1])
+        h = 2 * lattice.a - length
+        f = c * h ** 1.5 if h > 0 else 0.0
+        net[q] += f * d / length
+        net[p] -= f * d / length
+    return net
+
+
+def test_tangent_is_minus_the_derivative_of_the_residual():
+    rng = np.random.default_rng(SEED)
+    # central differences of the residual on a loaded, deformed state with every contact
+    # closed (the residual is smooth there). Step d = 1e-4 h0: truncation ~ (d/h)^2 K ~ 1e-8 K,
+    # rounding ~ eps f(h0) / d ~ 1e-12 K; tolerance 1e-6 K(h0) covers both with margin.
+    lat = make_lattice(4, 0.05, ny=3)
+    u = rng.uniform(-1, 1, lat.particle_shape) * 0.05 * lat.h0 * lat.free_dof_mask
+    pressure = rng.uniform(-3e5, 0, (3, 4))
+    pressure_force = lat.pressure_forces(pressure)
+    tangent = tangent_matrix(lat, u).toarray()
+    free = np.flatnonzero(lat.free_dof_mask.ravel())
+    d = 1e-4 * lat.h0
+    fd = np.empty_like(tangent)
+    for column, dof in enumerate(free):
+        step = np.zeros(u.size)
+        step[dof] = d
+        plus = force_residual(lat, u + step.reshape(u.shape), pressure_force).ravel()[free]
+        minus = force_residual(lat, u - step.reshape(u.shape), pressure_force).ravel()[free]
+        fd[:, column] = -(plus - minus) / (2 * d)
+    assert np.max(np.abs(fd - tangent)) < 1e-6 * lat.initial_contact_stiffness
+    assert np.allclose(tangent, tangent.T, rtol=0, atol=1e-12 * lat.initial_contact_stiffness)
+
+
+def test_newton_converges_on_a_stable_lattice_and_its_answer_balances_forces():
+    # 8 x 8 at eps0 = 0.05 is stable (spec: smallest eigenvalue +0.016 K). The returned
+    # displacement must balance the forces as recomputed here independently.
+    n = 8
+    lat = make_lattice(n, 0.05)
+    solver = make_solver("newton_2d", lat, tolerance=1e-10)
+    for depth in (1, 2, 3):                              # a growing finger, warm-started
+        pressure = finger_pressure(n, n, 3, depth)
+        result = solver.solve(pressure)
+        assert result.converged and result.residual <= 1e-10
+        assert result.stable and result.min_tangent_eigenvalue_over_K > 0
+        net = independent_net_force(lat, result.displacement, pressure)
+        # same physics, different summation order: rounding ~ 1e-15 f(h0) on top of 1e-10
+        assert np.max(np.abs(net[lat.free_dof_mask])) <= 1.01e-10 * lat.initial_contact_force
+    assert 1 <= result.iterations <= 10
+    # 2-D overlaps are those of the returned positions
+    x = lat.initial_positions + result.displacement
+    h = 2 * lat.a - np.linalg.norm(x[:, 1:] - x[:, :-1], axis=-1)
+    np.testing.assert_allclose(result.overlap_horizontal, h, rtol=0, atol=1e-12 * lat.h0)
+
+
+def test_newton_2d_reduces_to_the_chains_without_prestress_and_rotation():
+    # the 2-D tangent differs from the chain one by the geometric term F/L ~ (eps0/1.5) K and
+    # by bond rotations ~ (u/L)^2. At eps0 = 1e-4 on a 4 x 4 lattice (smallest eigenvalue
+    # ~0.6 K) and loads of a few % of f(h0) both are < 1e-3 of the displacement scale.
+    lat = make_lattice(4, 1e-4)
+    pressure = finger_pressure(4, 4, 1, 1, p_liquid=-0.05 * lat.initial_contact_force / lat.R ** 2)
+    chains = make_solver("chain_exact", lat).solve(pressure)
+    full = make_solver("newton_2d", lat).solve(pressure)
+    assert full.converged and full.stable and chains.open_contacts == 0
+    scale = np.max(np.abs(chains.displacement))
+    assert scale > 0
+    assert np.max(np.abs(full.displacement - chains.displacement)) < 1e-3 * scale
+
+
+# spec §4 reference values (measured independently elsewhere): smallest eigenvalue of the
+# pre-stressed 2-D tangent / K(h0). They are quoted to one or two significant digits, so each
+# stands for an interval of half a unit in its last digit (3-7 % of the value): that is the
+# tolerance.
+REFERENCE = [  # (eps0, n, value, half unit of the last quoted digit)
+    (0.05, 6, 0.13, 0.005),
+    (0.05, 8, 0.016, 0.0005),
+    (0.05, 12, -0.07, 0.005),
+    (0.01, 16, 0.012, 0.0005),
+    (0.01, 24, -0.010, 0.0005),
+]
+
+
+@pytest.mark.parametrize("eps0, n, value, half_unit", REFERENCE)
+def test_prestressed_smallest_eigenvalue_matches_the_reference(eps0, n, value, half_unit):
+    assert abs(tangent_min_eigenvalue_over_K(make_lattice(n, eps0)) - value) <= half_unit
+
+
+@pytest.mark.parametrize("eps0, n", [(0.05, 6), (0.05, 12), (0.01, 24), (0.001, 50)])
+def test_prestressed_smallest_eigenvalue_matches_the_separable_formula(eps0, n):
+    # In the pre-stressed state every horizontal contact has k = diag(K, -g) and every
+    # vertical one diag(-g, K), g = f(h0)/(2a - h0) = K eps0 / (1.5 (1 - eps0)). x and y
+    # decouple; the x block is K (Dirichlet path Laplacian along rows, nx-1 nodes) (+) -g
+    # (free-free path Laplacian along columns, ny+1 nodes): a Kronecker sum, so
+    # lambda_min / K = (2 - 2 cos(pi/nx)) - (g/K) (2 + 2 cos(pi/(ny+1))).
+    # Dense or Lanczos eigensolver: relative accuracy ~1e-10 of the spectrum's scale (8 K).
+    g = eps0 / (1.5 * (1 - eps0))
+    expected = (2 - 2 * np.cos(np.pi / n)) - g * (2 + 2 * np.cos(np.pi / (n + 1)))
+    assert tangent_min_eigenvalue_over_K(make_lattice(n, eps0)) == pytest.approx(expected,
+                                                                                   abs=1e-8)
+
+
+def test_dense_and_sparse_eigenvalues_agree_on_a_loaded_tangent():
+    lat = make_lattice(12, 0.05)
+    result = make_solver("newton_2d", lat).solve(finger_pressure(12, 12, 5, 3))
+    tangent = tangent_matrix(lat, result.displacement)
+    dense = min_eigenvalue(tangent, method="dense")
+    sparse = min_eigenvalue(tangent, method="sparse")
+    # Lanczos tolerance 1e-10 relative to the largest eigenvalue (~8 K)
+    assert sparse == pytest.approx(dense, abs=1e-8 * lat.initial_contact_stiffness)
+
+
+def test_instability_is_flagged_never_hidden():
+    # 16 x 16 at eps0 = 0.05: the pre-stressed lattice is a stationary point but its tangent
+    # has a negative eigenvalue (-0.10 K by the separable formula above). The unloaded
+    # solve is "converged" (zero residual) and must say stable=False; so must a finger load.
+    lat = make_lattice(16, 0.05)
+    for stability in ("eigenvalue", "inertia"):
+        solver = make_solver("newton_2d", lat, stability=stability)
+        at_rest = solver.solve(np.zeros((16, 16)))
+        assert at_rest.converged and at_rest.residual < 1e-12
+        assert not at_rest.stable
+        if stability == "eigenvalue":
+            assert at_rest.min_tangent_eigenvalue_over_K == pytest.approx(-0.1007, abs=1e-3)
+        loaded = solver.solve(finger_pressure(16, 16, 7, 3))
+        assert not loaded.stable
+        assert np.all(np.isfinite(loaded.displacement))
+        assert loaded.converged == (loaded.residual <= 1e-10)    # never a silent success
+    # the inertia check agrees with the sign of the eigenvalue on a stable lattice
+    stable_lat = make_lattice(8, 0.05)
+    tangent = tangent_matrix(stable_lat, np.zeros(stable_lat.particle_shape))
+    assert tangent_inertia(tangent) == (0, 0)
+
+
+def test_non_convergence_is_reported():
+    lat = make_lattice(8, 0.05)
+    result = make_solver("newton_2d", lat, max_iterations=1).solve(
+        finger_pressure(8, 8, 3, 3, p_liquid=2 * P_LIQUID))
+    assert not result.converged
+    assert result.iterations == 1 and result.residual > 1e-10
+    assert np.all(np.isfinite(result.displacement))

@@ -1,0 +1,180 @@
+"""Two-way coupling of drying and mechanics (step v), and mechanics-only scenes."""
+
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from netmodel.drying import DryingModel
+
+from conftest import run_cli, small_scene
+
+CHAIN_SOLVERS = ("paper", "chain_exact")
+
+
+def coupled(model, lam, eps0, n=30, seed=0, **sets):
+    return small_scene(nx=n, ny=n, rows=n, lam=lam, seed=seed, mechanics__model=model,
+                       grains__eps0=eps0, **sets)
+
+
+def integrated_rate(s):
+    return np.concatenate([[0.0], np.cumsum(s["rate_nd"][:-1] * np.diff(s["time_nd"]))])
+
+
+def test_rigid_scene_builds_no_mechanics():
+    assert DryingModel(small_scene()).coupling is None
+    code = ("import sys; sys.path.insert(0, 'tests'); from conftest import small_scene;"
+            "from netmodel.drying import DryingModel; DryingModel(small_scene()).run();"
+            "print(any(m.startswith('netmodel.mechanics') or m == 'netmodel.coupling'"
+            " for m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.strip()
+    assert out == "False"
+
+
+SEEDS = (0, 1, 2, 3)
+
+
+@pytest.fixture(scope="module")
+def low_disorder_runs():
+    return {(m, seed): DryingModel(coupled(m, 0.01, 0.01, seed=seed)).run()
+            for m in ("rigid", "paper") for seed in SEEDS}
+
+
+def test_low_disorder_low_confinement_gives_a_dominant_finger(low_disorder_runs):
+    """Paper Fig. 2 / spec §7: at lambda = 0.01, eps0 = 0.01 a thin finger reaches the
+    bottom while most of the medium is wet.
+
+    Single 30 x 30 realisations scatter (S_BT gains of 0.23-0.51 over seeds 0-3), so the
+    gain of at least 0.25 over rigid is asserted for the mean over four seeds, and every
+    seed must gain at least 0.2. The finger: in the lower half of the medium the air
+    occupies at most 4 pores per row on average (a finger a few pores wide in a 30-wide
+    medium), against a broad front in the rigid run.
+    """
+    gains = []
+    for seed in SEEDS:
+        rigid, paper = low_disorder_runs["rigid", seed], low_disorder_runs["paper", seed]
+        gains.append(paper.breakthrough["saturation"] - rigid.breakthrough["saturation"])
+        width_paper = (~paper.snapshots[-1].liquid[15:]).sum(axis=1).mean()
+        width_rigid = (~rigid.snapshots[-1].liquid[15:]).sum(axis=1).mean()
+        assert width_paper <= 4.0, (seed, width_paper)
+        assert width_rigid >= 2 * width_paper, (seed, width_rigid, width_paper)
+        assert paper.series["open_contacts"].max() > 0  # eps0 = 0.01: contacts do open
+    assert np.mean(gains) >= 0.25, gains
+    assert min(gains) >= 0.2, gains
+
+
+def test_moderate_disorder_stays_close_to_rigid():
+    """lambda = 0.1, eps0 = 0.05: deformations too small to beat the disorder (Fig. 4)."""
+    rigid = DryingModel(coupled("rigid", 0.1, 0.05)).run().breakthrough["saturation"]
+    paper = DryingModel(coupled("paper", 0.1, 0.05)).run().breakthrough["saturation"]
+    assert abs(paper - rigid) <= 0.05, (paper, rigid)
+
+
+@pytest.mark.parametrize("model", CHAIN_SOLVERS)
+def test_very_low_confinement_finishes_with_open_contacts(model):
+    """eps0 = 0.005: capillary forces far exceed the pre-load, many contacts open."""
+    res = DryingModel(coupled(model, 0.05, 0.005, n=20)).run()
+    s = res.series
+    assert res.complete and res.breakthrough is not None
+    assert s["open_contacts"].max() > 0
+    for name, values in s.items():
+        assert np.all(np.isfinite(values.astype(float))), name
+    assert np.all((s["saturation"] >= 0) & (s["saturation"] <= 1))
+    assert np.all(s["mechanics_converged"])
+    for name in ("displacement", "overlap_horizontal", "overlap_vertical"):
+        assert np.all(np.isfinite(res.mechanics[name]))
+    assert np.all(res.network["throat_radius_vertical"] > 0)
+    # deformation never breaks the volume balance
+    np.testing.assert_allclose(integrated_rate(s)[1:], 1 - s["saturation"][1:], rtol=1e-10)
+
+
+def test_paper_counts_fallbacks_where_contacts_open():
+    res = DryingModel(coupled("paper", 0.01, 0.01, n=20)).run()
+    s = res.series
+    assert s["mechanics_fallbacks"].sum() > 0
+    assert s["mechanics_fallbacks"][0] == 0 and s["open_contacts"][0] == 0
+
+
+def test_result_file_names_for_deformable_runs(tmp_path):
+    out = tmp_path / "d.h5"
+    proc = run_cli("run", "--out", str(out), "--set", "network.nx=12", "--set", "network.ny=12",
+                   "--set", "boundary_layer.rows=6", "--set", "mechanics.model=newton_2d",
+                   "--set", "grains.eps0=0.05", "--set", "output.snapshots=[0.9]")
+    assert proc.returncode == 0, proc.stderr
+    with h5py.File(out) as h5:
+        n = len(h5["series/time_nd"])
+        for name in ("open_contacts", "max_displacement_over_R", "mechanics_fallbacks",
+                     "min_tangent_eigenvalue_over_K"):
+            assert h5["series"][name].shape == (n,), name
+        assert h5["mechanics/displacement"].shape == (13, 13, 2)
+        assert h5["mechanics/overlap_horizontal"].shape == (13, 12)
+        assert h5["mechanics/overlap_vertical"].shape == (12, 13)
+        assert h5["network/throat_radius_vertical"].shape == (12, 12)
+        assert h5["network/throat_radius_horizontal"].shape == (12, 11)
+        for k in h5["snapshots"]:
+            g = h5["snapshots"][k]
+            assert g["mechanics/displacement"].shape == (13, 13, 2)
+            assert g["throat_radius_vertical"].shape == (12, 12)
+        # 12 x 12 at eps0 = 0.05 is past the lattice's buckling size (spec §4: -0.07)
+        lam = h5["series/min_tangent_eigenvalue_over_K"][()]
+        assert np.all(np.isfinite(lam)) and lam[0] < 0
+    assert "not positive definite" in proc.stderr
+
+
+def mechanics_scene(tmp_path, pressure, model="chain_exact", name="p.npy"):
+    np.save(tmp_path / name, pressure)
+    scene = tmp_path / "m.toml"
+    scene.write_text(f'[network]\nnx = 8\nny = 8\n[mechanics]\nmodel = "{model}"\n'
+                     f'[run]\nmode = "mechanics"\npressure_file = "{name}"\n')
+    return scene
+
+
+def test_mechanics_only_scene(tmp_path):
+    p = np.full((8, 8), -0.07 * 2 / 0.4e-6)
+    p[:3, 4] = 0.0  # an air finger: the tip particles are pulled apart
+    scene = mechanics_scene(tmp_path, p)
+    out = tmp_path / "m.h5"
+    proc = run_cli("run", str(scene), "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    with h5py.File(out) as h5:
+        assert h5.attrs["run_mode"] == "mechanics" and h5.attrs["complete"]
+        assert "series" not in h5 and "snapshots" not in h5  # no drying was built
+        u = h5["mechanics/displacement"][()]
+        assert u.shape == (9, 9, 2)
+        np.testing.assert_array_equal(h5["input/pressure"][()], p)
+        assert h5["mechanics"].attrs["converged"]
+        r0 = h5["network/throat_radius_initial_vertical"][()]
+        r = h5["network/throat_radius_vertical"][()]
+        assert r[3, 4] > r0[3, 4]  # the throat ahead of the finger tip opens
+    # particles (4, 3) and (5, 3) at the tip move apart in x
+    assert u[3, 5, 0] - u[3, 4, 0] > 0
+
+
+@pytest.mark.parametrize("bad, fragment", [
+    (np.zeros((3, 3)), "shape"),
+    (np.full((8, 8), np.nan), "NaN"),
+    (np.array(["a"] * 64).reshape(8, 8), "dtype"),
+])
+def test_bad_pressure_files(tmp_path, bad, fragment):
+    scene = mechanics_scene(tmp_path, bad)
+    proc = run_cli("run", str(scene), "--out", str(tmp_path / "m.h5"))
+    assert proc.returncode == 2 and proc.stderr.startswith("error: ")
+    assert fragment in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "m.h5").exists()
+
+
+def test_missing_pressure_file_and_rigid_mechanics_scene(tmp_path):
+    scene = tmp_path / "m.toml"
+    scene.write_text('[mechanics]\nmodel = "paper"\n[run]\nmode = "mechanics"\n'
+                     'pressure_file = "none.npy"\n')
+    proc = run_cli("run", str(scene), "--out", str(tmp_path / "m.h5"))
+    assert proc.returncode == 2 and "does not exist" in proc.stderr
+    proc = run_cli("run", "--out", str(tmp_path / "m.h5"), "--set", "run.mode=mechanics",
+                   "--set", "run.pressure_file=x.npy")
+    assert proc.returncode == 2 and "mechanics.model = 'rigid'" in proc.stderr
+    proc = run_cli("run", "--out", str(tmp_path / "m.h5"), "--set", "run.mode=mechanics",
+                   "--set", "mechanics.model=paper")
+    assert proc.returncode == 2 and "run.pressure_file is required" in proc.stderr
