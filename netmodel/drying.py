@@ -135,6 +135,7 @@ class DryingModel:
         self.n_pores = np.array([ny * nx], dtype=np.int64)
         self.alive = np.array([True])
         self.time = 0.0  #: s
+        self._curvature_guess = np.zeros(1)  #: last curvatures, a warm start only
         self.evaporated = 0.0  #: m^3
 
     # ----------------------------------------------------------------- clusters
@@ -163,10 +164,15 @@ class DryingModel:
         if m is None:
             m, owner = self.menisci()
         rmax = cluster_max_radius(owner, m.radius, self.n_ids)
-        c = cluster_curvature(self.deficit, owner, m.radius, self.n_ids, rmax=rmax)
+        guess = self._curvature_guess
+        if len(guess) < self.n_ids:
+            guess = np.concatenate([guess, np.zeros(self.n_ids - len(guess))])
+        c = cluster_curvature(self.deficit, owner, m.radius, self.n_ids, rmax=rmax, guess=guess)
         single = (self.n_pores == 1) & (rmax > 0)
         c = np.where(single, 2.0 / np.where(rmax > 0, rmax, 1.0), c)
-        return np.where(self.alive, c, 0.0)
+        c = np.where(self.alive, c, 0.0)
+        self._curvature_guess = c
+        return c
 
     def pressure(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:
         """Gauge pressure of every pore (Pa, (ny, nx)): -gamma C_c in liquid, 0 in air."""

@@ -18,30 +18,42 @@ from __future__ import annotations
 import numpy as np
 
 
+def _cap(curvature, radius):
+    """(C clipped to [0, 2/r], s = sqrt(1 - (C r / 2)^2), radius) as float arrays."""
+    curvature = np.asarray(curvature, dtype=float)
+    radius = np.asarray(radius, dtype=float)
+    x = np.clip(curvature * radius / 2.0, 0.0, 1.0)
+    return 2.0 * x / radius, np.sqrt((1.0 - x) * (1.0 + x)), radius
+
+
+def _slope_term(c, s, radius):
+    """The part of d(dV)/dC that comes from s(C); infinite at the hemisphere (s = 0)."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(s > 0, c * (3.0 + s) / (1.0 + s) ** 3 * (c * radius**2 / 4.0) / s, np.inf)
+
+
 def meniscus_volume(curvature, radius):
     """Volume (m^3) receded from a flat meniscus at total curvature C (1/m) in a throat r (m).
 
     Valid for 0 <= C <= 2/r; C is clipped to that range (a meniscus cannot pass its
     hemisphere without invading).
     """
-    curvature = np.asarray(curvature, dtype=float)
-    radius = np.asarray(radius, dtype=float)
-    x = np.clip(curvature * radius / 2.0, 0.0, 1.0)
-    c = 2.0 * x / radius
-    s = np.sqrt((1.0 - x) * (1.0 + x))
+    c, s, radius = _cap(curvature, radius)
     return (np.pi / 6.0) * c * radius**4 * (2.0 + s) / (1.0 + s) ** 2
 
 
 def meniscus_volume_dC(curvature, radius):
     """d(meniscus_volume)/dC (m^4); infinite at the hemisphere C = 2/r."""
-    curvature = np.asarray(curvature, dtype=float)
-    radius = np.asarray(radius, dtype=float)
-    x = np.clip(curvature * radius / 2.0, 0.0, 1.0)
-    c = 2.0 * x / radius
-    s = np.sqrt((1.0 - x) * (1.0 + x))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        geo = np.where(s > 0, c * (3.0 + s) / (1.0 + s) ** 3 * (c * radius**2 / 4.0) / s, np.inf)
-    return (np.pi / 6.0) * radius**4 * ((2.0 + s) / (1.0 + s) ** 2 + geo)
+    c, s, radius = _cap(curvature, radius)
+    return (np.pi / 6.0) * radius**4 * ((2.0 + s) / (1.0 + s) ** 2 + _slope_term(c, s, radius))
+
+
+def _volume_and_slope(curvature, radius):
+    """meniscus_volume and meniscus_volume_dC in one pass (for the Newton iteration)."""
+    c, s, radius = _cap(curvature, radius)
+    r4 = (np.pi / 6.0) * radius**4
+    shape = (2.0 + s) / (1.0 + s) ** 2
+    return r4 * c * shape, r4 * (shape + _slope_term(c, s, radius))
 
 
 def cluster_max_radius(owner, radius, n_clusters):
@@ -59,13 +71,16 @@ def critical_deficit(owner, radius, n_clusters, rmax=None):
     return np.bincount(owner, meniscus_volume(c_star, radius), minlength=n_clusters)
 
 
-def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13, max_iter=100):
+def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13, max_iter=100,
+                      guess=None):
     """Uniform curvature C_c (1/m) of every cluster, solving sum_m dV(C; r_m) = deficit_c.
 
     The root lies in [0, 2 / max r_m]; C = 0 where deficit <= 0, and C = 2 / max r_m where
     the deficit reaches the critical deficit. Safeguarded Newton on all clusters at once:
     a Newton step that leaves the bracket is replaced by bisection, so convergence is
-    guaranteed; iteration stops once the bracket is below ``rtol`` of C*.
+    guaranteed; iteration stops once the bracket is below ``rtol`` of C*. ``guess``
+    (1/m per cluster, e.g. the previous event's curvatures) is used as the starting
+    point where it lies inside the bracket; it changes the cost, not the answer.
     """
     deficit = np.asarray(deficit, dtype=float)
     if rmax is None:
@@ -82,13 +97,20 @@ def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13,
     # Start from the small-curvature law, which is a lower bound (dV is convex in C).
     r4 = np.bincount(owner, radius**4, minlength=n_clusters)
     c = np.where(active, np.minimum(8.0 * deficit / (np.pi * np.where(r4 > 0, r4, 1.0)), c_hi), 0.0)
+    if guess is not None:
+        guess = np.asarray(guess, dtype=float)
+        c = np.where(active & (guess > 0) & (guess < c_hi), guess, c)
+    # converged where the volume sum matches to rounding (a few ulp per meniscus)
+    tol = 4e-16 * deficit * np.maximum(np.bincount(owner, minlength=n_clusters), 1)
+    idx = np.nonzero(active[owner])[0]  # menisci of the clusters still iterating
     for _ in range(max_iter):
-        f = np.bincount(owner, meniscus_volume(c[owner], radius), minlength=n_clusters) - deficit
-        # converged where the volume sum matches to rounding: keep this c as it is
-        active &= ~(np.abs(f) <= 4e-16 * deficit * np.maximum(np.bincount(owner, minlength=n_clusters), 1))
+        o, r = owner[idx], radius[idx]
+        v, dv = _volume_and_slope(c[o], r)
+        f = np.bincount(o, v, minlength=n_clusters) - deficit
+        active &= ~(np.abs(f) <= tol)  # keep this c as it is
         if not active.any():
             break
-        df = np.bincount(owner, meniscus_volume_dC(c[owner], radius), minlength=n_clusters)
+        df = np.bincount(o, dv, minlength=n_clusters)
         lo = np.where(active & (f <= 0), c, lo)
         hi = np.where(active & (f > 0), c, hi)
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -101,4 +123,5 @@ def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13,
         c = np.where(active, c_new, np.where(narrow, 0.5 * (lo + hi), c))
         if not active.any():
             break
+        idx = idx[active[owner[idx]]]
     return np.where(has & (deficit > 0) & (deficit < v_star), c, out)
