@@ -181,36 +181,16 @@ def updated_throat_radii(
     return ThroatRadiusUpdate(vertical=r_v, horizontal=r_h, clipped=clipped)
 
 
-def update_throat_radii(
-    throat_radius_vertical: np.ndarray,
-    throat_radius_horizontal: np.ndarray,
-    overlap_horizontal,
-    overlap_vertical,
-    *,
-    mode: str,
-    a: float,
-    R: float,
-    previous_overlap_horizontal=None,
-    previous_overlap_vertical=None,
-    initial_radius_vertical=None,
-    initial_radius_horizontal=None,
-    initial_overlap: float | None = None,
-    min_radius: float | None = None,
-) -> int:
+def update_throat_radii(throat_radius_vertical: np.ndarray,
+                        throat_radius_horizontal: np.ndarray, *args, **kwargs) -> int:
     """In-place version of :func:`updated_throat_radii`; returns the number of clipped throats.
 
     throat_radius_vertical (ny, nx) and throat_radius_horizontal (ny, nx-1) are
     float arrays (m) overwritten with the new radii. All other arguments as in
     :func:`updated_throat_radii`.
     """
-    update = updated_throat_radii(
-        throat_radius_vertical, throat_radius_horizontal, overlap_horizontal,
-        overlap_vertical, mode=mode, a=a, R=R,
-        previous_overlap_horizontal=previous_overlap_horizontal,
-        previous_overlap_vertical=previous_overlap_vertical,
-        initial_radius_vertical=initial_radius_vertical,
-        initial_radius_horizontal=initial_radius_horizontal,
-        initial_overlap=initial_overlap, min_radius=min_radius)
+    update = updated_throat_radii(throat_radius_vertical, throat_radius_horizontal,
+                                  *args, **kwargs)
     throat_radius_vertical[...] = update.vertical
     throat_radius_horizontal[...] = update.horizontal
     return update.clipped
