@@ -63,16 +63,19 @@ class _Progress:
         self.interval = interval
         self.last = 0.0
 
-    def __call__(self, events: int, saturation: float, time_nd: float) -> None:
+    def __call__(self, events: int, saturation: float, time_nd: float, fraction: float) -> None:
         now = time.monotonic()
         if self.enabled and now - self.last >= self.interval:
             self.last = now
-            self.stream.write(f"\r  events {events:8d}   S {saturation:.4f}   t~ {time_nd:.4f} ")
+            filled = int(round(24 * min(max(fraction, 0.0), 1.0)))
+            bar = "#" * filled + "-" * (24 - filled)
+            self.stream.write(f"\r  [{bar}] events {events:8d}   S {saturation:.4f}   "
+                              f"t~ {time_nd:.4f} ")
             self.stream.flush()
 
     def close(self) -> None:
         if self.enabled and self.last:
-            self.stream.write("\r" + " " * 60 + "\r")
+            self.stream.write("\r" + " " * 80 + "\r")
             self.stream.flush()
 
 

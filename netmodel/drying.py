@@ -289,8 +289,13 @@ class DryingModel:
         return Snapshot(kind, saturation, time_nd, self.liquid.copy(), self.pressure(),
                         self.cluster.copy(), front_depth(self.liquid), extra)
 
-    def run(self, progress: Callable[[int, float, float], None] | None = None) -> DryingResult:
-        """Dry until the scene's stop condition; interruptible (see ``partial``)."""
+    def run(self, progress: Callable[[int, float, float, float], None] | None = None) -> DryingResult:
+        """Dry until the scene's stop condition; interruptible (see ``partial``).
+
+        ``progress(events, S, t~, fraction)`` is called after every event; ``fraction`` in
+        [0, 1] is the deepest invaded row over ny (breakthrough stops) or the share of the
+        liquid to evaporate that has gone (saturation stops).
+        """
         wall0 = _time.perf_counter()
         net = self.network
         stop = self.scene["stop"]
@@ -310,6 +315,7 @@ class DryingModel:
         sat = self.saturation()
         self._rows.append((0.0, sat, self.rate_nd(q), -1, int(self.alive.sum())))
 
+        deepest = -1  # deepest row invaded so far: the progress towards breakthrough
         while True:
             vstar = self.critical_deficits(m, owner)
             critical = self.alive & (self.deficit >= vstar * (1.0 - CRITICAL_RTOL))
@@ -348,8 +354,13 @@ class DryingModel:
             e_nd = self.rate_nd(q)
             t_nd = self.time / self.t0
             self._rows.append((t_nd, sat, e_nd, pore, int(self.alive.sum())))
+            deepest = max(deepest, pore // net.nx)
             if progress is not None:
-                progress(len(self._rows) - 1, sat, t_nd)
+                if stop["at"] == "breakthrough":
+                    fraction = (deepest + 1) / net.ny
+                else:
+                    fraction = (1.0 - sat) / (1.0 - stop["saturation"])
+                progress(len(self._rows) - 1, sat, t_nd, fraction)
             if self._breakthrough is None and pore // net.nx == net.ny - 1:
                 self._breakthrough = {"saturation": sat, "time_nd": t_nd, "rate_nd": e_nd}
                 self._snapshots.append(self.snapshot("breakthrough", sat, t_nd))

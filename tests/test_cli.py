@@ -153,3 +153,30 @@ def test_interrupted_run_leaves_readable_incomplete_file(tmp_path, sig, code):
         assert len(t) >= 2 and np.all(np.diff(t) >= 0)
         assert len(h5["series/saturation"]) == len(t)
     assert sorted(os.listdir(tmp_path)) == ["r.h5"]
+
+
+def test_progress_bar_on_a_terminal(tmp_path):
+    import pty
+
+    out = tmp_path / "r.h5"
+    cmd = [sys.executable, "-m", "netmodel", "run", "--out", str(out), "--set", "network.nx=40",
+           "--set", "network.ny=40", "--set", "boundary_layer.rows=40"]
+    leader, follower = pty.openpty()
+    proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                            stderr=follower, text=True)
+    os.close(follower)
+    chunks = []
+    while True:
+        try:
+            data = os.read(leader, 4096)
+        except OSError:
+            break
+        if not data:
+            break
+        chunks.append(data.decode(errors="replace"))
+    stdout, _ = proc.communicate(timeout=60)
+    os.close(leader)
+    shown = "".join(chunks)
+    assert proc.returncode == 0
+    assert "events" in shown and "[#" in shown and "S 0." in shown
+    assert "S_BT" in stdout  # the summary line still goes to stdout
