@@ -119,6 +119,17 @@ def _run(args) -> int:
             f"(complete = false)\n"
         )
         return 143 if isinstance(exc, Terminated) else 130
+    except NetmodelError as exc:  # the run itself failed (e.g. a solver): keep the work
+        progress.close()
+        result = model.partial(complete=False)
+        write_result(out, result, scene_text)
+        sys.stderr.write(f"error: {exc}; partial result written to {out} (complete = false)\n")
+        return 1
+    except Exception:  # a bug: keep the work, then show the traceback
+        progress.close()
+        write_result(out, model.partial(complete=False), scene_text)
+        sys.stderr.write(f"internal error: partial result written to {out} (complete = false)\n")
+        raise
     finally:
         signal.signal(signal.SIGTERM, previous)
     progress.close()

@@ -180,3 +180,25 @@ def test_progress_bar_on_a_terminal(tmp_path):
     assert proc.returncode == 0
     assert "events" in shown and "[#" in shown and "S 0." in shown
     assert "S_BT" in stdout  # the summary line still goes to stdout
+
+
+def test_a_failing_run_keeps_its_work(tmp_path, monkeypatch):
+    """A solver failure mid-run writes the events done so far, marked incomplete."""
+    from netmodel import cli
+    from netmodel.drying import DryingModel
+    from netmodel.errors import NetmodelError
+
+    real = DryingModel.invade
+
+    def failing(self, c, pore):
+        if len(self._rows) > 5:
+            raise NetmodelError("mechanics went wrong")
+        return real(self, c, pore)
+
+    monkeypatch.setattr(DryingModel, "invade", failing)
+    out = tmp_path / "r.h5"
+    assert cli.main(["run", "--out", str(out), *SMALL]) == 1
+    with h5py.File(out) as h5:
+        assert not h5.attrs["complete"]
+        assert len(h5["series/time_nd"]) == 6
+    assert sorted(os.listdir(tmp_path)) == ["r.h5"]
