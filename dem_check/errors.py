@@ -31,3 +31,9 @@ class DemCrashed(DemError):
 
 class DemBuckled(DemError):
     """The packing left the lattice: a particle moved farther than the buckling threshold."""
+
+
+class InputError(Exception):
+    """A user-supplied input is unusable: a missing or unreadable scene or result file, a bad
+    snapshot index or option value, an existing output without --overwrite. The CLI prints
+    ``error: <message>`` and exits 2."""

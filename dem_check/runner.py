@@ -8,6 +8,10 @@ with a hard timeout, reads the result back and maps every failure to one excepti
 Axes: the project uses x to the right and y DOWN in the plane; the YADE scene uses
 X = x, Y = -y, Z = 0 (spheres in the plane Z = 0, blocked in Z). The conversion lives only
 in :func:`to_yade_axes` / :func:`from_yade_axes`; everything returned is in project axes.
+The scene handed to YADE is also shifted so that the packing's bounding box is centred on
+the origin (:func:`scene_shift`): positions are then at most half the packing size, which
+halves the round-off floor of the residual (see :func:`residual_floor`). Returned positions
+are shifted back; displacements are computed from the shifted coordinates.
 """
 
 from __future__ import annotations
@@ -22,15 +26,18 @@ from pathlib import Path
 import numpy as np
 
 from .errors import DemBuckled, DemCrashed, DemNotConverged, DemTimeout, YadeMissing
-from .packing import DemProblem, grid_displacement, hertz_residual, problem_overlaps
+from .packing import DemProblem, hertz_residual, problem_overlaps
 
-DEFAULT_INTERPRETER = "/usr/bin/python3.11"
+#: the system interpreter that can import YADE; the environment variable DEM_CHECK_PYTHON
+#: (read at import) points elsewhere, e.g. to a YADE built for another Python.
+DEFAULT_INTERPRETER = os.environ.get("DEM_CHECK_PYTHON", "/usr/bin/python3.11")
 YADE_PY = "/usr/lib/x86_64-linux-gnu/yade-{precision}/py"
 PRECISIONS = ("double", "longdouble", "float128", "mpfr150")
 WORKER = Path(__file__).with_name("yade_worker.py")
 INSTALL_HINT = "install it with: apt-get install -y --no-install-recommends yade"
 
 # Convergence knobs (see DemSettings). The static answer does not depend on them.
+# (DEFAULT_DAMPING, DEFAULT_DENSITY below.)
 DEFAULT_DAMPING = 0.4
 DEFAULT_DENSITY = 2600.0
 
@@ -54,7 +61,7 @@ class DemSettings:
     density: float = DEFAULT_DENSITY
     dt_factor: float = 0.5
     buckle_threshold: float = 0.5
-    chunk_steps: int = 500
+    chunk_steps: int = 100
     threads: int = 1
 
     def __post_init__(self):
@@ -93,6 +100,9 @@ class DemResult:
         extra_contacts / missing_contacts: (k, 2) body-id pairs where YADE's contacts differ
             from the neighbour pairs overlapping at the final positions (empty if none).
         history: (k, 3) rows [step, residual, max|u|/R] at each convergence check.
+        setup_time: seconds from the worker's start to the first step (YADE import, scene).
+        checkpoints: one :class:`Checkpoint` per requested ``record_tolerances`` entry that
+            the run reached, loosest first.
     """
 
     status: str
@@ -115,6 +125,24 @@ class DemResult:
     yade_version: str
     precision: str
     problem: DemProblem = field(repr=False)
+    setup_time: float = float("nan")
+    checkpoints: list = field(default_factory=list, repr=False)
+
+
+@dataclass(frozen=True)
+class Checkpoint:
+    """The state of a run at the first convergence check with residual <= ``tolerance``.
+
+    It is exactly what a run stopped at that tolerance would return (same steps, same
+    chunking). displacement: (ny+1, nx+1, 2) m, project axes; steps; stepping_time: s of
+    stepping since the first step; residual: the worker's residual there.
+    """
+
+    tolerance: float
+    steps: int
+    stepping_time: float
+    residual: float
+    displacement: np.ndarray
 
 
 # ----------------------------------------------------------------------------- axes
@@ -128,6 +156,36 @@ def from_yade_axes(v: np.ndarray) -> np.ndarray:
     """YADE (n, 3) [X, Y-up, Z] vectors -> project (n, 2) [x, y-down] (Z dropped)."""
     v = np.asarray(v, dtype=float)
     return np.stack([v[:, 0], -v[:, 1]], axis=1)
+
+
+def scene_shift(problem: DemProblem) -> np.ndarray:
+    """(2,) offset (m) subtracted from every position before YADE sees it: the centre of
+    the packing's bounding box, so the scene is centred on the origin."""
+    p = problem.positions
+    return 0.5 * (p.min(axis=0) + p.max(axis=0))
+
+
+def residual_floor(problem: DemProblem) -> float:
+    """Round-off floor of the worker's residual in double precision (dimensionless).
+
+    A centre stored at |x| is known to eps |x| (eps = 2.2e-16); an overlap error d h moves
+    a Hertz force by K d h = 1.5 (f / h) d h. With the largest free coordinate |x|max of the
+    centred scene and the initial overlap h0 this gives 1.5 eps |x|max / h0 of the contact
+    force per contact. Below a few times this value YADE can stall without converging
+    (measured: 20 x 20 pores at eps0 0.005 stalled at 1.5e-12, this estimate 1.3e-12 before
+    centring).
+    """
+    if problem.h0 <= 0:
+        return 0.0
+    p = np.abs(problem.positions - scene_shift(problem))
+    free = ~problem.blocked
+    xmax = float(np.max(np.where(free, p, 0.0), initial=0.0))
+    return 1.5 * np.finfo(float).eps * xmax / problem.h0
+
+
+def reachable_tolerance(problem: DemProblem, tolerance: float, margin: float = 4.0) -> float:
+    """``tolerance`` raised to ``margin`` times :func:`residual_floor` where it is below."""
+    return max(float(tolerance), margin * residual_floor(problem))
 
 
 # ------------------------------------------------------------------------ availability
@@ -152,6 +210,13 @@ def yade_available(precision: str = "double", interpreter: str = DEFAULT_INTERPR
     return _missing_reason(precision, interpreter) is None
 
 
+def require_yade(precision: str = "double", interpreter: str | None = None) -> None:
+    """Raise :class:`YadeMissing` (one line with the install hint) unless YADE can run."""
+    reason = _missing_reason(precision, interpreter or DEFAULT_INTERPRETER)
+    if reason:
+        raise YadeMissing(reason)
+
+
 def _missing_reason(precision: str, interpreter: str) -> str | None:
     if not (os.path.isfile(interpreter) and os.access(interpreter, os.X_OK)):
         return f"YADE interpreter {interpreter} not found; {INSTALL_HINT}"
@@ -163,9 +228,11 @@ def _missing_reason(precision: str, interpreter: str) -> str | None:
 
 # ------------------------------------------------------------------------------ run
 def _worker_input(problem: DemProblem, tolerance: float, max_steps: int, wall_cap_s: float,
-                  s: DemSettings) -> dict:
+                  s: DemSettings, record_tolerances=()) -> dict:
     blocked = np.concatenate([problem.blocked, np.ones((problem.n_bodies, 1), bool)], axis=1)
-    return dict(positions=to_yade_axes(problem.positions), radius=problem.radius,
+    return dict(positions=to_yade_axes(problem.positions - scene_shift(problem)),
+                radius=problem.radius,
+                record_tolerances=np.asarray(record_tolerances, dtype=float).reshape(-1),
                 young=problem.young, blocked=blocked, forces=to_yade_axes(problem.forces),
                 pairs=problem.pairs.astype(np.int64), tolerance=tolerance,
                 max_steps=max_steps, wall_cap_s=wall_cap_s, buckle_threshold=s.buckle_threshold,
@@ -195,25 +262,48 @@ def _as_str(x) -> str:
     return str(np.asarray(x)[()])
 
 
+def _displacement(problem: DemProblem, yade_positions: np.ndarray) -> np.ndarray:
+    """Grid displacement (m) from worker positions of the centred scene."""
+    shift = scene_shift(problem)
+    u = from_yade_axes(yade_positions) - (problem.positions - shift)
+    out = np.zeros(problem.grid_shape + (2,))
+    out[problem.grid_index[:, 0], problem.grid_index[:, 1]] = u
+    return out
+
+
+def _checkpoints(problem: DemProblem, out: dict) -> list:
+    if "checkpoint_tolerance" not in out:
+        return []
+    return [Checkpoint(tolerance=float(t), steps=int(n), stepping_time=float(w),
+                       residual=float(r), displacement=_displacement(problem, pos))
+            for t, n, w, r, pos in zip(out["checkpoint_tolerance"], out["checkpoint_steps"],
+                                       out["checkpoint_time"], out["checkpoint_residual"],
+                                       out["checkpoint_positions"])]
+
+
 def _result(problem: DemProblem, out: dict, total_time: float, precision: str) -> DemResult:
-    positions = from_yade_axes(out["positions"])
-    u = grid_displacement(problem, positions)
+    positions = from_yade_axes(out["positions"]) + scene_shift(problem)
+    u = _displacement(problem, out["positions"])
     h_hor, h_ver = problem_overlaps(problem, u)
     return DemResult(
         status=_as_str(out["status"]), message=_as_str(out["message"]), displacement=u,
         overlap_horizontal=h_hor, overlap_vertical=h_ver, positions=positions,
-        residual=float(out["residual"]), residual_hertz=hertz_residual(problem, positions),
+        residual=float(out["residual"]),
+        # translation invariant: evaluated on the centred coordinates YADE used
+        residual_hertz=hertz_residual(problem, from_yade_axes(out["positions"])),
         steps=int(out["steps"]), wall_time=float(out["wall_time"]), total_time=total_time,
         dt=float(out["dt"]), max_disp_over_R=float(out["max_disp_over_R"]),
         n_contacts=int(out["n_contacts"]), extra_contacts=np.asarray(out["extra_contacts"]),
         missing_contacts=np.asarray(out["missing_contacts"]), history=np.asarray(out["history"]),
-        yade_version=_as_str(out["yade_version"]), precision=precision, problem=problem)
+        yade_version=_as_str(out["yade_version"]), precision=precision, problem=problem,
+        setup_time=float(out.get("setup_time", float("nan"))),
+        checkpoints=_checkpoints(problem, out))
 
 
 def run_dem(problem: DemProblem, tolerance: float = 1e-12, timeout_s: float = 120.0,
             max_steps: int = 1_000_000, precision: str = "double",
             settings: DemSettings | None = None, interpreter: str = DEFAULT_INTERPRETER,
-            check: bool = True) -> DemResult:
+            check: bool = True, record_tolerances=()) -> DemResult:
     """Static DEM equilibrium of ``problem`` computed by YADE.
 
     Args:
@@ -229,6 +319,9 @@ def run_dem(problem: DemProblem, tolerance: float = 1e-12, timeout_s: float = 12
         interpreter: the system Python that can import YADE.
         check: raise DemBuckled / DemNotConverged / DemTimeout (worker cap) when the run did
             not converge; with False those runs are returned with their status instead.
+        record_tolerances: residual levels (dimensionless) at which to keep the state; each
+            reached one becomes a :class:`Checkpoint` in ``result.checkpoints`` (a whole
+            tolerance sweep from one run).
 
     Raises:
         YadeMissing, DemTimeout, DemNotConverged, DemCrashed, DemBuckled (one-line
@@ -248,7 +341,7 @@ def run_dem(problem: DemProblem, tolerance: float = 1e-12, timeout_s: float = 12
     with tempfile.TemporaryDirectory(prefix="dem_check_") as tmp:
         in_path, out_path = os.path.join(tmp, "in.npz"), os.path.join(tmp, "out.npz")
         np.savez(in_path, **_worker_input(problem, tolerance, int(max_steps),
-                                          _wall_cap(timeout_s), settings))
+                                          _wall_cap(timeout_s), settings, record_tolerances))
         cmd = [interpreter, str(WORKER), in_path, out_path, precision]
         t0 = time.monotonic()
         try:

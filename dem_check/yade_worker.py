@@ -12,13 +12,19 @@ Input (IN.npz, YADE axes, SI units): ``positions`` (n, 3) m, ``radius`` m, ``you
 (the model's Hertz E), ``blocked`` (n, 3) bool (translations x, y, z), ``forces`` (n, 3) N,
 ``pairs`` (m, 2) int (the contacts the scene is meant to have), and the run settings
 ``tolerance``, ``max_steps``, ``wall_cap_s``, ``buckle_threshold`` (in units of R),
-``damping``, ``density`` (kg/m^3), ``chunk_steps``, ``dt_factor``.
+``damping``, ``density`` (kg/m^3), ``chunk_steps``, ``dt_factor``, and optionally
+``record_tolerances`` (k,): residual levels at which to keep a checkpoint.
 
 Output (OUT.npz, always written unless the process is killed): ``status`` one of
 converged | not_converged | buckled | crashed | yade_missing, ``reason`` (for
 not_converged: step_cap | wall_cap), ``message``, final ``positions`` (n, 3) m, ``residual``,
 ``steps``, ``wall_time`` s, ``history`` (k, 3) [step, residual, max|u|/R], the contact-set
 check ``extra_contacts`` / ``missing_contacts`` (k, 2) body ids, and YADE's version.
+Checkpoints: for every entry of ``record_tolerances`` that the residual reached, the state
+at the first convergence check where residual <= that tolerance, i.e. exactly what a run
+stopped at that tolerance would have returned: ``checkpoint_tolerance`` (c,),
+``checkpoint_steps`` (c,), ``checkpoint_time`` (c,) s of stepping, ``checkpoint_residual``
+(c,), ``checkpoint_positions`` (c, n, 3) m.
 
 Residual (dimensionless): max over free degrees of freedom of |sum of contact forces +
 external force|, divided by the mean magnitude of the contact forces. Contact forces come
@@ -90,45 +96,44 @@ def build_scene(O, utils, w, Vector3, prob):
 
 def read_positions(O, ids):
     """Current sphere centres (n, 3), float64 (m)."""
-    out = np.empty((len(ids), 3))
-    for k, i in enumerate(ids):
-        p = O.bodies[i].state.pos
-        out[k] = (float(p[0]), float(p[1]), float(p[2]))
-    return out
+    return np.array([tuple(O.bodies[i].state.pos) for i in ids], dtype=float).reshape(-1, 3)
 
 
-def contact_state(O, ids, ext):
+def contact_state(O, index, ext):
     """Net force per body from the real interactions plus external loads.
 
-    Returns (net (n, 3) N, mean contact force magnitude N, list of (id1, id2) in contact).
+    index: (max id + 1,) array, body id -> row. Returns (net (n, 3) N, mean contact force
+    magnitude N, list of (id1, id2) in contact). One Python pass collects the interaction
+    forces; the sums are numpy (np.add.at, so repeated bodies accumulate).
     """
-    index = {i: k for k, i in enumerate(ids)}
-    net = ext.copy()
-    mags = []
-    pairs = []
+    id1, id2, forces = [], [], []
     for inter in O.interactions:
         if not inter.isReal:
             continue
         F = inter.phys.normalForce + inter.phys.shearForce
-        f = np.array([float(F[0]), float(F[1]), float(F[2])])
-        net[index[inter.id2]] += f  # id2 is pushed along +F, id1 along -F
-        net[index[inter.id1]] -= f
-        mags.append(np.linalg.norm(f))
-        pairs.append((min(inter.id1, inter.id2), max(inter.id1, inter.id2)))
-    mean = float(np.mean(mags)) if mags else 0.0
+        id1.append(inter.id1)
+        id2.append(inter.id2)
+        forces.append((F[0], F[1], F[2]))
+    net = ext.copy()
+    if not forces:
+        return net, 0.0, []
+    f = np.array(forces, dtype=float)
+    k1, k2 = index[np.array(id1)], index[np.array(id2)]
+    np.add.at(net, k2, f)  # id2 is pushed along +F, id1 along -F
+    np.subtract.at(net, k1, f)
+    mean = float(np.mean(np.sqrt(np.sum(f * f, axis=1))))
+    pairs = [(min(a, b), max(a, b)) for a, b in zip(id1, id2)]
     return net, mean, pairs
 
 
 def container_mismatch(O, ids, net, free, scale):
     """Largest |YADE total force - (contact + external)| on free DOFs, relative to scale."""
-    worst = 0.0
-    for k, i in enumerate(ids):
-        if not free[k].any():
-            continue
-        F = O.forces.f(i)
-        f = np.array([float(F[0]), float(F[1]), float(F[2])])
-        worst = max(worst, float(np.max(np.abs((f - net[k])[free[k]]))))
-    return worst / scale
+    rows = [k for k in range(len(ids)) if free[k].any()]
+    if not rows:
+        return 0.0
+    f = np.array([tuple(O.forces.f(ids[k])) for k in rows], dtype=float)
+    diff = np.where(free[rows], np.abs(f - net[rows]), 0.0)
+    return float(np.max(diff)) / scale
 
 
 def contact_set_check(pos, pairs_expected, pairs_real, R):
@@ -169,8 +174,14 @@ def run(prob, precision):
     wall_cap = float(prob["wall_cap_s"])
     buckle = float(prob["buckle_threshold"])
     chunk = max(1, int(prob["chunk_steps"]))
+    record = sorted((float(t) for t in np.atleast_1d(prob.get("record_tolerances", []))),
+                    reverse=True)
+    checkpoints = []  # (tolerance, steps, time, residual, positions)
     out.update(dt=float(O.dt), setup_time=time.monotonic() - t_start)
 
+    index = np.full(max(ids) + 1, -1, dtype=np.int64)
+    index[np.array(ids)] = np.arange(len(ids))
+    container_checked = False
     history = []
     t0 = time.monotonic()
     status, reason, message = "not_converged", "step_cap", ""
@@ -179,19 +190,27 @@ def run(prob, precision):
     real_pairs = []
     while True:
         n = min(chunk, max_steps - O.iter) if O.iter < max_steps else 0
-        if n > 0:
-            O.run(n, True)
+        # O.step() in this thread: O.run(n, True) waits for its worker thread by polling
+        # and costs a fixed ~40 ms per call (measured), more than 500 steps of a 9 x 9 scene.
+        for _ in range(n):
+            O.step()
         pos = read_positions(O, ids)
         if not np.all(np.isfinite(pos)):
             status, message = "crashed", f"positions became non-finite at step {O.iter}"
             break
-        net, mean_force, real_pairs = contact_state(O, ids, ext)
+        net, mean_force, real_pairs = contact_state(O, index, ext)
         # Force scale: the mean contact force; without contacts the largest load (or 1 N).
         scale = mean_force if mean_force > 0 else (float(np.max(np.abs(ext), initial=0.0)) or 1.0)
         residual = float(np.max(np.abs(net[free]), initial=0.0)) / scale
         max_u = float(np.max(np.linalg.norm(pos - pos0, axis=1), initial=0.0)) / R
         history.append((O.iter, residual, max_u))
-        if O.iter > 0:
+        while record and O.iter > 0 and residual <= record[0]:
+            checkpoints.append((record.pop(0), O.iter, time.monotonic() - t0, residual,
+                                pos.copy()))
+        # The force-container self-check costs as much as the residual itself: run it at
+        # the first check and before accepting convergence.
+        if O.iter > 0 and (not container_checked or residual <= tol):
+            container_checked = True
             bad = container_mismatch(O, ids, net, free, scale)
             if bad > CONTAINER_CHECK_RTOL:
                 status = "crashed"
@@ -222,7 +241,13 @@ def run(prob, precision):
                wall_time=time.monotonic() - t0,
                history=np.array(history, dtype=float).reshape(-1, 3),
                mean_contact_force=mean_force, max_disp_over_R=history[-1][2] if history else 0.0,
-               n_contacts=len(real_pairs), extra_contacts=extra, missing_contacts=missing)
+               n_contacts=len(real_pairs), extra_contacts=extra, missing_contacts=missing,
+               checkpoint_tolerance=np.array([c[0] for c in checkpoints], dtype=float),
+               checkpoint_steps=np.array([c[1] for c in checkpoints], dtype=np.int64),
+               checkpoint_time=np.array([c[2] for c in checkpoints], dtype=float),
+               checkpoint_residual=np.array([c[3] for c in checkpoints], dtype=float),
+               checkpoint_positions=np.array([c[4] for c in checkpoints],
+                                             dtype=float).reshape(-1, len(ids), 3))
     return out
 
 

@@ -147,3 +147,18 @@ def test_worker_wall_cap_is_dem_timeout_with_result():
         run_dem(lattice_problem(8, 8, A, R, E, 0.05, finger_forces(8)), tolerance=1e-30,
                 timeout_s=3.0)
     assert info.value.result is not None and info.value.result.steps > 0
+
+
+@needs_yade
+def test_checkpoint_is_what_a_run_stopped_there_returns():
+    # YADE's error-against-time curve is read from checkpoints of one tight run. A separate
+    # run stopped at the checkpoint's tolerance must return the same state: same steps and,
+    # YADE being deterministic in one thread, bit-identical displacements.
+    problem = lattice_problem(8, 8, A, R, E, 0.05, finger_forces(8))
+    tight = run_dem(problem, tolerance=1e-12, timeout_s=60, record_tolerances=[1e-4, 1e-8])
+    assert [c.tolerance for c in tight.checkpoints] == [1e-4, 1e-8]
+    for c in tight.checkpoints:
+        alone = run_dem(problem, tolerance=c.tolerance, timeout_s=60)
+        assert alone.steps == c.steps and alone.residual == c.residual
+        assert np.array_equal(alone.displacement, c.displacement)
+        assert c.stepping_time <= tight.wall_time
