@@ -55,6 +55,7 @@ class MechanicsCoupling:
         h, v = self.lattice.initial_overlaps()
         self.overlap_horizontal, self.overlap_vertical = h.copy(), v.copy()
         self.displacement = np.zeros(self.lattice.particle_shape)
+        self.pressure = np.zeros(self.lattice.pore_shape)  #: Pa, the loads of that state
         lam0 = np.nan
         if self.model_name == "newton_2d":
             lam0 = tangent_min_eigenvalue_over_K(self.lattice)  # the pre-stressed state
@@ -64,7 +65,8 @@ class MechanicsCoupling:
 
     def after_event(self, model) -> None:
         """Solve the new equilibrium and update ``model``'s throat radii in place."""
-        res = self.solver.solve(model.pressure())
+        pressure = model.pressure()
+        res = self.solver.solve(pressure)
         if not (np.all(np.isfinite(res.displacement))
                 and np.all(np.isfinite(res.overlap_horizontal))
                 and np.all(np.isfinite(res.overlap_vertical))):
@@ -84,18 +86,27 @@ class MechanicsCoupling:
         self.overlap_horizontal = res.overlap_horizontal
         self.overlap_vertical = res.overlap_vertical
         self.displacement = res.displacement
+        self.pressure = pressure
         self.unstable_events += int(not res.stable)
         self.unconverged_events += int(not res.converged)
         self.rows.append((res.open_contacts, res.max_displacement_over_R, res.fallbacks,
                           clipped, bool(res.converged), res.residual,
                           res.min_tangent_eigenvalue_over_K))
 
-    def fields(self, model=None) -> dict[str, np.ndarray]:
-        """Current mechanics fields, named as in the result file (``/mechanics/...``)."""
+    def fields(self) -> dict[str, np.ndarray]:
+        """Current mechanics fields, named as in the result file (``/mechanics/...``).
+
+        ``pressure`` is the pore pressure (Pa) this state is the equilibrium of: the one
+        computed right after the last event. Between events the liquid pressures keep
+        changing with evaporation while the grains stay put until the next event (step v),
+        so a saturation snapshot's ``pressure`` generally differs from its
+        ``mechanics/pressure``.
+        """
         return {
             "displacement": self.displacement.copy(),
             "overlap_horizontal": self.overlap_horizontal.copy(),
             "overlap_vertical": self.overlap_vertical.copy(),
+            "pressure": self.pressure.copy(),
         }
 
     def snapshot_fields(self, model) -> dict[str, np.ndarray]:

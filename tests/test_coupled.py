@@ -178,3 +178,20 @@ def test_missing_pressure_file_and_rigid_mechanics_scene(tmp_path):
     proc = run_cli("run", "--out", str(tmp_path / "m.h5"), "--set", "run.mode=mechanics",
                    "--set", "mechanics.model=paper")
     assert proc.returncode == 2 and "run.pressure_file is required" in proc.stderr
+
+
+def test_stored_mechanics_is_the_equilibrium_of_its_stored_pressure():
+    """Every stored mechanics state names the loads it balances: an exact chain solve of
+    /mechanics/pressure reproduces the stored chain_exact state to round-off."""
+    from netmodel.coupling import lattice_from_scene
+    from netmodel.mechanics import make_solver
+
+    scene = coupled("chain_exact", 0.1, 0.02, n=12, output__snapshots="[0.9, 0.8]")
+    res = DryingModel(scene).run()
+    lattice = lattice_from_scene(scene)
+    for snap in res.snapshots:
+        fresh = make_solver("chain_exact", lattice).solve(snap.extra["mechanics/pressure"])
+        np.testing.assert_allclose(fresh.displacement, snap.extra["mechanics/displacement"],
+                                   rtol=0, atol=1e-12 * lattice.R)
+    assert any(not np.array_equal(s.pressure, s.extra["mechanics/pressure"])
+               for s in res.snapshots if s.kind == "saturation")
