@@ -95,14 +95,13 @@ target folder and renamed when complete.
 
 from __future__ import annotations
 
-import contextlib
 import datetime
-import os
-import tempfile
 from pathlib import Path
 
 import h5py
 import numpy as np
+
+from netmodel.results import atomic_h5
 
 from .compare import Case, DemEquilibrium, ERROR_NAMES, run_attrs, throat_radius_change
 
@@ -112,23 +111,6 @@ __all__ = ["RUN_FORMAT", "STUDY_FORMAT", "atomic_h5", "write_case", "write_run",
 RUN_FORMAT = "dem_check.run/1"
 STUDY_FORMAT = "dem_check.study/1"
 VERSION = "0.1.0"
-
-
-@contextlib.contextmanager
-def atomic_h5(path: str | Path):
-    """An HDF5 file opened under a temporary name in ``path``'s folder, renamed to ``path``
-    (os.replace) when the block succeeds and removed when it fails or is interrupted."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as h5:
-            yield h5
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
 
 
 def _attrs(obj, values: dict) -> None:

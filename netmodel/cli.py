@@ -139,9 +139,15 @@ def _run(args) -> int:
     if coupling is not None and (coupling.unstable_events or coupling.unconverged_events):
         sys.stderr.write(
             f"warning: mechanics.model = {coupling.model_name!r}: "
-            f"{coupling.unconverged_events} events did not converge, "
-            f"{coupling.unstable_events} had a tangent that is not positive definite "
-            f"(see /series/mechanics_converged and /series/min_tangent_eigenvalue_over_K)\n")
+            f"{coupling.unconverged_events} events did not converge (their grains kept the "
+            f"last converged state), {coupling.unstable_events} had a tangent that is not "
+            f"positive definite (see /series/mechanics_converged and "
+            f"/series/min_tangent_eigenvalue_over_K)\n")
+    if coupling is not None and coupling.large_displacement_events:
+        sys.stderr.write(
+            f"warning: {coupling.large_displacement_events} events moved a particle more than "
+            f"{coupling.LARGE_DISPLACEMENT} R, outside the small-displacement lattice the "
+            f"mechanics assumes (see /series/max_displacement_over_R)\n")
     return 0
 
 

@@ -37,6 +37,10 @@ def solver_from_scene(scene: dict, lattice: Lattice):
     return make_solver(model, lattice, **options)
 
 
+#: particles displaced more than this many radii have left the lattice the model assumes
+#: (small displacements, fixed neighbours); such events are counted and reported
+LARGE_DISPLACEMENT = 0.5
+
 #: per-event series written under /series (row 0 is the pre-stressed initial state)
 SERIES = ("open_contacts", "max_displacement_over_R", "mechanics_fallbacks",
           "clipped_throats", "mechanics_converged", "mechanics_residual")
@@ -44,6 +48,8 @@ SERIES = ("open_contacts", "max_displacement_over_R", "mechanics_fallbacks",
 
 class MechanicsCoupling:
     """Two-way coupling of a :class:`~netmodel.drying.DryingModel` with a mechanics solver."""
+
+    LARGE_DISPLACEMENT = LARGE_DISPLACEMENT
 
     def __init__(self, scene: dict):
         self.scene = scene
@@ -62,6 +68,7 @@ class MechanicsCoupling:
         self.rows: list[tuple] = [(0, 0.0, 0, 0, True, 0.0, lam0)]
         self.unstable_events = 0
         self.unconverged_events = 0
+        self.large_displacement_events = 0
 
     def after_event(self, model) -> None:
         """Solve the new equilibrium and update ``model``'s throat radii in place."""
@@ -74,6 +81,16 @@ class MechanicsCoupling:
                 f"mechanics.model = {self.model_name!r} produced non-finite displacements "
                 f"after event {len(self.rows)}; try 'chain_exact' or more mechanics.substeps"
             )
+        if not res.converged:
+            # An unconverged iterate is no equilibrium: the grains and throats keep the last
+            # converged state, and the event is flagged (/series/mechanics_converged).
+            self.unconverged_events += 1
+            self.unstable_events += int(not res.stable)
+            kept = self.rows[-1]  # open contacts and max |u|/R of the state kept
+            self.rows.append((kept[0], kept[1], res.fallbacks, 0, False, res.residual,
+                              res.min_tangent_eigenvalue_over_K))
+            return
+        self.large_displacement_events += int(res.max_displacement_over_R > LARGE_DISPLACEMENT)
         clipped = update_throat_radii(
             model.throat_radius_vertical, model.throat_radius_horizontal,
             res.overlap_horizontal, res.overlap_vertical, mode=self.aperture,
@@ -88,7 +105,6 @@ class MechanicsCoupling:
         self.displacement = res.displacement
         self.pressure = pressure
         self.unstable_events += int(not res.stable)
-        self.unconverged_events += int(not res.converged)
         self.rows.append((res.open_contacts, res.max_displacement_over_R, res.fallbacks,
                           clipped, bool(res.converged), res.residual,
                           res.min_tangent_eigenvalue_over_K))
@@ -108,6 +124,13 @@ class MechanicsCoupling:
             "overlap_vertical": self.overlap_vertical.copy(),
             "pressure": self.pressure.copy(),
         }
+
+    def flags(self) -> dict[str, float | int]:
+        """Run-level counts of events where the mechanics says it is not to be trusted."""
+        return {"unconverged_events": self.unconverged_events,
+                "unstable_events": self.unstable_events,
+                "large_displacement_events": self.large_displacement_events,
+                "large_displacement_over_R": self.LARGE_DISPLACEMENT}
 
     def snapshot_fields(self, model) -> dict[str, np.ndarray]:
         out = {f"mechanics/{k}": v for k, v in self.fields().items()}

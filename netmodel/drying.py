@@ -66,6 +66,7 @@ class DryingResult:
     stop_reason: str
     complete: bool
     mechanics: dict[str, np.ndarray] = field(default_factory=dict)
+    mechanics_flags: dict[str, float | int] = field(default_factory=dict)
 
 
 class StalledError(NetmodelError):
@@ -150,13 +151,20 @@ class DryingModel:
         return m, self.cluster.ravel()[m.liquid_pore]
 
     def critical_deficits(self, m: Menisci, owner: np.ndarray) -> np.ndarray:
-        """V*_c (m^3) per cluster id; V_p for single-pore clusters; inf for dead ids."""
+        """V*_c (m^3) per cluster id; V_p for single-pore clusters; inf for dead ids.
+
+        A cluster cannot lose more than the liquid it holds, so V*_c is capped at
+        n_c V_p: if its menisci could take up more than that (throats comparable to the
+        pore size, which deformation can produce), it dries out pore by pore before any
+        meniscus reaches its hemisphere. Under normal radii (r < 0.8 a) the cap never binds.
+        """
         vstar = np.bincount(
             owner,
             meniscus_volume(2.0 / cluster_max_radius(owner, m.radius, self.n_ids)[owner], m.radius),
             minlength=self.n_ids,
         )
-        vstar = np.where(self.n_pores == 1, self.network.pore_volume, vstar)
+        capacity = self.n_pores * self.network.pore_volume
+        vstar = np.where(self.n_pores == 1, self.network.pore_volume, np.minimum(vstar, capacity))
         return np.where(self.alive, vstar, np.inf)
 
     def curvatures(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:
@@ -401,12 +409,13 @@ class DryingModel:
             "throat_radius_horizontal": self.throat_radius_horizontal,
         }
         final = {"liquid": self.liquid.copy(), "cluster": self.cluster.copy()}
-        mechanics = {}
+        mechanics, mechanics_flags = {}, {}
         if self.coupling is not None:
             series.update(self.coupling.series(len(rows)))
             mechanics = self.coupling.fields()
+            mechanics_flags = self.coupling.flags()
             timing["mechanics_solve_s"] = getattr(self, "mechanics_seconds", 0.0)
         return DryingResult(series, list(getattr(self, "_snapshots", [])),
                             getattr(self, "_breakthrough", None), network, final, timing,
                             getattr(self, "_stop_reason", "interrupted") if complete
-                            else "interrupted", complete, mechanics)
+                            else "interrupted", complete, mechanics, mechanics_flags)

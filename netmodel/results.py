@@ -68,12 +68,21 @@ def _write(h5: h5py.File, result: DryingResult, scene_text: str) -> None:
         mech = h5.create_group("mechanics")
         for name, values in result.mechanics.items():
             mech.create_dataset(name, data=values)
+        for name, value in result.mechanics_flags.items():
+            mech.attrs[name] = value
     final = h5.create_group("final")
     for name, values in result.final.items():
         final.create_dataset(name, data=values, compression="gzip")
     timing = h5.create_group("timing")
     for name, value in result.timing.items():
         timing.attrs[name] = value
+
+
+def _default_mode() -> int:
+    """The permissions a plain ``open()`` would give a new file under the current umask."""
+    umask = os.umask(0)
+    os.umask(umask)
+    return 0o666 & ~umask
 
 
 @contextlib.contextmanager
@@ -86,6 +95,7 @@ def atomic_h5(path: str | Path):
     try:
         with h5py.File(tmp, "w") as h5:
             yield h5
+        os.chmod(tmp, _default_mode())  # mkstemp makes 0600; results are for sharing
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -195,3 +195,37 @@ def test_stored_mechanics_is_the_equilibrium_of_its_stored_pressure():
                                    rtol=0, atol=1e-12 * lattice.R)
     assert any(not np.array_equal(s.pressure, s.extra["mechanics/pressure"])
                for s in res.snapshots if s.kind == "saturation")
+
+
+def test_unconverged_newton_keeps_the_last_equilibrium():
+    """16 x 16 at eps0 = 0.01 under drying loads: the lattice buckles where contacts open
+    (dem_check confirms with YADE), newton_2d reports those events as not converged, and
+    the run must stay physical: the grains keep their last converged state, S never rises,
+    the volume balance holds, and the flags say what happened."""
+    res = DryingModel(coupled("newton_2d", 0.1, 0.01, n=16)).run()
+    s = res.series
+    assert not s["mechanics_converged"].all()
+    assert np.all(np.diff(s["saturation"]) <= 1e-15)
+    np.testing.assert_allclose(integrated_rate(s)[1:], 1 - s["saturation"][1:], rtol=1e-10)
+    assert s["max_displacement_over_R"].max() < 0.5
+    assert np.all(np.isfinite(s["mechanics_residual"]))
+
+
+def test_critical_deficit_never_exceeds_the_liquid_held():
+    """A 2-pore cluster with six menisci as wide as the pores: six hemispheres of 0.99 a
+    (12.2 a^3) exceed the 2 V_p = 7.6 a^3 of liquid, so V* is capped at 2 V_p."""
+    from netmodel.drying import DryingModel as DM
+
+    model = DM(small_scene(nx=5, ny=5, rows=3))
+    model.liquid[:] = False
+    model.liquid[2, 2] = model.liquid[3, 2] = True
+    model.cluster[:] = -1
+    model.cluster[model.liquid] = 0
+    model.n_pores[0] = 2
+    model.throat_radius_vertical[:] = 0.99e-6  # a = 1e-6 m
+    model.throat_radius_horizontal[:] = 0.99e-6
+    m, owner = model.menisci()
+    assert len(m) == 6
+    uncapped = 6 * 2 / 3 * np.pi * 0.99e-6**3
+    assert uncapped > 2 * model.network.pore_volume
+    assert model.critical_deficits(m, owner)[0] == 2 * model.network.pore_volume
