@@ -1,0 +1,613 @@
+"""Build the HTML report from result files: ``python -m validation report``.
+
+:func:`build_report` opens every input (:mod:`validation.inputs`), renders the figures
+(:mod:`validation.figures`), writes ``index.html`` with the PNGs next to it, and copies what
+it read into ``data/`` (one small HDF5 extract per input, plus the stability manifest with
+its cases), so the folder is self-contained and can be rebuilt from its own ``data/``.
+Every number on the page is read from those files; the page only formats them.
+"""
+
+from __future__ import annotations
+
+import datetime
+import html
+import json
+import math
+import os
+import shutil
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputFileError
+from .inputs import H5Input, StabilityManifest, open_input, sha256
+from .metrics import LEFT_LATTICE_OVER_R, case_summary
+
+__all__ = ["build_report", "verdict", "VOLUME_BALANCE_TOL", "ReportResult"]
+
+#: :mod:`validation.figures`, imported (with pyvista) only once the inputs are known good,
+#: so that a bad input fails fast
+F = None
+
+
+def _load_figures():
+    global F
+    if F is None:
+        from . import figures
+        F = figures
+    return F
+
+#: volume-balance error a finished case must stay below: the README's tested bound (the
+#: balance holds to rounding: e~ is piecewise constant and S is updated from the same rates)
+VOLUME_BALANCE_TOL = 1e-10
+
+
+@dataclass
+class ReportResult:
+    index: Path
+    figures: list
+    skipped: list
+    data_files: list
+    seconds: float
+    notes: list = field(default_factory=list)
+
+
+def verdict(case, s: dict | None) -> tuple[str, str]:
+    """(verdict, reason) of one stability case: FAILED, FLAGGED, UNFLAGGED or ok.
+
+    FAILED: did not finish, NaN/inf stored, volume balance above :data:`VOLUME_BALANCE_TOL`,
+    or S outside [0, 1] / rising. FLAGGED: the solver reported its own failure (events not
+    converged, or a tangent that is not positive definite). UNFLAGGED: particles moved more
+    than 0.5 R (off their lattice sites, where no lattice model holds) and no solver said so.
+    """
+    if case.status != "finished" or s is None:
+        return "FAILED", f"{case.status}: {case.error}"
+    why = []
+    if not s["complete"]:
+        why.append("result not complete")
+    if s["nonfinite"]:
+        why.append(f"{s['nonfinite']} NaN/inf values in {', '.join(s['nonfinite_where'])}")
+    if not (s["volume_balance"] <= VOLUME_BALANCE_TOL):
+        why.append(f"volume balance {s['volume_balance']:.2e} > {VOLUME_BALANCE_TOL:g}")
+    if s["S_min"] < -1e-12 or not s["S_monotone"] or not s["t_monotone"]:
+        why.append(f"S leaves [0, 1] or t~ runs back (min S = {s['S_min']:.3g})")
+    if why:
+        return "FAILED", "; ".join(why)
+    flags = []
+    if s["unconverged"]:
+        flags.append(f"{s['unconverged']} events not converged")
+    if s["unstable_events"]:
+        flags.append(f"{s['unstable_events']} events with a tangent that is not positive "
+                     f"definite")
+    if s.get("large_displacement_events"):
+        flags.append(f"{s['large_displacement_events']} events with a particle moved more than "
+                     f"0.5 R (netmodel's own flag)")
+    if flags:
+        return "FLAGGED", "; ".join(flags)
+    if np.isfinite(s["max_u_over_R"]) and s["max_u_over_R"] > LEFT_LATTICE_OVER_R:
+        return "UNFLAGGED", (f"max |u|/R = {s['max_u_over_R']:.3g} > {LEFT_LATTICE_OVER_R:g} "
+                             f"with no solver flag")
+    return "ok", ""
+
+
+# ----------------------------------------------------------------------- formatting
+def _e(x) -> str:
+    return html.escape(str(x), quote=True)
+
+
+def _num(x, fmt: str = ".3g", dash: str = "–") -> str:
+    try:
+        v = float(x)
+    except (TypeError, ValueError):
+        return _e(x)
+    if math.isnan(v):
+        return dash
+    return format(v, fmt)
+
+
+def _sci(x) -> str:
+    return _num(x, ".2e")
+
+
+def _table(headers: list[str], rows: list[list[str]], cls: str = "") -> str:
+    head = "".join(f"<th>{h}</th>" for h in headers)
+    body = "\n".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
+    return f'<table class="{cls}"><thead><tr>{head}</tr></thead><tbody>\n{body}\n</tbody></table>'
+
+
+# ----------------------------------------------------------------------- sections
+def _stability_rows(man: StabilityManifest):
+    rows, records = [], []
+    for c in man.cases:
+        s = case_summary(c.result) if c.result is not None else None
+        v, why = verdict(c, s)
+        records.append((c, s, v, why))
+        if s is None:
+            cells = ["no"] + ["–"] * 6 + [_num(c.wall_time_s, ".2f"), "–", "–"]
+        else:
+            cells = ["yes" if s["complete"] else "no", str(s["events"]), _num(s["S_BT"], ".3f"),
+                     _sci(s["volume_balance"]), _sci(s["residual_max"]),
+                     _num(s["open_contacts_max"], ".0f"), str(s["nonfinite"]),
+                     _num(s["wall_time_s"], ".2f"), _flags(c.model, s),
+                     _num(s["max_u_over_R"], ".3g")]
+        vcls = {"FAILED": "bad", "FLAGGED": "warn", "UNFLAGGED": "warn2"}.get(v, "ok")
+        rows.append([f"<code>{_e(c.name)}</code>", _e(c.group), _e(c.model)] + cells
+                    + [_dem_cell(c), f'<span class="{vcls}">{_e(v)}</span>'
+                       + (f"<br><small>{_e(why)}</small>" if why else "")])
+    return rows, records
+
+
+def _flags(model: str, s: dict) -> str:
+    if model == "rigid":
+        return "–"
+    if model == "newton_2d":
+        return (f"unstable {s['unstable_events']}/{s['events']}, not conv. {s['unconverged']}; "
+                f"λ<sub>min</sub>/K row 0 {_num(s['min_eig_row0'], '+.3g')}, min "
+                f"{_num(s['min_eig_min'], '+.3g')}")
+    if model == "paper":
+        return f"fallbacks {s['fallbacks']}, not conv. {s['unconverged']}"
+    return f"not conv. {s['unconverged']}"
+
+
+def _dem_cell(c) -> str:
+    if not c.dem_command:
+        return "–"
+    if c.dem is None:
+        return f'<span class="warn">{_e(c.dem_status or "not run")}</span>' + (
+            f"<br><small>{_e(c.dem_error)}</small>" if c.dem_error else "")
+    a = c.dem.attrs("dem")
+    st = str(a.get("status", "?"))
+    parts = [f"{_e(st)}, max ‖u‖/R {_num(a.get('max_disp_over_R'), '.3g')}"]
+    snap = c.dem.attrs("/")
+    inp = c.dem.attrs("input/pressure") if c.dem.has("input/pressure") else {}
+    kind = inp.get("snapshot_kind", "")
+    if kind:
+        parts.append(f"load: snapshot {int(snap.get('snapshot', -1))} ({_e(kind)}, S = "
+                     f"{_num(inp.get('saturation'), '.3f')})")
+    if st == "converged":
+        for s in ("newton_2d", "paper_s1", "chain_exact"):
+            if c.dem.has(f"netmodel/{s}"):
+                e = c.dem.attrs(f"netmodel/{s}").get("lattice_displacement_max", np.nan)
+                parts.append(f"{s} err {_sci(e)}")
+    return "<br>".join(parts)
+
+
+def _dem_case_rows(comps: list):
+    rows = []
+    for c in comps:
+        med = c.medium()
+        st = c.src.attrs(f"{c.prefix}/stability") if c.src.has(f"{c.prefix}/stability") else {}
+        cells = [f"<code>{_e(c.label)}</code>", _e(c.origin()), _e(c.load()),
+                 f"{int(med['nx'])} x {int(med['ny'])}", _num(med["eps0"], "g"),
+                 _num(st.get("min_eigenvalue_over_K"), "+.3g"),
+                 " / ".join(str(int(c.solver_attrs(s).get("open_contacts", 0)))
+                            if s in c.solvers else "–" for s in ("newton_2d", "chain_exact"))]
+        for kind in ("lattice", "chains"):
+            a = c.dem_attrs(kind)
+            cells.append(f"{_e(a.get('status', '–'))}<br><small>{_num(a.get('total_time_s'), '.1f')}"
+                         f" s</small>" if a else "–")
+        for s, kind in (("paper_s1", "lattice"), ("chain_exact", "lattice"),
+                        ("newton_2d", "lattice"), ("paper_s1", "chains"),
+                        ("chain_exact", "chains"), ("stored", "lattice")):
+            if s in c.solvers and kind in c.dem:
+                cells.append(_sci(c.solver_attrs(s).get(f"{kind}_displacement_max", np.nan)))
+            else:
+                cells.append("–")
+        rows.append(cells)
+    return rows
+
+
+def _range_text(values) -> str:
+    v = [x for x in values if np.isfinite(x)]
+    if not v:
+        return "none available"
+    return f"{min(v):.2e} to {max(v):.2e} over {len(v)} cases"
+
+
+def _summary(comps, records, runs) -> str:
+    items = []
+    conv = [c for c in comps if str(c.dem_attrs("lattice").get("status")) == "converged"]
+    if comps:
+        def errs(s, kind):
+            return [float(c.solver_attrs(s).get(f"{kind}_displacement_max", np.nan))
+                    for c in conv if s in c.solvers]
+        chains_ok = [c for c in comps if str(c.dem_attrs("chains").get("status")) == "converged"]
+        items.append(
+            f"DEM cross-check: {len(conv)} of {len(comps)} DEM lattice runs reached equilibrium "
+            f"(the others buckled or did not converge; no error is quoted for them). Largest "
+            f"displacement error against the YADE lattice, max ‖u − u_DEM‖ / max ‖u_DEM‖: "
+            f"newton_2d {_range_text(errs('newton_2d', 'lattice'))}; the paper's decoupled "
+            f"chains (paper, one Taylor step) {_range_text(errs('paper_s1', 'lattice'))}; "
+            f"exact chains {_range_text(errs('chain_exact', 'lattice'))}.")
+        def closed(c):
+            return int(c.solver_attrs("chain_exact").get("open_contacts", 0)) == 0
+        shut = [c for c in chains_ok if "chain_exact" in c.solvers and closed(c)]
+        opened = [c for c in chains_ok if "chain_exact" in c.solvers and not closed(c)]
+
+        def chains_err(cases, s):
+            return [float(c.solver_attrs(s).get("chains_displacement_max", np.nan))
+                    for c in cases if s in c.solvers]
+        items.append(
+            f"Against YADE's isolated rows and columns (the chains' own kinematics), cases "
+            f"where chain_exact keeps every contact closed: chain_exact "
+            f"{_range_text(chains_err(shut, 'chain_exact'))}, paper with one Taylor step (its "
+            f"linearisation error alone) {_range_text(chains_err(shut, 'paper_s1'))}. Cases "
+            f"with open contacts: chain_exact {_range_text(chains_err(opened, 'chain_exact'))}; "
+            f"there the chain equilibrium need not be unique (a force-free segment between two "
+            f"open contacts may sit anywhere in its gap: chain_exact centres it, YADE leaves it "
+            f"where the dynamics stopped), so this number can compare two valid equilibria "
+            f"rather than measure an error.")
+    if records:
+        n = len(records)
+        by = {}
+        for c, s, v, why in records:
+            by.setdefault(v, []).append(c.name)
+        vb = [s["volume_balance"] for c, s, v, w in records if v != "FAILED"]
+        items.append(
+            f"Stability study: {n} cases, {n - len(by.get('FAILED', []))} finished with finite "
+            f"results, a volume balance within {VOLUME_BALANCE_TOL:g} and S in [0, 1] (largest "
+            f"volume-balance error among them {max(vb) if vb else float('nan'):.1e}); "
+            f"FAILED: {len(by.get('FAILED', []))}"
+            + (f" ({', '.join(by['FAILED'])})" if by.get("FAILED") else "")
+            + f"; FLAGGED by their solver: {len(by.get('FLAGGED', []))}; particles off the "
+              f"lattice with no flag (UNFLAGGED): {len(by.get('UNFLAGGED', []))}"
+            + (f" ({', '.join(by['UNFLAGGED'])})" if by.get("UNFLAGGED") else "") + ".")
+    if runs:
+        bt = [(r.label(), float(r.res.attrs("breakthrough").get("saturation", np.nan)))
+              for r in sorted(runs, key=F.RunInfo.sort_key) if r.res.has("breakthrough")]
+        items.append("Saturation at breakthrough of the pattern runs: "
+                     + "; ".join(f"{lab}: {s:.3f}" for lab, s in bt) + ".")
+    return "<ul>" + "".join(f"<li>{_e(x)}</li>" for x in items) + "</ul>" if items else ""
+
+
+CSS = """
+body{font-family:system-ui,-apple-system,Segoe UI,Roboto,Arial,sans-serif;max-width:1500px;
+margin:1.5em auto;padding:0 1em;color:#111;line-height:1.45}
+h1{font-size:1.6em}h2{margin-top:2em;border-bottom:1px solid #ccc}
+figure{margin:1.5em 0}figure img{max-width:100%;height:auto;border:1px solid #ddd}
+figcaption{max-width:1100px;margin-top:.4em}
+table{border-collapse:collapse;font-size:.82em;margin:1em 0}
+th,td{border:1px solid #ccc;padding:3px 6px;vertical-align:top;text-align:left}
+th{background:#f0f0f0;position:sticky;top:0}
+code{font-size:.95em}.bad{color:#b00;font-weight:bold}.warn{color:#a60;font-weight:bold}
+.warn2{color:#c50;font-weight:bold}.ok{color:#070}.note{background:#fff6e0;padding:.5em 1em;
+border-left:4px solid #e69f00}small{color:#444}pre{background:#f6f6f6;padding:.6em;
+overflow-x:auto;font-size:.85em}
+"""
+
+
+def _clean(out: Path) -> None:
+    """Remove what a previous build wrote (only our own files)."""
+    for p in out.glob("fig_*.png"):
+        p.unlink()
+    for name in ("index.html",):
+        if (out / name).exists():
+            (out / name).unlink()
+    if (out / "data").is_dir():
+        shutil.rmtree(out / "data")
+
+
+def _unique(label: str, used: set) -> str:
+    base, k = label, 2
+    while label in used:
+        label = f"{base}_{k}"
+        k += 1
+    used.add(label)
+    return label
+
+
+def build_report(out: str | Path, inputs: list[str], command: str = "",
+                 notes: list[str] | None = None, jobs_info: dict | None = None,
+                 log=None) -> ReportResult:
+    """Build ``out/index.html`` (+ PNGs, ``data/``) from ``inputs``; see the module docstring.
+
+    notes: lines shown in a box at the top (for instance a job of ``validation all`` that
+    could not run); jobs_info: {stage: seconds} of the jobs that produced the inputs.
+    Raises :class:`InputFileError` (one line) for a missing, unreadable or unusable input.
+    """
+    t0 = time.perf_counter()
+    say = log or (lambda s: None)
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputFileError(f"--out {str(out)!r} is a file; give a folder")
+    if not inputs:
+        raise InputFileError("no input files given")
+    opened = []
+    try:
+        for p in inputs:
+            opened.append(open_input(p))
+        _load_figures()
+        return _build(out, opened, command, list(notes or []), jobs_info or {}, t0, say)
+    finally:
+        for o in opened:
+            o.close()
+
+
+def _build(out, opened, command, notes, jobs_info, t0, say) -> ReportResult:
+    used: set = set()
+    runs, mech_only, dem_files, studies, manifests = [], [], [], [], []
+    for o in opened:
+        if isinstance(o, StabilityManifest):
+            manifests.append(o)
+            continue
+        o.label = _unique(o.label, used)
+        if o.kind == "netmodel":
+            runs.append(F.run_info(o))
+        elif o.kind == "netmodel_mechanics":
+            mech_only.append(o)
+        elif o.kind == "dem_study":
+            studies.append(o)
+        elif o.kind == "dem_run":
+            dem_files.append(o)
+    if len(manifests) > 1:
+        raise InputFileError("more than one stability manifest given; pass one")
+    out.mkdir(parents=True, exist_ok=True)
+    _clean(out)
+    (out / "data").mkdir()
+
+    rendered, skipped = [], []
+
+    def add(result):
+        (rendered if isinstance(result, F.Rendered) else skipped).append(result)
+        say(f"  figure: {result.title}" + ("" if isinstance(result, F.Rendered)
+                                           else f" (skipped: {result.reason})"))
+
+    k = [0]
+
+    def png(stem: str) -> Path:
+        k[0] += 1
+        return out / f"fig_{k[0]:02d}_{stem}.png"
+
+    add(F.fig_patterns(runs, png("patterns")))
+    add(F.fig_deformation(runs, png("deformation")))
+    add(F.fig_drying_curves(runs, png("drying_curves")))
+    comps = []
+    for src in studies + dem_files:
+        comps += F.dem_comparisons(src)
+
+    def _order(c):
+        m = c.medium()
+        return (c.origin() != "drying_run", c.load(), int(m["nx"]), -float(m["eps0"]), c.label)
+    comps.sort(key=_order)
+    dem_figs = []
+    for c in comps:
+        r = F.fig_dem_side_by_side(c, png(f"dem_{_slug(c.label)}"))
+        (dem_figs if isinstance(r, F.Rendered) else skipped).append(r)
+    if not comps:
+        skipped.append(F.Skipped("DEM and netmodel displacements", "no dem_check input"))
+    add(F.fig_error_vs_time(comps, png("error_vs_time")) if comps
+        else F.Skipped("Error against run time", "no dem_check input"))
+    if studies:
+        add(F.fig_stability_map(studies[0], png("stability_map")))
+    else:
+        add(F.Skipped("Stability map", "no dem_check study input"))
+
+    man = manifests[0] if manifests else None
+    stab_rows, records = (_stability_rows(man) if man else ([], []))
+    dem_rows = _dem_case_rows(comps)
+
+    # ---- every section that reads a file, before the extracts are written
+    summary_html = _summary(comps, records, runs)
+    dem_table = _dem_table_html(dem_rows) if dem_rows else ""
+    stab_html = _stability_html(man, stab_rows, records) if man is not None else ""
+
+    # ---- data extracts (everything read above, and nothing else)
+    data_files = []
+    for o in opened:
+        if isinstance(o, StabilityManifest):
+            continue
+        dst = out / "data" / f"{_slug(o.label)}.h5"
+        o.write_extract(dst)
+        data_files.append((o, dst))
+    if man is not None:
+        (out / "data" / "stability").mkdir()
+        cases = []
+        for c, raw in zip(man.cases, man.data["cases"]):
+            rec = dict(raw)
+            for key, f in (("result", c.result), ("dem_result", c.dem)):
+                if f is not None:
+                    dst = out / "data" / "stability" / f"{_slug(f.label)}.h5"
+                    f.write_extract(dst)
+                    rec[key] = f"stability/{dst.name}"
+                    data_files.append((f, dst))
+            cases.append(rec)
+        mdata = dict(man.data, cases=cases)
+        (out / "data" / "stability.json").write_text(json.dumps(mdata, indent=1),
+                                                    encoding="utf-8")
+        data_files.append((man, out / "data" / "stability.json"))
+
+    html_text = _page(out, command, notes, jobs_info, man, rendered, dem_figs, skipped,
+                      summary_html, dem_table, stab_html, mech_only, data_files, t0)
+    index = out / "index.html"
+    index.write_text(html_text, encoding="utf-8")
+    return ReportResult(index, rendered + dem_figs, skipped, [p for _, p in data_files],
+                        time.perf_counter() - t0, notes)
+
+
+def _slug(text: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "._-+" else "_" for ch in text)
+
+
+def _fig_html(num: int, r, out: Path) -> str:
+    rel = r.path.relative_to(out).as_posix()
+    w = f' width="{r.width}"' if r.width else ""
+    return (f'<figure id="fig{num}"><img src="{_e(rel)}" alt="{_e(r.title)}"{w}>'
+            f"<figcaption><b>Figure {num}. {_e(r.title)}.</b> {_e(r.caption)}</figcaption>"
+            f"</figure>")
+
+
+def _versions(opened_files) -> str:
+    seen = {}
+    for f in opened_files:
+        if isinstance(f, H5Input):
+            a = f.root_attrs
+            for k in ("netmodel_version", "dem_check_version", "yade_version"):
+                if k in a:
+                    v = a[k].decode() if isinstance(a[k], bytes) else str(a[k])
+                    seen.setdefault(k, set()).add(v)
+    return ", ".join(f"{k.replace('_version', '')} {'/'.join(sorted(v))}"
+                     for k, v in sorted(seen.items()))
+
+
+def _page(out, command, notes, jobs_info, man, rendered, dem_figs, skipped, summary_html,
+          dem_table, stab_html, mech_only, data_files, t0) -> str:
+    now = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    parts = [f"<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'>"
+             f"<title>netmodel validation report</title><style>{CSS}</style></head><body>"]
+    parts.append("<h1>netmodel validation report</h1>")
+    opened = [f for f, _ in data_files]
+    parts.append(
+        f"<p>Pore-network drying model (Borgman &amp; Holtzman 2020) coupled to Hertz "
+        f"block-spring mechanics, checked against itself (volume balance, extreme inputs) and "
+        f"against YADE DEM packings. Every number and figure below is read from the result "
+        f"files listed under <a href='#inputs'>Inputs</a>; extracts of exactly what was read "
+        f"are in <code>data/</code>, so this folder rebuilds with "
+        f"<code>python -m validation report --out DIR data/*.h5"
+        f"{' data/stability.json' if man else ''}</code>.</p>")
+    parts.append(f"<p><small>Built {now} by <code>{_e(command or 'python -m validation report')}"
+                 f"</code>; versions: {_e(_versions(opened))}; {os.cpu_count()} CPUs."
+                 + (" Job times: " + ", ".join(f"{_e(k)} {v:.1f} s" for k, v in
+                                              jobs_info.items()) if jobs_info else "")
+                 + "</small></p>")
+    for n in notes:
+        parts.append(f"<p class='note'>{_e(n)}</p>")
+    parts.append("<h2>Summary</h2>")
+    parts.append(summary_html)
+    # sections: (id, heading, intro, [figures or html blocks])
+    by_title = {r.title: r for r in rendered}
+    drying = [by_title[t] for t in ("Drying patterns at breakthrough",
+                                    "Particle displacement and aperture change at breakthrough",
+                                    "Drying curves") if t in by_title]
+    dem_blocks = list(dem_figs) + ([dem_table] if dem_table else [])
+    if "Error against run time" in by_title:
+        dem_blocks.append(by_title["Error against run time"])
+    sections = [
+        ("drying", "Drying patterns, deformation and drying curves",
+         "The pattern runs of this report: one throat realisation, rigid and deformable "
+         "(paper mechanics), dried to the end.", drying),
+        ("dem", "DEM cross-check",
+         "Each figure: the YADE lattice equilibrium, netmodel's paper model (decoupled chains, "
+         "one Taylor step: what the drying runs use) and newton_2d (full 2-D Hertz "
+         "equilibrium), each with its per-particle error against YADE; then every case in "
+         "one table, and error against run time.", dem_blocks),
+        ("lattice", "Stability of the frictionless square lattice", "",
+         [by_title["Stability map"]] if "Stability map" in by_title else []),
+    ]
+    parts.append("<h2>Contents</h2><ol>")
+    num, body = 0, []
+    for sid, heading, intro, blocks in sections:
+        if not blocks:
+            continue
+        parts.append(f"<li><a href='#{sid}'>{_e(heading)}</a><ul>")
+        body.append(f"<h2 id='{sid}'>{_e(heading)}</h2>" + (f"<p>{_e(intro)}</p>" if intro else ""))
+        for b in blocks:
+            if isinstance(b, str):
+                body.append(b)
+                continue
+            num += 1
+            parts.append(f"<li><a href='#fig{num}'>Figure {num}. {_e(b.title)}</a></li>")
+            body.append(_fig_html(num, b, out))
+        parts.append("</ul></li>")
+    if stab_html:
+        parts.append("<li><a href='#stability'>Numerical stability study (table)</a></li>")
+    parts.append("<li><a href='#inputs'>Inputs and data files</a></li></ol>")
+    parts += body
+    for s in skipped:
+        parts.append(f"<p class='note'>Not shown: <b>{_e(s.title)}</b>: {_e(s.reason)}.</p>")
+    parts.append(stab_html)
+    parts.append(_inputs_html(out, data_files, mech_only))
+    parts.append(f"<p><small>Report built in {time.perf_counter() - t0:.1f} s.</small></p>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def _dem_table_html(rows) -> str:
+    heads = ["case", "origin", "load", "pores", "ε₀", "λ<sub>min</sub>/K (pre-stressed)",
+             "open contacts (newton_2d / chain_exact)", "YADE lattice", "YADE rows/columns", "paper vs lattice", "chain_exact vs lattice",
+             "newton_2d vs lattice", "paper vs rows/cols", "chain_exact vs rows/cols",
+             "stored (coupled run) vs lattice"]
+    return ("<h3>DEM cases</h3><p>Largest displacement error max ‖u − u_DEM‖ / max ‖u_DEM‖ "
+            "of each netmodel solver (one solve of the whole load from the pre-stressed "
+            "state; 'stored' is the state the coupled drying run stored for that pressure, "
+            "after its whole event path; dem_check pairs it only with breakthrough "
+            "snapshots) "
+            "against the YADE lattice and against YADE's isolated rows and columns; – where "
+            "the DEM did not converge. Where contacts are open the equilibrium need not be "
+            "unique (a segment between two open contacts floats), so large errors there can "
+            "compare two valid equilibria.</p>" + _table(heads, rows))
+
+
+def _stability_html(man, rows, records) -> str:
+    d = man.data
+    heads = ["case", "group", "model", "finished", "events", "S<sub>BT</sub>",
+             "volume-balance error", "max equilibrium residual", "max open contacts",
+             "NaN/inf", "run time (s)", "solver failure flags", "max ‖u‖/R", "DEM (lattice)",
+             "verdict"]
+    fails = [(c, why) for c, s, v, why in records if v == "FAILED"]
+    txt = [f"<h2 id='stability'>Numerical stability study</h2>"
+           f"<p>{len(records)} netmodel runs of stiff and extreme scenes "
+           f"({'quick set' if d.get('quick') else 'default set'}, netmodel "
+           f"{_e(d.get('netmodel_version', '?'))}, {d.get('jobs', '?')} worker processes, "
+           f"{_num(d.get('wall_time_s'), '.1f')} s in all, per-case limit "
+           f"{_num(d.get('timeout_s'), 'g')} s). Volume-balance error: max over events of "
+           f"|1 − S − ∫ẽ dt̃| / (1 − S) from /series; equilibrium residual: max of "
+           f"/series/mechanics_residual (force residual / f(h0); for paper its accumulated "
+           f"Taylor error); open contacts: max over events of /series/open_contacts; NaN/inf: "
+           f"count over every stored array; run time: /timing wall_time_s. Solver failure "
+           f"flags: newton_2d events whose tangent has a negative smallest eigenvalue "
+           f"(unstable) or that missed the tolerance, paper's hand-overs to the exact chain "
+           f"solver (fallbacks: its stated remedy where contacts open), events not converged. "
+           f"DEM: <code>python -m dem_check run</code> on the case's result (lattice), with "
+           f"each solver's largest displacement error against it.</p>"]
+    if fails:
+        txt.append("<p class='note'><b>Failed cases</b> (reproduce with the command shown):"
+                   "</p><ul>" + "".join(
+                       f"<li><code>{_e(c.name)}</code>: {_e(why)}<pre>{_e(c.command)}</pre>"
+                       f"</li>" for c, why in fails) + "</ul>")
+    caps = [c for c, *_ in records if "ratio" in c.info]
+    if caps:
+        i = caps[0].info
+        txt.append(f"<p>Capillary-dominated case ({_e(caps[0].group)}): ε₀ was chosen by the "
+                   f"study so that the capillary force of the mean throat, 2γ/r̄ · R² = "
+                   f"{_num(i.get('capillary_force_N'), '.3e')} N, is "
+                   f"{_num(i.get('ratio'), 'g')} times the contact pre-load f(h0) = "
+                   f"{_num(i.get('preload_N'), '.3e')} N (h0 = {_num(i.get('h0_m'), '.3e')} m; "
+                   f"the scene's γ, r̄, R and E).</p>")
+    unfl = [(c, why) for c, s, v, why in records if v == "UNFLAGGED"]
+    if unfl:
+        txt.append("<p class='note'><b>Unflagged</b>: these runs finished cleanly but moved "
+                   "particles by more than half a radius, where the lattice model (fixed "
+                   "contact list, linearised geometry) no longer describes the packing, and no "
+                   "solver reported it:</p><ul>" + "".join(
+                       f"<li><code>{_e(c.name)}</code>: {_e(why)}</li>" for c, why in unfl)
+                   + "</ul>")
+    txt.append(_table(heads, rows, "stab"))
+    txt.append("<details><summary>Commands of every case</summary><pre>"
+               + "\n".join(_e(c.command) for c, *_ in records) + "</pre></details>")
+    return "\n".join(txt)
+
+
+def _inputs_html(out, data_files, mech_only) -> str:
+    rows = []
+    for f, dst in data_files:
+        if isinstance(f, StabilityManifest):
+            src, kind, sha = f.path, "stability manifest", sha256(f.path)
+        else:
+            # an extract names its original; the hash is always the original file's
+            src, kind = f.path, f.kind
+            sha = str(f.root_attrs.get("validation_source_sha256", "")) or sha256(f.path)
+        rel = dst.relative_to(out).as_posix()
+        rows.append([f"<code>{_e(src)}</code>", _e(kind), f"<code>{sha[:16]}</code>",
+                     _num(os.path.getsize(src) / 1024, ".0f"),
+                     f"<a href='{_e(rel)}'>{_e(rel)}</a>", _num(dst.stat().st_size / 1024, ".0f")])
+    notes = ""
+    if mech_only:
+        notes = ("<p>Mechanics-only netmodel results (not used by any figure): "
+                 + ", ".join(f"<code>{_e(m.path)}</code>" for m in mech_only) + "</p>")
+    return ("<h2 id='inputs'>Inputs and data files</h2><p>Each input, the SHA-256 (first 16 "
+            "hex digits) of the original result file (for an extract: of the file it was "
+            "extracted from), and the extract of what this report read from it.</p>"
+            + _table(["input", "kind", "sha256", "size (KiB)", "extract", "extract (KiB)"],
+                     rows) + notes)
