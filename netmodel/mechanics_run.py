@@ -31,7 +31,7 @@ from .coupling import lattice_from_scene, solver_from_scene
 from .errors import InputFileError
 from .mechanics import updated_throat_radii
 from .network import Network, initial_throat_radii
-from .results import atomic_h5
+from .results import atomic_h5, write_group
 
 
 def load_pressure(path: str | Path, shape: tuple[int, int]) -> np.ndarray:
@@ -107,16 +107,10 @@ def write_mechanics_result(path: str | Path, result: MechanicsOnlyResult, scene_
         h5.attrs["netmodel_version"] = __version__
         h5.attrs["complete"] = True
         h5.attrs["run_mode"] = "mechanics"
-        h5.create_group("input").create_dataset("pressure", data=result.pressure)
-        mech = h5.create_group("mechanics")
-        for name, values in result.fields.items():
-            mech.create_dataset(name, data=values)
-        for name, value in result.attrs.items():
-            mech.attrs[name] = value
-        network = h5.create_group("network")
-        for name, values in result.network.items():
-            network.create_dataset(name, data=values)
-        h5.create_group("timing").attrs["wall_time_s"] = result.wall_time_s
+        write_group(h5, "input", {"pressure": result.pressure})
+        write_group(h5, "mechanics", result.fields, result.attrs)
+        write_group(h5, "network", result.network)
+        write_group(h5, "timing", attrs={"wall_time_s": result.wall_time_s})
 
 
 def summary(result: MechanicsOnlyResult) -> str:

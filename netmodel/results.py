@@ -37,27 +37,30 @@ from . import __version__
 from .drying import DryingResult
 
 
+def write_group(parent, name: str, datasets: dict | None = None, attrs: dict | None = None,
+                **dataset_options):
+    """Create group ``name`` under ``parent`` holding ``datasets`` and ``attrs``."""
+    group = parent.create_group(name)
+    for key, values in (datasets or {}).items():
+        group.create_dataset(key, data=values, **dataset_options)
+    for key, value in (attrs or {}).items():
+        group.attrs[key] = value
+    return group
+
+
 def _write(h5: h5py.File, result: DryingResult, scene_text: str) -> None:
     h5.attrs["scene"] = scene_text
     h5.attrs["netmodel_version"] = __version__
     h5.attrs["complete"] = bool(result.complete)
     h5.attrs["stop_reason"] = result.stop_reason
-    series = h5.create_group("series")
-    for name, values in result.series.items():
-        series.create_dataset(name, data=values)
+    write_group(h5, "series", result.series)
     if result.breakthrough is not None:
-        bt = h5.create_group("breakthrough")
-        for name, value in result.breakthrough.items():
-            bt.attrs[name] = value
-    network = h5.create_group("network")
-    for name, values in result.network.items():
-        network.create_dataset(name, data=values)
+        write_group(h5, "breakthrough", attrs=result.breakthrough)
+    write_group(h5, "network", result.network)
     snaps = h5.create_group("snapshots")
     for k, snap in enumerate(result.snapshots):
-        g = snaps.create_group(str(k))
-        g.attrs["kind"] = snap.kind
-        g.attrs["saturation"] = snap.saturation
-        g.attrs["time_nd"] = snap.time_nd
+        g = write_group(snaps, str(k), attrs={"kind": snap.kind, "saturation": snap.saturation,
+                                              "time_nd": snap.time_nd})
         g.create_dataset("liquid", data=snap.liquid, compression="gzip")
         g.create_dataset("pressure", data=snap.pressure)
         g.create_dataset("cluster", data=snap.cluster, compression="gzip")
@@ -65,17 +68,9 @@ def _write(h5: h5py.File, result: DryingResult, scene_text: str) -> None:
         for name, values in snap.extra.items():
             g.create_dataset(name, data=values)
     if result.mechanics:
-        mech = h5.create_group("mechanics")
-        for name, values in result.mechanics.items():
-            mech.create_dataset(name, data=values)
-        for name, value in result.mechanics_flags.items():
-            mech.attrs[name] = value
-    final = h5.create_group("final")
-    for name, values in result.final.items():
-        final.create_dataset(name, data=values, compression="gzip")
-    timing = h5.create_group("timing")
-    for name, value in result.timing.items():
-        timing.attrs[name] = value
+        write_group(h5, "mechanics", result.mechanics, result.mechanics_flags)
+    write_group(h5, "final", result.final, compression="gzip")
+    write_group(h5, "timing", attrs=result.timing)
 
 
 def _default_mode() -> int:
