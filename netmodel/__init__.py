@@ -1,3 +1,32 @@
-"""netmodel: pore-network drying of deformable granular media (Borgman & Holtzman 2020)."""
+"""netmodel: pore-network drying of deformable granular media (Borgman & Holtzman 2020).
 
-__version__ = "0.1.0"
+The Python API, for notebooks and scripts::
+
+    import netmodel
+    result = netmodel.run("scenes/small.toml", disorder__lambda=0.3)   # or a Scene, or None
+    result.breakthrough.saturation, result.series.time_nd
+    result = netmodel.load("run.h5")
+    scene = netmodel.Scene.load("scenes/small.toml").override({"grains.eps0": 0.02})
+
+``run``, ``load``, ``Scene``, ``Result`` and ``Medium`` are imported on first use, so
+``import netmodel`` stays light.
+"""
+
+from importlib import import_module
+from importlib.metadata import PackageNotFoundError, version as _version
+
+try:
+    __version__ = _version("netmodel")
+except PackageNotFoundError:  # a source tree that was never installed
+    __version__ = "0+unknown"
+
+__all__ = ["run", "load", "Scene", "Result", "Medium", "DryingModel", "__version__"]
+
+_LAZY = {"run": ".api", "load": ".results", "Scene": ".scene", "Result": ".result",
+         "Medium": ".medium", "DryingModel": ".drying"}
+
+
+def __getattr__(name):
+    if name in _LAZY:
+        return getattr(import_module(_LAZY[name], __name__), name)
+    raise AttributeError(f"module 'netmodel' has no attribute {name!r}")

@@ -1,19 +1,27 @@
-"""Command line: ``python -m netmodel run | scene | keys``.
+"""Command line: ``python -m netmodel run | scene | keys | export``.
 
 Every error a user can cause prints one line ``error: ...`` on stderr and exits 2.
-An interrupted run (Ctrl-C, SIGTERM) writes what it has, with ``complete = false``.
+Ctrl-C or SIGTERM stops a run right after its current event and writes what it has, with
+``complete = false`` (exit 130 or 143); a signal while a result is being written lets the
+write finish.
 """
 
 from __future__ import annotations
 
 import argparse
+import logging
 import signal
 import sys
 import time
 from pathlib import Path
 
+from . import __version__
 from .errors import NetmodelError, OutputError
-from .scene import keys_table, resolve_scene, scene_to_toml
+
+log = logging.getLogger("netmodel")
+
+#: exit codes of a run stopped by a signal
+SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -22,12 +30,51 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-class Terminated(BaseException):
-    """Raised by the SIGTERM handler so a run can save its partial result."""
+class Interrupted(BaseException):
+    """A signal arrived before there was any run to stop."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+class _Signals:
+    """SIGINT / SIGTERM handling for the three phases of a command.
+
+    Before a run exists a signal raises :class:`Interrupted`; during a run it asks the
+    model to stop after its current event; while a result is written it is only noted.
+    """
+
+    def __init__(self):
+        self.received: int | None = None
+        self.model = None
+        self.deferred = False
+        self._previous = {}
+
+    def __enter__(self):
+        for sig in SIGNAL_EXIT:
+            self._previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+
+    def _handle(self, signum, frame):
+        if self.received is None:
+            self.received = signum
+        if self.model is not None:
+            self.model.request_stop("interrupted")
+        elif not self.deferred:
+            raise Interrupted(signum)
 
 
 def _parser() -> argparse.ArgumentParser:
     p = _Parser(prog="python -m netmodel", description=__doc__.splitlines()[0])
+    p.add_argument("--version", action="version", version=f"netmodel {__version__}")
+    p.add_argument("-v", "--verbose", action="count", default=0,
+                   help="more messages on stderr (-vv: debug)")
+    p.add_argument("-q", "--quiet", action="store_true", help="errors only on stderr")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="run a scene (the paper's default scene without SCENE)")
     run.add_argument("scene", nargs="?", help="scene file (TOML)")
@@ -39,6 +86,9 @@ def _parser() -> argparse.ArgumentParser:
     show.add_argument("scene", nargs="?", help="scene file (TOML)")
     show.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     sub.add_parser("keys", help="print the table of scene keys")
+    export = sub.add_parser("export", help="write a result as VTK files for ParaView")
+    export.add_argument("result", help="result file (HDF5)")
+    export.add_argument("--vtk", required=True, metavar="DIR", help="output folder")
     return p
 
 
@@ -54,8 +104,8 @@ def check_output(path: str, overwrite: bool) -> Path:
     return out
 
 
-class _Progress:
-    """A one-line progress display on a terminal; silent otherwise."""
+class Progress:
+    """A one-line progress display on a terminal; silent otherwise (an Observer callback)."""
 
     def __init__(self, stream=sys.stderr, interval: float = 0.2):
         self.stream = stream
@@ -79,99 +129,122 @@ class _Progress:
             self.stream.flush()
 
 
-def _summary(result) -> str:
+def summary(result) -> str:
+    """The one-line summary of a drying result."""
     bt = result.breakthrough
-    events = len(result.series["time_nd"]) - 1
     if bt is None:
         bt_text = "no breakthrough"
     else:
         bt_text = (f"S_BT {bt['saturation']:.4f}, t~_BT {bt['time_nd']:.4f}, "
                    f"e~_BT {bt['rate_nd']:.4f}")
-    return (f"events {events}, {bt_text}, S_end {result.series['saturation'][-1]:.4f}, "
+    return (f"events {result.events}, {bt_text}, S_end {result.series['saturation'][-1]:.4f}, "
             f"wall {result.timing['wall_time_s']:.1f} s")
 
 
-def _run(args) -> int:
-    from .drying import DryingModel
+def _write(out: Path, result, signals: _Signals) -> None:
     from .results import write_result
+
+    signals.model, signals.deferred = None, True  # a signal now only notes itself
+    write_result(out, result)
+    log.info("wrote %s", out)
+
+
+def _run(args, signals: _Signals) -> int:
+    from .drying import DryingModel, ProgressObserver
+    from .scene import resolve_scene
 
     scene = resolve_scene(args.scene, args.set)
     out = check_output(args.out, args.overwrite)
-    scene_text = scene_to_toml(scene)
     if scene["run"]["mode"] == "mechanics":
-        return _run_mechanics(scene, out, scene_text)
-    model = DryingModel(scene)
-    progress = _Progress()
-
-    def on_term(signum, frame):
-        raise Terminated()
-
-    previous = signal.signal(signal.SIGTERM, on_term)
+        return _run_mechanics(scene, out, signals)
+    progress = Progress()
+    model = DryingModel(scene, observers=[ProgressObserver(progress)])
+    signals.model = model
     try:
-        result = model.run(progress=progress)
-    except (KeyboardInterrupt, Terminated) as exc:
-        progress.close()
-        result = model.partial(complete=False)
-        write_result(out, result, scene_text)
-        events = len(result.series["time_nd"]) - 1
-        sys.stderr.write(
-            f"interrupted after {events} events: partial result written to {out} "
-            f"(complete = false)\n"
-        )
-        return 143 if isinstance(exc, Terminated) else 130
+        result = model.run()
     except NetmodelError as exc:  # the run itself failed (e.g. a solver): keep the work
         progress.close()
-        result = model.partial(complete=False)
-        write_result(out, result, scene_text)
-        sys.stderr.write(f"error: {exc}; partial result written to {out} (complete = false)\n")
+        result = model.result()
+        _write(out, result, signals)
+        sys.stderr.write(f"error: {exc}; partial result written to {out} (complete = false, "
+                         f"{result.events} events)\n")
         return 1
     except Exception:  # a bug: keep the work, then show the traceback
         progress.close()
-        write_result(out, model.partial(complete=False), scene_text)
+        _write(out, model.result(), signals)
         sys.stderr.write(f"internal error: partial result written to {out} (complete = false)\n")
         raise
-    finally:
-        signal.signal(signal.SIGTERM, previous)
     progress.close()
-    write_result(out, result, scene_text)
-    print(_summary(result))
-    coupling = model.coupling
-    if coupling is not None and (coupling.unstable_events or coupling.unconverged_events):
-        sys.stderr.write(
-            f"warning: mechanics.model = {coupling.model_name!r}: "
-            f"{coupling.unconverged_events} events did not converge (their grains kept the "
-            f"last converged state), {coupling.unstable_events} had a tangent that is not "
-            f"positive definite (see /series/mechanics_converged and "
-            f"/series/min_tangent_eigenvalue_over_K)\n")
-    if coupling is not None and coupling.large_displacement_events:
-        sys.stderr.write(
-            f"warning: {coupling.large_displacement_events} events moved a particle more than "
-            f"{coupling.LARGE_DISPLACEMENT} R, outside the small-displacement lattice the "
-            f"mechanics assumes (see /series/max_displacement_over_R)\n")
-    return 0
-
-
-def _run_mechanics(scene, out, scene_text) -> int:
-    from .mechanics_run import run_mechanics, summary, write_mechanics_result
-
-    result = run_mechanics(scene)
-    write_mechanics_result(out, result, scene_text)
+    _write(out, result, signals)
+    if signals.received is not None:
+        state = "partial result" if not result.complete else "finished result"
+        sys.stderr.write(f"interrupted after {result.events} events: {state} written to {out} "
+                         f"(complete = {str(result.complete).lower()})\n")
+        return SIGNAL_EXIT[signals.received]
     print(summary(result))
-    if not (result.attrs["converged"] and result.attrs["stable"]):
-        sys.stderr.write(f"warning: {summary(result)}\n")
+    for line in model.coupling.warnings() if model.coupling is not None else ():
+        log.warning(line)
     return 0
+
+
+def _run_mechanics(scene, out, signals: _Signals) -> int:
+    from .mechanics_run import run_mechanics, summary as mechanics_summary
+
+    signals.deferred = True  # one solve: let it finish, then write it
+    result = run_mechanics(scene)
+    _write(out, result, signals)
+    if signals.received is not None:
+        sys.stderr.write(f"interrupted: the finished result was written to {out}\n")
+        return SIGNAL_EXIT[signals.received]
+    print(mechanics_summary(result))
+    flags = result.mechanics_flags
+    if not (flags["converged"] and flags["stable"]):
+        log.warning(mechanics_summary(result))
+    return 0
+
+
+def _export(args) -> int:
+    from .export import export_vtk
+
+    for path in export_vtk(args.result, args.vtk):
+        log.info("wrote %s", path)
+    return 0
+
+
+def _setup_logging(verbose: int, quiet: bool) -> None:
+    level = logging.ERROR if quiet else (logging.WARNING, logging.INFO, logging.DEBUG)[
+        min(verbose, 2)]
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(levelname)s: %(message)s"))
+    logging.addLevelName(logging.WARNING, "warning")
+    logging.addLevelName(logging.INFO, "info")
+    logging.addLevelName(logging.DEBUG, "debug")
+    log.handlers[:] = [handler]
+    log.setLevel(level)
+    log.propagate = False
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = _parser().parse_args(argv)
-    try:
-        if args.command == "keys":
-            print(keys_table())
-            return 0
-        if args.command == "scene":
-            sys.stdout.write(scene_to_toml(resolve_scene(args.scene, args.set)))
-            return 0
-        return _run(args)
-    except NetmodelError as exc:
-        sys.stderr.write(f"error: {exc}\n")
-        return 2
+    with _Signals() as signals:
+        try:
+            args = _parser().parse_args(argv)
+            _setup_logging(args.verbose, args.quiet)
+            if args.command == "keys":
+                from .scene import keys_table
+
+                print(keys_table())
+                return 0
+            if args.command == "scene":
+                from .scene import resolve_scene, scene_to_toml
+
+                sys.stdout.write(scene_to_toml(resolve_scene(args.scene, args.set)))
+                return 0
+            if args.command == "export":
+                return _export(args)
+            return _run(args, signals)
+        except NetmodelError as exc:
+            sys.stderr.write(f"error: {exc}\n")
+            return 2
+        except Interrupted as exc:
+            sys.stderr.write("interrupted before the run started; nothing was written\n")
+            return SIGNAL_EXIT[exc.signum]

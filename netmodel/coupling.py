@@ -1,10 +1,11 @@
 """Step (v) of the event loop: pore pressures -> particle forces -> overlaps -> throat radii.
 
 Built only for deformable scenes (``mechanics.model`` other than ``"rigid"``); a rigid
-scene constructs none of this. After each invasion the drying model's new pressures are
-handed to the selected solver, the new contact overlaps change the throat radii (Eq. 7 or
-the exact window geometry), and the drying loop then re-checks every cluster against its
-new critical deficit, so deformation-triggered invasions happen at the same time.
+scene constructs none of this. After each invasion the drying model's new pressures
+(stage iv) are handed to the selected solver, the new contact overlaps change the throat
+radii (Eq. 7 or the exact window geometry), and stage (ii) of the next pass re-checks every
+cluster against its new critical deficit, so deformation-triggered invasions happen at the
+same time. :class:`MechanicsCoupling` implements :class:`netmodel.drying.Coupling`.
 """
 
 from __future__ import annotations
@@ -12,6 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import NetmodelError
+from .medium import Medium
 from .mechanics import Lattice, make_solver, tangent_min_eigenvalue_over_K, update_throat_radii
 
 
@@ -20,9 +22,8 @@ class MechanicsFailure(NetmodelError):
 
 
 def lattice_from_scene(scene: dict) -> Lattice:
-    net, grains = scene["network"], scene["grains"]
-    return Lattice(net["nx"], net["ny"], net["lattice_spacing"] / 2, grains["radius"],
-                   grains["young_modulus"], grains["eps0"])
+    """The mechanics lattice of a resolved scene (its :class:`~netmodel.medium.Medium`)."""
+    return Medium.from_scene(scene).lattice()
 
 
 def solver_from_scene(scene: dict, lattice: Lattice):
@@ -55,7 +56,7 @@ class MechanicsCoupling:
         self.scene = scene
         self.lattice = lattice_from_scene(scene)
         self.solver = solver_from_scene(scene, self.lattice)
-        self.model_name = scene["mechanics"]["model"]
+        self.name = self.model_name = scene["mechanics"]["model"]
         self.aperture = scene["mechanics"]["aperture"]
         self.min_radius = scene["mechanics"]["min_throat_radius"]
         h, v = self.lattice.initial_overlaps()
@@ -70,16 +71,23 @@ class MechanicsCoupling:
         self.unconverged_events = 0
         self.large_displacement_events = 0
 
-    def after_event(self, model) -> None:
-        """Solve the new equilibrium and update ``model``'s throat radii in place."""
-        pressure = model.pressure()
+    def deform(self, model, pressure: np.ndarray) -> None:
+        """Solve the equilibrium under ``pressure`` (ny, nx) Pa; update ``model``'s radii.
+
+        A non-finite solve keeps the last state, appends a row marked unconverged and
+        raises :class:`MechanicsFailure`.
+        """
         res = self.solver.solve(pressure)
         if not (np.all(np.isfinite(res.displacement))
                 and np.all(np.isfinite(res.overlap_horizontal))
                 and np.all(np.isfinite(res.overlap_vertical))):
+            kept = self.rows[-1]
+            self.rows.append((kept[0], kept[1], res.fallbacks, 0, False, float("nan"),
+                              res.min_tangent_eigenvalue_over_K))
+            self.unconverged_events += 1
             raise MechanicsFailure(
                 f"mechanics.model = {self.model_name!r} produced non-finite displacements "
-                f"after event {len(self.rows)}; try 'chain_exact' or more mechanics.substeps"
+                f"after event {len(self.rows) - 1}; try 'chain_exact' or more mechanics.substeps"
             )
         if not res.converged:
             # An unconverged iterate is no equilibrium: the grains and throats keep the last
@@ -92,7 +100,7 @@ class MechanicsCoupling:
             return
         self.large_displacement_events += int(res.max_displacement_over_R > LARGE_DISPLACEMENT)
         clipped = update_throat_radii(
-            model.throat_radius_vertical, model.throat_radius_horizontal,
+            model.state.throat_radius_vertical, model.state.throat_radius_horizontal,
             res.overlap_horizontal, res.overlap_vertical, mode=self.aperture,
             a=self.lattice.a, R=self.lattice.R,
             previous_overlap_horizontal=self.overlap_horizontal,
@@ -131,6 +139,22 @@ class MechanicsCoupling:
                 "unstable_events": self.unstable_events,
                 "large_displacement_events": self.large_displacement_events,
                 "large_displacement_over_R": self.LARGE_DISPLACEMENT}
+
+    def warnings(self) -> list[str]:
+        """One line per validity concern of the run so far (for the CLI's stderr)."""
+        out = []
+        if self.unstable_events or self.unconverged_events:
+            out.append(
+                f"mechanics.model = {self.model_name!r}: {self.unconverged_events} events did "
+                f"not converge (their grains kept the last converged state), "
+                f"{self.unstable_events} had a tangent that is not positive definite (see "
+                f"/series/mechanics_converged and /series/min_tangent_eigenvalue_over_K)")
+        if self.large_displacement_events:
+            out.append(
+                f"{self.large_displacement_events} events moved a particle more than "
+                f"{LARGE_DISPLACEMENT} R, outside the small-displacement lattice the mechanics "
+                f"assumes (see /series/max_displacement_over_R)")
+        return out
 
     def snapshot_fields(self, model) -> dict[str, np.ndarray]:
         out = {f"mechanics/{k}": v for k, v in self.fields().items()}

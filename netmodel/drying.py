@@ -1,16 +1,27 @@
 """The event-driven drying engine (model spec §2, §3, §5; paper §2.1 steps i-v).
 
-One loop iteration is one event, one invaded pore:
+One pass of :meth:`DryingModel.run` is one event, in the paper's order:
 
-(i)   vapour rates of the current pattern, per cluster (``VapourSolver``);
-(ii)  if some cluster is already at or past its critical deficit, it invades now
-      (a burst: zero time step); otherwise time advances to the next critical state,
-      tau = min_c (V*_c - dV_c) / Q_c, and every cluster's deficit grows by Q_c tau;
-(iii) the pore behind the cluster's largest interface throat empties, its liquid
-      stays in the cluster (redistribution) and the cluster is relabelled and split;
-(iv)  curvatures and pressures follow from the deficits (computed only when a
-      consumer needs them: mechanics or a snapshot);
-(v)   the mechanics coupling, if the scene has one, changes the throat radii.
+(i)   :meth:`~DryingModel.rates` - vapour rates of the current pattern, per cluster;
+      they complete the record of the event that made this pattern, which is then
+      committed (observers see it, stop conditions are checked);
+(ii)  :meth:`~DryingModel.advance` - bursts first: a cluster already at or past its
+      critical deficit (the excess of a split, or a threshold that deformation lowered)
+      invades at once, with zero time step; otherwise time advances to the next critical
+      state, tau = min_c (V*_c - dV_c) / Q_c, and every deficit grows by Q_c tau;
+(iii) :meth:`~DryingModel.invade` - the pore behind the chosen cluster's largest interface
+      throat empties, its liquid stays in the cluster (redistribution), the cluster is
+      relabelled and split;
+(iv)  :meth:`~DryingModel.pressures` - curvatures and pore pressures from the deficits
+      (only when the scene has a coupling, or for a snapshot);
+(v)   :meth:`~DryingModel.deform` - the coupling (mechanics) moves the grains and changes
+      the throat radii; clusters pushed past their new critical deficit burst in (ii) of
+      the next pass.
+
+Everything that changes during a run lives in one :class:`RunState`, created with the
+model. A result (:meth:`DryingModel.result`) is that state after its last recorded event;
+a stop requested from outside (:meth:`DryingModel.request_stop`, e.g. by a signal handler)
+takes effect right after the next record, so an interrupted result is always consistent.
 
 Deterministic tie-breaks (documented in the README):
 
@@ -23,20 +34,38 @@ Deterministic tie-breaks (documented in the README):
 
 from __future__ import annotations
 
+import logging
 import time as _time
 from dataclasses import dataclass, field
-from typing import Any, Callable
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from scipy import ndimage
 
+from .clusters import critical_deficits, invasion_throats, split_deficit
 from .errors import NetmodelError
-from .meniscus import cluster_curvature, cluster_max_radius, meniscus_volume
+from .meniscus import cluster_curvature, cluster_max_radius
 from .network import Network, initial_throat_radii
 from .vapour import Menisci, VapourSolver, find_menisci
 
+log = logging.getLogger(__name__)
+
 #: a cluster whose deficit is within this fraction of its critical deficit is critical
 CRITICAL_RTOL = 1e-12
+
+
+class StalledError(NetmodelError):
+    """No cluster evaporates although liquid is left (cannot happen for a valid scene)."""
+
+
+class EventRecord(NamedTuple):
+    """One row of ``/series``: the state just after an event (row 0: the saturated state)."""
+
+    time_nd: float  #: t~ of the event
+    saturation: float  #: S just after it
+    rate_nd: float  #: e~ of the pattern it left
+    invaded_pore: int  #: flat index j*nx+i of the pore emptied; -1 in row 0
+    cluster_count: int  #: liquid clusters it left
 
 
 @dataclass
@@ -50,27 +79,181 @@ class Snapshot:
     pressure: np.ndarray  #: (ny, nx) gauge pressure of the liquid, Pa; 0 in air
     cluster: np.ndarray  #: (ny, nx) cluster id, -1 in air
     front_depth: np.ndarray  #: (nx,) deepest air row connected to the open face, -1 if none
-    extra: dict[str, np.ndarray] = field(default_factory=dict)
+    extra: dict[str, np.ndarray] = field(default_factory=dict)  #: coupling fields
+
+
+class Pattern(NamedTuple):
+    """The interface of the current occupancy: its menisci and the cluster owning each."""
+
+    menisci: Menisci
+    owner: np.ndarray
+
+
+class Step(NamedTuple):
+    """Outcome of stage (ii): the cluster that invades, the pore behind its invasion
+    throat, the time step taken (s) and whether it was a burst (no time step)."""
+
+    cluster: int
+    pore: int
+    dt: float
+    burst: bool
 
 
 @dataclass
-class DryingResult:
-    """Everything a run produces; written to HDF5 by :mod:`netmodel.results`."""
+class RunState:
+    """Everything that changes during one run (SI units).
 
-    series: dict[str, np.ndarray]
-    snapshots: list[Snapshot]
-    breakthrough: dict[str, float] | None
-    network: dict[str, np.ndarray]
-    final: dict[str, np.ndarray]
-    timing: dict[str, float]
-    stop_reason: str
-    complete: bool
-    mechanics: dict[str, np.ndarray] = field(default_factory=dict)
-    mechanics_flags: dict[str, float | int] = field(default_factory=dict)
+    Pattern: ``liquid`` (ny, nx) bool and ``cluster`` (ny, nx) ids (-1 in air); per cluster
+    id: ``deficit`` (m^3, evaporated from flat menisci net of redistribution), ``n_pores``,
+    ``alive``; the current throat radii (m); time (s) and the volume evaporated (m^3).
+    Record: the committed ``rows``, the event ``pending`` until its rates are known,
+    ``snapshots``, ``breakthrough`` and why the run stopped.
+    """
+
+    liquid: np.ndarray
+    cluster: np.ndarray
+    deficit: np.ndarray
+    n_pores: np.ndarray
+    alive: np.ndarray
+    throat_radius_vertical: np.ndarray
+    throat_radius_horizontal: np.ndarray
+    time: float = 0.0
+    evaporated: float = 0.0
+    rows: list[EventRecord] = field(default_factory=list)
+    pending: EventRecord | None = None
+    snapshots: list[Snapshot] = field(default_factory=list)
+    breakthrough: dict[str, float] | None = None
+    stop_reason: str = "interrupted"
+    stop_requested: str | None = None
+    failure: str | None = None
+    curvature_guess: np.ndarray = field(default_factory=lambda: np.zeros(1))
+    vapour_seconds: float = 0.0
+    mechanics_seconds: float = 0.0
+    started: float | None = None  #: perf_counter at the start of run()
+    finished: float | None = None
+
+    @classmethod
+    def saturated(cls, ny: int, nx: int, r_v: np.ndarray, r_h: np.ndarray) -> "RunState":
+        """The initial state: every pore liquid, one cluster with zero deficit."""
+        return cls(liquid=np.ones((ny, nx), dtype=bool),
+                   cluster=np.zeros((ny, nx), dtype=np.int64), deficit=np.zeros(1),
+                   n_pores=np.array([ny * nx], dtype=np.int64), alive=np.array([True]),
+                   throat_radius_vertical=r_v.copy(), throat_radius_horizontal=r_h.copy())
+
+    @property
+    def n_ids(self) -> int:
+        return len(self.deficit)
+
+    @property
+    def events(self) -> int:
+        """Events recorded so far (row 0 is not an event)."""
+        return max(len(self.rows) - 1, 0)
+
+    def new_ids(self, count: int) -> np.ndarray:
+        """Append ``count`` fresh cluster ids (zero deficit, alive) and return them."""
+        start = self.n_ids
+        self.deficit = np.concatenate([self.deficit, np.zeros(count)])
+        self.n_pores = np.concatenate([self.n_pores, np.zeros(count, dtype=np.int64)])
+        self.alive = np.concatenate([self.alive, np.ones(count, dtype=bool)])
+        return np.arange(start, start + count)
+
+    def retire(self, c: int) -> None:
+        """Cluster id ``c`` no longer exists (emptied, or split into new ids)."""
+        self.alive[c] = False
+        self.deficit[c] = 0.0
+        self.n_pores[c] = 0
 
 
-class StalledError(NetmodelError):
-    """No cluster evaporates although liquid is left (cannot happen for a valid scene)."""
+@runtime_checkable
+class Coupling(Protocol):
+    """What the engine and the CLI use of a step-(v) coupling (mechanics).
+
+    ``None`` stands for "no coupling" (a rigid medium): then nothing of this is built and
+    the mechanics code is never imported.
+    """
+
+    name: str  #: the model's name, e.g. ``mechanics.model``
+
+    def deform(self, model: "DryingModel", pressure: np.ndarray) -> None:
+        """Step (v): equilibrium under ``pressure`` (ny, nx) Pa; update the model's radii.
+
+        Appends one row to its series. Raises :class:`NetmodelError` when it cannot go on
+        (after appending a row that says so)."""
+
+    def series(self, n_rows: int) -> dict[str, np.ndarray]:
+        """Per-event series (``/series/...``), the first ``n_rows`` rows."""
+
+    def fields(self) -> dict[str, np.ndarray]:
+        """The current state's fields (``/mechanics/...``)."""
+
+    def snapshot_fields(self, model: "DryingModel") -> dict[str, np.ndarray]:
+        """Fields stored with a snapshot (``/snapshots/<k>/...``)."""
+
+    def flags(self) -> dict[str, float | int]:
+        """Run-level counts of events the model flags (``/mechanics`` attributes)."""
+
+    def warnings(self) -> list[str]:
+        """One line per validity concern of the run so far (empty if none)."""
+
+
+class Observer(Protocol):
+    """Watches a run; called by the engine, never changes its physics."""
+
+    def on_advance(self, model: "DryingModel", saturation_before: float,
+                   time_before_nd: float) -> None:
+        """Time advanced in stage (ii) from (``saturation_before``, ``time_before_nd``)."""
+
+    def on_record(self, model: "DryingModel", record: EventRecord) -> None:
+        """An event was committed (row 0, the saturated state, included)."""
+
+
+class SnapshotRecorder:
+    """Stores the pattern when S passes each requested saturation, and at breakthrough."""
+
+    def __init__(self, saturations):
+        self.pending = sorted(saturations, reverse=True)
+
+    def on_advance(self, model, saturation_before, time_before_nd):
+        sat = model.saturation()
+        rate_nd = model.state.rows[-1].rate_nd  # constant over the interval
+        while self.pending and sat <= self.pending[0]:
+            s = self.pending.pop(0)
+            t_s = time_before_nd + (saturation_before - s) / rate_nd if rate_nd > 0 \
+                else time_before_nd
+            model.state.snapshots.append(model.snapshot("saturation", s, t_s))
+
+    def on_record(self, model, record):
+        bt = model.state.breakthrough
+        if bt is not None and bt["time_nd"] == record.time_nd and record.invaded_pore >= 0 \
+                and record.invaded_pore // model.network.nx == model.network.ny - 1 \
+                and not any(s.kind == "breakthrough" for s in model.state.snapshots):
+            model.state.snapshots.append(
+                model.snapshot("breakthrough", record.saturation, record.time_nd))
+
+
+class ProgressObserver:
+    """Calls ``callback(events, S, t~, fraction)`` after every recorded event.
+
+    ``fraction`` in [0, 1] is the deepest invaded row over ny (breakthrough stops) or the
+    share of the liquid to evaporate that has gone (saturation stops).
+    """
+
+    def __init__(self, callback):
+        self.callback = callback
+        self.deepest = -1
+
+    def on_advance(self, model, saturation_before, time_before_nd):
+        pass
+
+    def on_record(self, model, record):
+        net, stop = model.network, model.scene["stop"]
+        if record.invaded_pore >= 0:
+            self.deepest = max(self.deepest, record.invaded_pore // net.nx)
+        if stop["at"] == "breakthrough":
+            fraction = (self.deepest + 1) / net.ny
+        else:
+            fraction = (1.0 - record.saturation) / (1.0 - stop["saturation"])
+        self.callback(model.state.events, record.saturation, record.time_nd, fraction)
 
 
 def front_depth(liquid: np.ndarray) -> np.ndarray:
@@ -83,20 +266,29 @@ def front_depth(liquid: np.ndarray) -> np.ndarray:
     return np.where(connected, rows, -1).max(axis=0)
 
 
+def build_coupling(scene: dict) -> Coupling | None:
+    """The scene's step-(v) coupling, or None for a rigid medium (mechanics not imported)."""
+    if scene["mechanics"]["model"] == "rigid":
+        return None
+    from .coupling import MechanicsCoupling
+
+    return MechanicsCoupling(scene)
+
+
 class DryingModel:
-    """State of one drying run: occupancy, clusters and their deficits, time.
+    """One drying run of a resolved scene: the stages of §2.1 and the run state.
 
     Parameters
     ----------
     scene : resolved scene dict (see :mod:`netmodel.scene`).
-    coupling : step (v). ``"auto"`` (default) builds a
-        :class:`~netmodel.coupling.MechanicsCoupling` for a deformable scene and nothing
-        at all for ``mechanics.model = "rigid"`` (the mechanics package is not even
-        imported). Any object with ``after_event(model)``, ``snapshot_fields(model)``,
-        ``series(n_rows)`` and ``fields()`` may be passed instead; ``None`` forces rigid.
+    coupling : step (v). ``"auto"`` (default) builds the scene's coupling
+        (:func:`build_coupling`: none for ``mechanics.model = "rigid"``); ``None`` forces a
+        rigid medium; any :class:`Coupling` may be passed instead.
+    observers : extra :class:`Observer` objects (progress displays, ...); the snapshot
+        recorder of ``output.snapshots`` is always installed.
     """
 
-    def __init__(self, scene: dict, coupling: Any = "auto"):
+    def __init__(self, scene: dict, coupling: Any = "auto", observers=()):
         self.scene = scene
         self.network = net = Network.from_scene(scene)
         fluid = scene["fluid"]
@@ -110,16 +302,10 @@ class DryingModel:
         )
         self.throat_radius_initial_vertical = r_v
         self.throat_radius_initial_horizontal = r_h
-        self.throat_radius_vertical = r_v.copy()
-        self.throat_radius_horizontal = r_h.copy()
         self.key_v, self.key_h = net.throat_keys()
-        if isinstance(coupling, str) and coupling == "auto":
-            coupling = None
-            if scene["mechanics"]["model"] != "rigid":
-                from .coupling import MechanicsCoupling
-
-                coupling = MechanicsCoupling(scene)
-        self.coupling = coupling
+        self.coupling = build_coupling(scene) if isinstance(coupling, str) and coupling == "auto" \
+            else coupling
+        self.observers = [SnapshotRecorder(scene["output"]["snapshots"]), *observers]
 
         # dimensionless scales (§3.2): e0 in m/s, t0 in s
         phi_sat = 1.0
@@ -129,293 +315,298 @@ class DryingModel:
         self.open_area = net.nx * net.lattice_spacing**2
         self.total_volume = net.nx * net.ny * net.pore_volume
 
-        ny, nx = net.ny, net.nx
-        self.liquid = np.ones((ny, nx), dtype=bool)
-        self.cluster = np.zeros((ny, nx), dtype=np.int64)
-        self.deficit = np.zeros(1)  #: per cluster id, m^3
-        self.n_pores = np.array([ny * nx], dtype=np.int64)
-        self.alive = np.array([True])
-        self.time = 0.0  #: s
-        self._curvature_guess = np.zeros(1)  #: last curvatures, a warm start only
-        self.evaporated = 0.0  #: m^3
+        self.state = RunState.saturated(net.ny, net.nx, r_v, r_h)
 
-    # ----------------------------------------------------------------- clusters
+    # ------------------------------------------------------- views of the state
+    @property
+    def liquid(self) -> np.ndarray:
+        return self.state.liquid
+
+    @property
+    def cluster(self) -> np.ndarray:
+        return self.state.cluster
+
+    @property
+    def deficit(self) -> np.ndarray:
+        return self.state.deficit
+
+    @property
+    def n_pores(self) -> np.ndarray:
+        return self.state.n_pores
+
+    @property
+    def alive(self) -> np.ndarray:
+        return self.state.alive
+
+    @property
+    def throat_radius_vertical(self) -> np.ndarray:
+        return self.state.throat_radius_vertical
+
+    @property
+    def throat_radius_horizontal(self) -> np.ndarray:
+        return self.state.throat_radius_horizontal
+
     @property
     def n_ids(self) -> int:
-        return len(self.deficit)
+        return self.state.n_ids
+
+    # ----------------------------------------------------------------- pattern
+    def pattern(self) -> Pattern:
+        """Interface throats of the current occupancy and radii, with their owners."""
+        s = self.state
+        m = find_menisci(s.liquid, s.throat_radius_vertical, s.throat_radius_horizontal,
+                         self.key_v, self.key_h)
+        return Pattern(m, s.cluster.ravel()[m.liquid_pore])
 
     def menisci(self) -> tuple[Menisci, np.ndarray]:
-        """Interface throats of the current pattern and the cluster id owning each."""
-        m = find_menisci(self.liquid, self.throat_radius_vertical,
-                         self.throat_radius_horizontal, self.key_v, self.key_h)
-        return m, self.cluster.ravel()[m.liquid_pore]
+        """(menisci, owner) of the current pattern (see :meth:`pattern`)."""
+        return tuple(self.pattern())
 
     def critical_deficits(self, m: Menisci, owner: np.ndarray) -> np.ndarray:
-        """V*_c (m^3) per cluster id; V_p for single-pore clusters; inf for dead ids.
-
-        A cluster cannot lose more than the liquid it holds, so V*_c is capped at
-        n_c V_p: if its menisci could take up more than that (throats comparable to the
-        pore size, which deformation can produce), it dries out pore by pore before any
-        meniscus reaches its hemisphere. Under normal radii (r < 0.8 a) the cap never binds.
-        """
-        vstar = np.bincount(
-            owner,
-            meniscus_volume(2.0 / cluster_max_radius(owner, m.radius, self.n_ids)[owner], m.radius),
-            minlength=self.n_ids,
-        )
-        capacity = self.n_pores * self.network.pore_volume
-        vstar = np.where(self.n_pores == 1, self.network.pore_volume, np.minimum(vstar, capacity))
-        return np.where(self.alive, vstar, np.inf)
-
-    def curvatures(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:
-        """C_c (1/m) per cluster id; single-pore clusters pin at 2 / max r (spec §3)."""
-        if m is None:
-            m, owner = self.menisci()
-        rmax = cluster_max_radius(owner, m.radius, self.n_ids)
-        guess = self._curvature_guess
-        if len(guess) < self.n_ids:
-            guess = np.concatenate([guess, np.zeros(self.n_ids - len(guess))])
-        c = cluster_curvature(self.deficit, owner, m.radius, self.n_ids, rmax=rmax, guess=guess)
-        single = (self.n_pores == 1) & (rmax > 0)
-        c = np.where(single, 2.0 / np.where(rmax > 0, rmax, 1.0), c)
-        c = np.where(self.alive, c, 0.0)
-        self._curvature_guess = c
-        return c
-
-    def pressure(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:
-        """Gauge pressure of every pore (Pa, (ny, nx)): -gamma C_c in liquid, 0 in air."""
-        c = self.curvatures(m, owner)
-        p = -self.surface_tension * c[np.maximum(self.cluster, 0)]
-        return np.where(self.liquid, p, 0.0)
-
-    def invasion_throats(self, m: Menisci, owner: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per cluster id, the meniscus index of its largest throat (tie: smallest key).
-
-        Returns (meniscus index, key); -1 and a huge key for ids without menisci.
-        """
-        order = np.lexsort((m.key, -m.radius, owner))
-        ids, first = np.unique(owner[order], return_index=True)
-        best = np.full(self.n_ids, -1, dtype=np.int64)
-        best[ids] = order[first]
-        key = np.full(self.n_ids, np.iinfo(np.int64).max, dtype=np.int64)
-        key[ids] = m.key[best[ids]]
-        return best, key
+        """V*_c (m^3) per cluster id (see :func:`netmodel.clusters.critical_deficits`)."""
+        s = self.state
+        return critical_deficits(owner, m.radius, s.n_pores, s.alive, self.network.pore_volume)
 
     def saturation(self) -> float:
         """Liquid volume over total pore volume (-)."""
-        alive = self.alive
-        liquid = np.sum(self.n_pores[alive] * self.network.pore_volume - self.deficit[alive])
+        s = self.state
+        liquid = np.sum(s.n_pores[s.alive] * self.network.pore_volume - s.deficit[s.alive])
         return float(liquid / self.total_volume)
-
-    def _new_ids(self, count: int) -> np.ndarray:
-        start = self.n_ids
-        self.deficit = np.concatenate([self.deficit, np.zeros(count)])
-        self.n_pores = np.concatenate([self.n_pores, np.zeros(count, dtype=np.int64)])
-        self.alive = np.concatenate([self.alive, np.ones(count, dtype=bool)])
-        return np.arange(start, start + count)
-
-    def invade(self, c: int, pore: int) -> None:
-        """Empty ``pore`` of cluster ``c``; redistribute its liquid; relabel and split."""
-        ny, nx = self.liquid.shape
-        j, i = divmod(pore, nx)
-        self.liquid[j, i] = False
-        self.cluster[j, i] = -1
-        v_p = self.network.pore_volume
-        remaining = self.deficit[c] - v_p
-        n_left = self.n_pores[c] - 1
-        if n_left == 0:
-            self.alive[c] = False
-            self.deficit[c] = 0.0
-            self.n_pores[c] = 0
-            return
-        ys, xs = np.nonzero(self.cluster == c)
-        y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
-        sub = self.cluster[y0:y1, x0:x1] == c
-        lab, count = ndimage.label(sub)
-        if count == 1:
-            self.deficit[c] = remaining
-            self.n_pores[c] = n_left
-            return
-        ids = self._new_ids(count)
-        box = self.cluster[y0:y1, x0:x1]
-        box[sub] = ids[lab[sub] - 1]
-        self.n_pores[ids] = np.bincount(lab[sub] - 1, minlength=count)
-        self.alive[c] = False
-        self.deficit[c] = 0.0
-        self.n_pores[c] = 0
-        self.deficit[ids] = self._split_deficit(remaining, ids)
-
-    def _split_deficit(self, remaining: float, ids: np.ndarray) -> np.ndarray:
-        """Share a split cluster's deficit among its parts (spec §3, splitting rules)."""
-        counts = self.n_pores[ids]
-        if remaining <= 0:
-            return remaining * counts / counts.sum()
-        m, owner = self.menisci()
-        sel = np.isin(owner, ids)
-        local = np.searchsorted(ids, owner[sel])
-        r = m.radius[sel]
-        rmax = r.max()
-        parts_star = np.bincount(local, meniscus_volume(2.0 / rmax, r), minlength=len(ids))
-        v_star = parts_star.sum()
-        if remaining >= v_star:
-            # Each part sits at the union's critical curvature; the excess goes to the part
-            # owning the largest throat. A part cannot hold more deficit than its liquid
-            # (n_k V_p: a single pore dries at V_p), so any surplus passes on to the part
-            # with the next-largest throat. This keeps the volume balance exact.
-            shares = parts_star.copy()
-            order = np.lexsort((m.key[sel], -r))
-            _, first = np.unique(local[order], return_index=True)
-            parts_by_throat = local[order][np.sort(first)]
-            capacity = counts * self.network.pore_volume
-            surplus = remaining - v_star
-            for k in parts_by_throat:
-                take = min(surplus, capacity[k] - shares[k])
-                shares[k] += take
-                surplus -= take
-                if surplus <= 0:
-                    break
-            return shares
-        zero = np.zeros(len(r), dtype=np.int64)
-        c_common = cluster_curvature(np.array([remaining]), zero, r, 1)[0]
-        parts = np.bincount(local, meniscus_volume(c_common, r), minlength=len(ids))
-        return remaining * parts / parts.sum()
-
-    # --------------------------------------------------------------- the loop
-    def rates(self, m: Menisci, owner: np.ndarray) -> np.ndarray:
-        """Q_c (m^3/s) per cluster id from a fresh vapour solve of the current pattern."""
-        psi, psi_bl = self.vapour.solve(self.liquid, self.throat_radius_vertical,
-                                        self.throat_radius_horizontal, m)
-        q_m = self.vapour.meniscus_rates(m, psi, psi_bl, self.liquid_density)
-        return np.bincount(owner, q_m, minlength=self.n_ids)
 
     def rate_nd(self, q: np.ndarray) -> float:
         """e~ = (sum Q_c / open area) / e0 (-)."""
-        return float(q[self.alive].sum() / self.open_area / self.e0)
+        return float(q[self.state.alive].sum() / self.open_area / self.e0)
 
-    def snapshot(self, kind: str, saturation: float, time_nd: float) -> Snapshot:
-        extra = self.coupling.snapshot_fields(self) if self.coupling is not None else {}
-        return Snapshot(kind, saturation, time_nd, self.liquid.copy(), self.pressure(),
-                        self.cluster.copy(), front_depth(self.liquid), extra)
+    # ------------------------------------------------------------ (i) rates
+    def rates(self, m: Menisci, owner: np.ndarray) -> np.ndarray:
+        """Stage (i): Q_c (m^3/s) per cluster id from a vapour solve of the pattern."""
+        s = self.state
+        if not s.alive.any():
+            return np.zeros(s.n_ids)
+        t = _time.perf_counter()
+        psi, psi_bl = self.vapour.solve(s.liquid, s.throat_radius_vertical,
+                                        s.throat_radius_horizontal, m)
+        q_m = self.vapour.meniscus_rates(m, psi, psi_bl, self.liquid_density)
+        s.vapour_seconds += _time.perf_counter() - t
+        return np.bincount(owner, q_m, minlength=s.n_ids)
 
-    def run(self, progress: Callable[[int, float, float, float], None] | None = None) -> DryingResult:
-        """Dry until the scene's stop condition; interruptible (see ``partial``).
+    # ---------------------------------------------------- (ii) advance time
+    def advance(self, pattern: Pattern, q: np.ndarray) -> Step:
+        """Stage (ii): bursts first, else advance to the next critical state.
 
-        ``progress(events, S, t~, fraction)`` is called after every event; ``fraction`` in
-        [0, 1] is the deepest invaded row over ny (breakthrough stops) or the share of the
-        liquid to evaporate that has gone (saturation stops).
+        Returns the cluster that invades now: among the critical clusters, the one whose
+        invasion throat has the smallest tie-break key.
         """
-        wall0 = _time.perf_counter()
+        s = self.state
+        m, owner = pattern
+        vstar = self.critical_deficits(m, owner)
+        critical = s.alive & (s.deficit >= vstar * (1.0 - CRITICAL_RTOL))
+        dt, burst = 0.0, bool(critical.any())
+        if not burst:
+            with np.errstate(divide="ignore", invalid="ignore"):
+                tau = np.where(s.alive & (q > 0), (vstar - s.deficit) / q, np.inf)
+            c_next = int(np.argmin(tau))
+            dt = float(tau[c_next])
+            if not np.isfinite(dt):
+                raise StalledError("no liquid cluster evaporates, but liquid is left")
+            sat_before, t_before_nd = self.saturation(), s.time / self.t0
+            s.deficit = np.where(s.alive, s.deficit + q * dt, s.deficit)
+            s.evaporated += float(q[s.alive].sum()) * dt
+            s.time += dt
+            for obs in self.observers:
+                obs.on_advance(self, sat_before, t_before_nd)
+            critical = s.alive & (s.deficit >= vstar * (1.0 - CRITICAL_RTOL))
+            critical[c_next] = True
+        best, key = invasion_throats(owner, m.radius, m.key, s.n_ids)
+        c = int(np.argmin(np.where(critical, key, np.iinfo(np.int64).max)))
+        return Step(c, int(m.liquid_pore[best[c]]), dt, burst)
+
+    # ------------------------------------------- (iii) invade, redistribute, split
+    def invade(self, c: int, pore: int) -> None:
+        """Stage (iii): empty ``pore`` of cluster ``c``; redistribute its liquid; split."""
+        s = self.state
+        nx = self.network.nx
+        j, i = divmod(pore, nx)
+        s.liquid[j, i] = False
+        s.cluster[j, i] = -1
+        remaining = s.deficit[c] - self.network.pore_volume  # redistribution
+        n_left = s.n_pores[c] - 1
+        if n_left == 0:
+            s.retire(c)
+            return
+        ys, xs = np.nonzero(s.cluster == c)
+        y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+        sub = s.cluster[y0:y1, x0:x1] == c
+        lab, count = ndimage.label(sub)
+        if count == 1:
+            s.deficit[c] = remaining
+            s.n_pores[c] = n_left
+            return
+        ids = s.new_ids(count)
+        box = s.cluster[y0:y1, x0:x1]
+        box[sub] = ids[lab[sub] - 1]
+        s.n_pores[ids] = np.bincount(lab[sub] - 1, minlength=count)
+        s.retire(c)
+        s.deficit[ids] = self._split_deficit(remaining, ids)
+
+    def _split_deficit(self, remaining: float, ids: np.ndarray) -> np.ndarray:
+        """The split rule (:func:`netmodel.clusters.split_deficit`) on the new parts."""
+        counts = self.state.n_pores[ids]
+        if remaining <= 0:
+            return split_deficit(remaining, counts, None, None, None, self.network.pore_volume)
+        m, owner = self.pattern()
+        sel = np.isin(owner, ids)
+        return split_deficit(remaining, counts, np.searchsorted(ids, owner[sel]),
+                             m.radius[sel], m.key[sel], self.network.pore_volume)
+
+    # ------------------------------------------------- (iv) curvatures, pressures
+    def curvatures(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:
+        """C_c (1/m) per cluster id; single-pore clusters pin at 2 / max r (spec §3)."""
+        s = self.state
+        if m is None:
+            m, owner = self.pattern()
+        rmax = cluster_max_radius(owner, m.radius, s.n_ids)
+        guess = s.curvature_guess
+        if len(guess) < s.n_ids:
+            guess = np.concatenate([guess, np.zeros(s.n_ids - len(guess))])
+        c = cluster_curvature(s.deficit, owner, m.radius, s.n_ids, rmax=rmax, guess=guess)
+        single = (s.n_pores == 1) & (rmax > 0)
+        c = np.where(single, 2.0 / np.where(rmax > 0, rmax, 1.0), c)
+        c = np.where(s.alive, c, 0.0)
+        s.curvature_guess = c
+        return c
+
+    def pressures(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:
+        """Stage (iv): gauge pressure of every pore (Pa, (ny, nx)): -gamma C_c in liquid, 0 in air."""
+        c = self.curvatures(m, owner)
+        p = -self.surface_tension * c[np.maximum(self.state.cluster, 0)]
+        return np.where(self.state.liquid, p, 0.0)
+
+    pressure = pressures
+
+    # ------------------------------------------------ (v) mechanics, radii
+    def deform(self, pressure: np.ndarray) -> None:
+        """Stage (v): the coupling moves the grains and updates the throat radii."""
+        t = _time.perf_counter()
+        try:
+            self.coupling.deform(self, pressure)
+        finally:
+            self.state.mechanics_seconds += _time.perf_counter() - t
+
+    # ------------------------------------------------------------- recording
+    def snapshot(self, kind: str, saturation: float, time_nd: float) -> Snapshot:
+        """The current pattern with its pressures (and the coupling's fields)."""
+        s = self.state
+        extra = self.coupling.snapshot_fields(self) if self.coupling is not None else {}
+        return Snapshot(kind, saturation, time_nd, s.liquid.copy(), self.pressures(),
+                        s.cluster.copy(), front_depth(s.liquid), extra)
+
+    def _commit(self, q: np.ndarray) -> EventRecord:
+        """Complete the pending record with the rates of the pattern it left; notify."""
+        s = self.state
+        record = s.pending._replace(rate_nd=self.rate_nd(q))
+        s.rows.append(record)
+        s.pending = None
         net = self.network
-        stop = self.scene["stop"]
-        pending = sorted(self.scene["output"]["snapshots"], reverse=True)
-        self._rows: list[tuple] = []
-        self._snapshots: list[Snapshot] = []
-        self._breakthrough: dict[str, float] | None = None
-        self._stop_reason = "interrupted"
-        self._wall0 = wall0
-        self.vapour_seconds = 0.0
-        self.mechanics_seconds = 0.0
+        if s.breakthrough is None and record.invaded_pore >= 0 \
+                and record.invaded_pore // net.nx == net.ny - 1:
+            s.breakthrough = {"saturation": record.saturation, "time_nd": record.time_nd,
+                              "rate_nd": record.rate_nd}
+        for obs in self.observers:
+            obs.on_record(self, record)
+        return record
 
-        m, owner = self.menisci()
-        t_v = _time.perf_counter()
-        q = self.rates(m, owner)
-        self.vapour_seconds += _time.perf_counter() - t_v
-        sat = self.saturation()
-        self._rows.append((0.0, sat, self.rate_nd(q), -1, int(self.alive.sum())))
+    def _stop_reason(self, record: EventRecord) -> str | None:
+        s, stop = self.state, self.scene["stop"]
+        if s.failure is not None:
+            return "failed"
+        if stop["at"] == "breakthrough" and s.breakthrough is not None:
+            return "breakthrough"
+        if not s.alive.any():
+            return "dry"
+        if stop["at"] == "saturation" and record.saturation <= stop["saturation"]:
+            return "saturation"
+        if s.stop_requested is not None:
+            return s.stop_requested
+        return None
 
-        deepest = -1  # deepest row invaded so far: the progress towards breakthrough
-        while True:
-            vstar = self.critical_deficits(m, owner)
-            critical = self.alive & (self.deficit >= vstar * (1.0 - CRITICAL_RTOL))
-            if not critical.any():
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    tau = np.where(self.alive & (q > 0), (vstar - self.deficit) / q, np.inf)
-                c_next = int(np.argmin(tau))
-                dt = float(tau[c_next])
-                if not np.isfinite(dt):
-                    raise StalledError("no liquid cluster evaporates, but liquid is left")
-                e_nd = self.rate_nd(q)
-                sat_prev, t_prev_nd = sat, self.time / self.t0
-                self.deficit = np.where(self.alive, self.deficit + q * dt, self.deficit)
-                self.evaporated += float(q[self.alive].sum()) * dt
-                self.time += dt
-                sat = self.saturation()
-                while pending and sat <= pending[0]:
-                    s = pending.pop(0)
-                    t_s = t_prev_nd + (sat_prev - s) / e_nd if e_nd > 0 else t_prev_nd
-                    self._snapshots.append(self.snapshot("saturation", s, t_s))
-                critical = self.alive & (self.deficit >= vstar * (1.0 - CRITICAL_RTOL))
-                critical[c_next] = True
-            best, key = self.invasion_throats(m, owner)
-            c = int(np.argmin(np.where(critical, key, np.iinfo(np.int64).max)))
-            pore = int(m.liquid_pore[best[c]])
-            self.invade(c, pore)
-            if self.coupling is not None:
-                t_m = _time.perf_counter()
-                self.coupling.after_event(self)
-                self.mechanics_seconds += _time.perf_counter() - t_m
-            m, owner = self.menisci()
-            t_v = _time.perf_counter()
-            q = self.rates(m, owner) if self.alive.any() else np.zeros(self.n_ids)
-            self.vapour_seconds += _time.perf_counter() - t_v
-            sat = self.saturation()
-            e_nd = self.rate_nd(q)
-            t_nd = self.time / self.t0
-            self._rows.append((t_nd, sat, e_nd, pore, int(self.alive.sum())))
-            deepest = max(deepest, pore // net.nx)
-            if progress is not None:
-                if stop["at"] == "breakthrough":
-                    fraction = (deepest + 1) / net.ny
-                else:
-                    fraction = (1.0 - sat) / (1.0 - stop["saturation"])
-                progress(len(self._rows) - 1, sat, t_nd, fraction)
-            if self._breakthrough is None and pore // net.nx == net.ny - 1:
-                self._breakthrough = {"saturation": sat, "time_nd": t_nd, "rate_nd": e_nd}
-                self._snapshots.append(self.snapshot("breakthrough", sat, t_nd))
-                if stop["at"] == "breakthrough":
-                    self._stop_reason = "breakthrough"
+    def request_stop(self, reason: str = "interrupted") -> None:
+        """Stop right after the next recorded event (safe to call from a signal handler)."""
+        self.state.stop_requested = reason
+
+    # --------------------------------------------------------------- the loop
+    def run(self) -> "Result":
+        """Dry until the scene's stop condition (or a requested stop); return the result.
+
+        A coupling failure (:class:`NetmodelError` from stage v) is recorded with its
+        event, the run stops with ``stop_reason = "failed"`` and the error is raised again;
+        :meth:`result` then returns the consistent partial result.
+        """
+        s = self.state
+        s.started = _time.perf_counter()
+        s.pending = EventRecord(0.0, self.saturation(), float("nan"), -1, int(s.alive.sum()))
+        try:
+            while True:
+                pattern = self.pattern()
+                q = self.rates(*pattern)                                # (i)
+                record = self._commit(q)
+                reason = self._stop_reason(record)
+                if reason is not None:
+                    s.stop_reason = reason
                     break
-            if not self.alive.any():
-                self._stop_reason = "dry"
-                break
-            if stop["at"] == "saturation" and sat <= stop["saturation"]:
-                self._stop_reason = "saturation"
-                break
-        return self.partial(complete=True)
+                step = self.advance(pattern, q)                         # (ii)
+                self.invade(step.cluster, step.pore)                    # (iii)
+                s.pending = EventRecord(s.time / self.t0, self.saturation(), float("nan"),
+                                        step.pore, int(s.alive.sum()))
+                if self.coupling is not None:
+                    try:
+                        self.deform(self.pressures())                   # (iv), (v)
+                    except NetmodelError as exc:
+                        s.failure = str(exc)
+        except NetmodelError:
+            s.stop_reason = "failed"
+            raise
+        finally:
+            s.finished = _time.perf_counter()
+        if s.failure is not None:
+            raise NetmodelError(s.failure)
+        return self.result()
 
-    def partial(self, complete: bool = False) -> DryingResult:
-        """The result so far; after an interruption, everything up to the last full event."""
-        rows = list(getattr(self, "_rows", []))
-        cols = list(zip(*rows)) if rows else [[]] * 5
-        series = {
-            "time_nd": np.array(cols[0], dtype=float),
-            "saturation": np.array(cols[1], dtype=float),
-            "rate_nd": np.array(cols[2], dtype=float),
-            "invaded_pore": np.array(cols[3], dtype=np.int64),
-            "cluster_count": np.array(cols[4], dtype=np.int64),
-        }
-        wall = _time.perf_counter() - getattr(self, "_wall0", _time.perf_counter())
-        n_events = max(len(rows) - 1, 0)
-        timing = {
-            "wall_time_s": wall,
-            "vapour_solve_s": getattr(self, "vapour_seconds", 0.0),
-            "events": float(n_events),
-            "events_per_s": n_events / wall if wall > 0 else 0.0,
-        }
-        network = {
-            "throat_radius_initial_vertical": self.throat_radius_initial_vertical,
-            "throat_radius_initial_horizontal": self.throat_radius_initial_horizontal,
-            "throat_radius_vertical": self.throat_radius_vertical,
-            "throat_radius_horizontal": self.throat_radius_horizontal,
-        }
-        final = {"liquid": self.liquid.copy(), "cluster": self.cluster.copy()}
-        mechanics, mechanics_flags = {}, {}
+    def result(self) -> "Result":
+        """The run's result: the state after its last recorded event.
+
+        ``complete`` is true when the run reached its stop condition (breakthrough,
+        saturation, dry); an interrupted or failed run gives ``complete = false`` and
+        ``stop_reason`` ``interrupted`` or ``failed``.
+        """
+        from .result import Record, Result
+        from .scene import Scene
+
+        s = self.state
+        cols = list(zip(*s.rows)) if s.rows else [()] * len(EventRecord._fields)
+        types = (float, float, float, np.int64, np.int64)
+        series = Record({name: np.array(col, dtype=t)
+                         for name, col, t in zip(EventRecord._fields, cols, types)})
+        end = s.finished if s.finished is not None else _time.perf_counter()
+        wall = end - s.started if s.started is not None else 0.0
+        timing = Record(wall_time_s=wall, vapour_solve_s=s.vapour_seconds,
+                        events=float(s.events),
+                        events_per_s=s.events / wall if wall > 0 else 0.0)
+        complete = s.stop_reason not in ("interrupted", "failed")
+        result = Result(
+            scene=Scene(self.scene), run_mode="drying", complete=complete,
+            stop_reason=s.stop_reason, series=series,
+            breakthrough=Record(s.breakthrough) if s.breakthrough is not None else None,
+            snapshots=list(s.snapshots),
+            network=Record(throat_radius_initial_vertical=self.throat_radius_initial_vertical,
+                           throat_radius_initial_horizontal=self.throat_radius_initial_horizontal,
+                           throat_radius_vertical=s.throat_radius_vertical.copy(),
+                           throat_radius_horizontal=s.throat_radius_horizontal.copy()),
+            final=Record(liquid=s.liquid.copy(), cluster=s.cluster.copy()), timing=timing)
         if self.coupling is not None:
-            series.update(self.coupling.series(len(rows)))
-            mechanics = self.coupling.fields()
-            mechanics_flags = self.coupling.flags()
-            timing["mechanics_solve_s"] = getattr(self, "mechanics_seconds", 0.0)
-        return DryingResult(series, list(getattr(self, "_snapshots", [])),
-                            getattr(self, "_breakthrough", None), network, final, timing,
-                            getattr(self, "_stop_reason", "interrupted") if complete
-                            else "interrupted", complete, mechanics, mechanics_flags)
+            result.series.update(self.coupling.series(len(s.rows)))
+            result.mechanics = Record(self.coupling.fields())
+            result.mechanics_flags = Record(self.coupling.flags())
+            result.timing["mechanics_solve_s"] = s.mechanics_seconds
+        return result
+

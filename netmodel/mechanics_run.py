@@ -3,35 +3,24 @@
 No vapour and no drying are built. The pressures of ``run.pressure_file`` (a .npy array of
 shape (ny, nx), Pa, gauge: liquid < 0, air 0) are applied to the pre-stressed lattice in one
 solve; ``"paper"`` takes them as one load increment (or ``mechanics.substeps`` increments).
-
-Result layout (same names as drying runs)::
-
-    / attrs            scene, netmodel_version, complete, run_mode = "mechanics"
-    /input/pressure    (ny, nx) Pa, the loads
-    /mechanics/displacement        (ny+1, nx+1, 2) m, x right, y down, particle (I, J) at [J, I]
-    /mechanics/overlap_horizontal  (ny+1, nx) m
-    /mechanics/overlap_vertical    (ny, nx+1) m
-    /mechanics attrs   converged, stable, residual, iterations, open_contacts,
-                       max_displacement_over_R, fallbacks, clipped_throats,
-                       min_tangent_eigenvalue_over_K
-    /network/throat_radius_initial_vertical, ..._horizontal, throat_radius_vertical, ..._horizontal
-    /timing attrs      wall_time_s
+The result is an ordinary :class:`~netmodel.result.Result` with ``run_mode = "mechanics"``;
+its fields are the schema's ``mechanics`` rows (:mod:`netmodel.schema`).
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .coupling import lattice_from_scene, solver_from_scene
+from .coupling import solver_from_scene
 from .errors import InputFileError
 from .mechanics import updated_throat_radii
-from .network import Network, initial_throat_radii
-from .results import atomic_h5, write_group
+from .medium import Medium
+from .network import initial_throat_radii
+from .result import Record, Result
+from .scene import Scene
 
 
 def load_pressure(path: str | Path, shape: tuple[int, int]) -> np.ndarray:
@@ -57,22 +46,14 @@ def load_pressure(path: str | Path, shape: tuple[int, int]) -> np.ndarray:
     return p
 
 
-@dataclass
-class MechanicsOnlyResult:
-    pressure: np.ndarray
-    fields: dict[str, np.ndarray]
-    attrs: dict[str, float | int | bool]
-    network: dict[str, np.ndarray]
-    wall_time_s: float
-
-
-def run_mechanics(scene: dict, pressure: np.ndarray | None = None) -> MechanicsOnlyResult:
+def run_mechanics(scene: dict, pressure: np.ndarray | None = None) -> Result:
     """Equilibrium of the pre-stressed lattice under ``pressure`` (default: the file's)."""
-    net = Network.from_scene(scene)
+    medium = Medium.from_scene(scene)
+    net = medium.network
     if pressure is None:
         pressure = load_pressure(scene["run"]["pressure_file"], (net.ny, net.nx))
     t0 = time.perf_counter()
-    lattice = lattice_from_scene(scene)
+    lattice = medium.lattice()
     solver = solver_from_scene(scene, lattice)
     res = solver.solve(pressure)
     r_v0, r_h0 = initial_throat_radii(net, scene["network"]["mean_throat_radius"],
@@ -85,38 +66,29 @@ def run_mechanics(scene: dict, pressure: np.ndarray | None = None) -> MechanicsO
         initial_radius_vertical=r_v0, initial_radius_horizontal=r_h0,
         initial_overlap=lattice.h0, min_radius=scene["mechanics"]["min_throat_radius"])
     wall = time.perf_counter() - t0
-    attrs = {
-        "converged": bool(res.converged), "stable": bool(res.stable),
-        "residual": float(res.residual), "iterations": int(res.iterations),
-        "open_contacts": int(res.open_contacts),
-        "max_displacement_over_R": float(res.max_displacement_over_R),
-        "fallbacks": int(res.fallbacks), "clipped_throats": int(update.clipped),
-        "min_tangent_eigenvalue_over_K": float(res.min_tangent_eigenvalue_over_K),
-    }
-    fields = {"displacement": res.displacement, "overlap_horizontal": res.overlap_horizontal,
-              "overlap_vertical": res.overlap_vertical}
-    network = {"throat_radius_initial_vertical": r_v0, "throat_radius_initial_horizontal": r_h0,
-               "throat_radius_vertical": update.vertical,
-               "throat_radius_horizontal": update.horizontal}
-    return MechanicsOnlyResult(pressure, fields, attrs, network, wall)
+    flags = Record(
+        converged=bool(res.converged), stable=bool(res.stable),
+        residual=float(res.residual), iterations=int(res.iterations),
+        open_contacts=int(res.open_contacts),
+        max_displacement_over_R=float(res.max_displacement_over_R),
+        fallbacks=int(res.fallbacks), clipped_throats=int(update.clipped),
+        min_tangent_eigenvalue_over_K=float(res.min_tangent_eigenvalue_over_K))
+    return Result(
+        scene=Scene(scene), run_mode="mechanics", complete=True, stop_reason="solved",
+        network=Record(throat_radius_initial_vertical=r_v0, throat_radius_initial_horizontal=r_h0,
+                       throat_radius_vertical=update.vertical,
+                       throat_radius_horizontal=update.horizontal),
+        mechanics=Record(displacement=res.displacement, overlap_horizontal=res.overlap_horizontal,
+                         overlap_vertical=res.overlap_vertical),
+        mechanics_flags=flags, input_pressure=np.asarray(pressure, dtype=float),
+        timing=Record(wall_time_s=wall))
 
 
-def write_mechanics_result(path: str | Path, result: MechanicsOnlyResult, scene_text: str) -> None:
-    with atomic_h5(path) as h5:
-        h5.attrs["scene"] = scene_text
-        h5.attrs["netmodel_version"] = __version__
-        h5.attrs["complete"] = True
-        h5.attrs["run_mode"] = "mechanics"
-        write_group(h5, "input", {"pressure": result.pressure})
-        write_group(h5, "mechanics", result.fields, result.attrs)
-        write_group(h5, "network", result.network)
-        write_group(h5, "timing", attrs={"wall_time_s": result.wall_time_s})
-
-
-def summary(result: MechanicsOnlyResult) -> str:
-    a = result.attrs
+def summary(result: Result) -> str:
+    """One line: converged or not, stability, max |u|/R, open contacts, residual, wall time."""
+    a = result.mechanics_flags
     state = "converged" if a["converged"] else "NOT converged"
     stable = "" if a["stable"] else ", tangent NOT positive definite (unstable)"
     return (f"mechanics {state}{stable}: max |u|/R {a['max_displacement_over_R']:.4g}, "
             f"open contacts {a['open_contacts']}, residual {a['residual']:.3g}, "
-            f"wall {result.wall_time_s:.2f} s")
+            f"wall {result.timing['wall_time_s']:.2f} s")

@@ -1,26 +1,8 @@
-"""HDF5 result files: written to a temporary file beside the target, renamed when whole.
+"""HDF5 result files: written through the schema, to a temporary file, renamed when whole.
 
-Layout (documented in the README; names are a stable contract)::
-
-    /                      attrs: scene (resolved TOML), netmodel_version, complete,
-                                  stop_reason
-    /series/time_nd        (n+1,)  t~ of each event; row 0 is the saturated state
-    /series/saturation     (n+1,)  S just after each event
-    /series/rate_nd        (n+1,)  e~ of the pattern just after each event
-    /series/invaded_pore   (n+1,)  flat index j*nx+i of the pore emptied (-1 in row 0)
-    /series/cluster_count  (n+1,)  liquid clusters just after each event
-    /breakthrough          attrs: saturation, time_nd, rate_nd (absent without BT)
-    /network/throat_radius_initial_vertical    (ny, nx)   m
-    /network/throat_radius_initial_horizontal  (ny, nx-1) m
-    /network/throat_radius_vertical            (ny, nx)   m, at the end of the run
-    /network/throat_radius_horizontal          (ny, nx-1) m, at the end of the run
-    /snapshots/<k>/liquid      (ny, nx) bool   attrs: kind, saturation, time_nd
-    /snapshots/<k>/pressure    (ny, nx) Pa     liquid gauge pressure, 0 in air
-    /snapshots/<k>/cluster     (ny, nx) int    cluster id, -1 in air
-    /snapshots/<k>/front_depth (nx,)    int    deepest air row connected to the top, -1
-    /final/liquid, /final/cluster              the pattern at the end of the run
-    /timing                attrs: wall_time_s, vapour_solve_s, events, events_per_s
-                           (wall-clock figures; the only non-deterministic part)
+The layout is :data:`netmodel.schema.FIELDS` (the README's tables are generated from it).
+:func:`write_result` checks every field of a :class:`~netmodel.result.Result` against the
+schema before it writes anything; :func:`load` reads a file back into a ``Result``.
 """
 
 from __future__ import annotations
@@ -33,8 +15,9 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from . import __version__
-from .drying import DryingResult
+from . import schema
+from .errors import InputFileError
+from .result import Result
 
 
 def write_group(parent, name: str, datasets: dict | None = None, attrs: dict | None = None,
@@ -48,29 +31,32 @@ def write_group(parent, name: str, datasets: dict | None = None, attrs: dict | N
     return group
 
 
-def _write(h5: h5py.File, result: DryingResult, scene_text: str) -> None:
-    h5.attrs["scene"] = scene_text
-    h5.attrs["netmodel_version"] = __version__
-    h5.attrs["complete"] = bool(result.complete)
-    h5.attrs["stop_reason"] = result.stop_reason
-    write_group(h5, "series", result.series)
-    if result.breakthrough is not None:
-        write_group(h5, "breakthrough", attrs=result.breakthrough)
-    write_group(h5, "network", result.network)
-    snaps = h5.create_group("snapshots")
-    for k, snap in enumerate(result.snapshots):
-        g = write_group(snaps, str(k), attrs={"kind": snap.kind, "saturation": snap.saturation,
-                                              "time_nd": snap.time_nd})
-        g.create_dataset("liquid", data=snap.liquid, compression="gzip")
-        g.create_dataset("pressure", data=snap.pressure)
-        g.create_dataset("cluster", data=snap.cluster, compression="gzip")
-        g.create_dataset("front_depth", data=snap.front_depth)
-        for name, values in snap.extra.items():
-            g.create_dataset(name, data=values)
-    if result.mechanics:
-        write_group(h5, "mechanics", result.mechanics, result.mechanics_flags)
-    write_group(h5, "final", result.final, compression="gzip")
-    write_group(h5, "timing", attrs=result.timing)
+def _compress(value) -> dict:
+    """gzip for the occupancy and cluster maps (bool/int, compressible), nothing else."""
+    arr = np.asarray(value)
+    if arr.ndim == 2 and arr.dtype.kind in "bi" and arr.size > 1:
+        return {"compression": "gzip"}
+    return {}
+
+
+def write_fields(h5: h5py.File, fields: dict[str, object]) -> None:
+    """Write ``{schema path: value}`` into an open file (groups created as needed)."""
+    for path, value in fields.items():
+        group, attr = schema.split_path(path)
+        if attr is not None:
+            target = h5.require_group(group) if group != "/" else h5
+            target.attrs[attr] = value
+        else:
+            h5.create_dataset(path, data=value, **_compress(value))
+
+
+def result_fields(result: Result) -> dict[str, object]:
+    """The result's fields, checked against the schema (raises ``SchemaError``)."""
+    fields = result.to_fields()
+    scene = result.scene.values
+    schema.check(fields, schema.run_kinds(scene), result.events,
+                 scene["network"]["nx"], scene["network"]["ny"])
+    return fields
 
 
 def _default_mode() -> int:
@@ -98,14 +84,34 @@ def atomic_h5(path: str | Path):
         raise
 
 
-def write_result(path: str | Path, result: DryingResult, scene_text: str) -> Path:
-    """Write a drying ``result`` to ``path`` atomically (see :func:`atomic_h5`)."""
+def write_result(path: str | Path, result: Result) -> Path:
+    """Write ``result`` to ``path`` atomically (see :func:`atomic_h5`), schema-checked."""
+    fields = result_fields(result)
     with atomic_h5(path) as h5:
-        _write(h5, result, scene_text)
+        write_fields(h5, fields)
     return Path(path)
+
+
+def read_fields(path: str | Path) -> dict[str, object]:
+    """Every field of a result file as ``{schema path: value}``, validated by the schema."""
+    try:
+        h5 = h5py.File(path, "r")
+    except (OSError, ValueError) as exc:
+        raise InputFileError(f"result file {str(path)!r} cannot be read as HDF5: "
+                             f"{' '.join(str(exc).split())}") from None
+    with h5:
+        try:
+            schema.validate_file(h5, f"result file {str(path)!r}")
+        except schema.SchemaError as exc:
+            raise InputFileError(str(exc)) from None
+        return schema.read_all(h5)
+
+
+def load(path: str | Path) -> Result:
+    """Read a result file (any run mode) into a :class:`~netmodel.result.Result`."""
+    return Result.from_fields(read_fields(path))
 
 
 def read_series(path: str | Path) -> dict[str, np.ndarray]:
     """All ``/series`` arrays of a result file."""
-    with h5py.File(path, "r") as h5:
-        return {k: v[()] for k, v in h5["series"].items()}
+    return dict(load(path).series)

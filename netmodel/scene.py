@@ -16,6 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Callable
 
+import tomli_w
+
 from .errors import SceneError
 
 
@@ -256,28 +258,16 @@ def _check_ranges(scene: dict[str, dict[str, Any]]) -> None:
             )
 
 
-def resolve_scene(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
-    """Defaults, then the scene file (if any), then ``--set`` overrides; checked.
+def _resolve(doc: dict, origin: str, overrides, base: Path | None) -> dict:
+    """Defaults, then ``doc`` (from ``origin``), then ``--set`` overrides; checked.
 
-    Raises :class:`SceneError` with a one-line message for every kind of bad input.
+    A relative ``run.pressure_file`` given in ``doc`` is taken from folder ``base``.
     """
     scene = default_scene()
-    if path is not None:
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except FileNotFoundError:
-            raise SceneError(f"scene file {str(path)!r} does not exist") from None
-        except (OSError, UnicodeDecodeError) as exc:
-            raise SceneError(f"scene file {str(path)!r} cannot be read: {exc}") from None
-        try:
-            doc = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise SceneError(f"scene file {str(path)!r} is not valid TOML: {exc}") from None
-        _merge(scene, doc, repr(str(path)))
-        pressure_file = scene["run"]["pressure_file"]
-        if pressure_file and not Path(pressure_file).is_absolute():
-            scene["run"]["pressure_file"] = str((path.parent / pressure_file).resolve())
+    _merge(scene, doc, origin)
+    pressure_file = scene["run"]["pressure_file"]
+    if base is not None and pressure_file and not Path(pressure_file).is_absolute():
+        scene["run"]["pressure_file"] = str((base / pressure_file).resolve())
     for text in overrides:
         dotted, value = parse_override(text)
         section, name = dotted.split(".", 1)
@@ -286,30 +276,100 @@ def resolve_scene(path: str | Path | None = None, overrides: list[str] = ()) -> 
     return scene
 
 
+def _parse(text: str, origin: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{origin} is not valid TOML: {exc}") from None
+
+
+def resolve_scene(path: str | Path | None = None, overrides: list[str] = ()) -> dict:
+    """Defaults, then the scene file (if any), then ``--set`` overrides; checked.
+
+    Raises :class:`SceneError` with a one-line message for every kind of bad input.
+    """
+    if path is None:
+        return _resolve({}, "defaults", overrides, None)
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SceneError(f"scene file {str(path)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SceneError(f"scene file {str(path)!r} cannot be read: {exc}") from None
+    origin = f"scene file {str(path)!r}"
+    return _resolve(_parse(text, origin), repr(str(path)), overrides, path.parent)
+
+
+def resolve_scene_text(text: str, origin: str = "scene text", overrides: list[str] = ()) -> dict:
+    """Resolve a scene given as TOML text (e.g. the one stored in a result file)."""
+    return _resolve(_parse(text, origin), origin, overrides, None)
+
+
 def _toml_value(value: Any) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, list):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
-    raise TypeError(type(value))
+    """One value as TOML text (for the keys table)."""
+    return tomli_w.dumps({"v": value})[len("v = "):].strip()
 
 
 def scene_to_toml(scene: dict[str, dict[str, Any]]) -> str:
-    """The resolved scene as TOML text; floats are written so they read back exactly."""
-    lines: list[str] = []
-    for section in SECTIONS:
-        lines.append(f"[{section}]")
-        for key in KEYS:
-            if key.section == section:
-                lines.append(f"{key.name} = {_toml_value(scene[section][key.name])}")
-        lines.append("")
-    return "\n".join(lines)
+    """The resolved scene as TOML text (written by ``tomli-w``); floats read back exactly."""
+    ordered = {section: {k.name: scene[section][k.name] for k in KEYS if k.section == section}
+               for section in SECTIONS}
+    return tomli_w.dumps(ordered)
+
+
+class Scene:
+    """A resolved, checked scene: the Python face of a scene file.
+
+    >>> s = Scene.load(overrides=["network.nx=20"])
+    >>> s["network"]["nx"], s.override({"disorder.lambda": 0.3})["disorder"]["lambda"]
+    (20, 0.3)
+
+    ``Scene.load(path, overrides)`` reads a file (or the defaults); ``override`` returns a
+    new scene with some keys changed (dotted names, Python values); ``to_toml`` gives the
+    text a result file stores. Indexing returns the section dicts; treat them as read-only.
+    """
+
+    def __init__(self, values: dict[str, dict[str, Any]]):
+        self.values = values
+
+    @classmethod
+    def load(cls, path: str | Path | None = None, overrides: list[str] = ()) -> "Scene":
+        """Defaults, then the file (if any), then ``section.key=value`` overrides."""
+        return cls(resolve_scene(path, list(overrides)))
+
+    @classmethod
+    def from_toml(cls, text: str, origin: str = "scene text") -> "Scene":
+        """A scene from TOML text."""
+        return cls(resolve_scene_text(text, origin))
+
+    def override(self, changes: dict[str, Any] | None = None, **keys: Any) -> "Scene":
+        """A new scene with ``{"section.key": value}`` (or ``section__key=value``) changed."""
+        changes = dict(changes or {})
+        changes.update({k.replace("__", "."): v for k, v in keys.items()})
+        values = {sec: dict(body) for sec, body in self.values.items()}
+        for dotted, value in changes.items():
+            if dotted not in KEY_INDEX:
+                raise SceneError(f"unknown key '{dotted}'{_suggest(dotted, list(KEY_INDEX))}")
+            section, name = dotted.split(".", 1)
+            _merge(values, {section: {name: value}}, "override")
+        _check_ranges(values)
+        return Scene(values)
+
+    def to_toml(self) -> str:
+        """The scene as TOML text (see :func:`scene_to_toml`)."""
+        return scene_to_toml(self.values)
+
+    def __getitem__(self, section: str) -> dict[str, Any]:
+        return self.values[section]
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, Scene) and self.values == other.values
+
+    def __repr__(self) -> str:
+        changed = [f"{k.path}={self.values[k.section][k.name]!r}" for k in KEYS
+                   if self.values[k.section][k.name] != k.default]
+        return f"Scene({', '.join(changed)})"
 
 
 def keys_table() -> str:

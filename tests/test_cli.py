@@ -191,7 +191,7 @@ def test_a_failing_run_keeps_its_work(tmp_path, monkeypatch):
     real = DryingModel.invade
 
     def failing(self, c, pore):
-        if len(self._rows) > 5:
+        if len(self.state.rows) > 5:
             raise NetmodelError("mechanics went wrong")
         return real(self, c, pore)
 

@@ -2,7 +2,7 @@
 
 :func:`study_cases` lists the cases (small media, every mechanics model that applies);
 :func:`run_study` runs each through netmodel's public API (``resolve_scene`` ->
-``DryingModel.run`` -> ``write_result``, exactly what ``python -m netmodel run`` does) in a
+``netmodel.run`` -> ``write_result``, exactly what ``python -m netmodel run`` does) in a
 pool of worker processes, then, where the DEM applies, ``python -m dem_check run RESULT
 --kind lattice`` on the result, and writes a manifest (JSON, format
 ``validation.stability/1``) that :mod:`validation.report` reads. A case that raises, times
@@ -185,15 +185,12 @@ def _run_case(job: tuple) -> dict:
     previous = signal.signal(signal.SIGALRM, _on_alarm)
     signal.alarm(max(1, int(math.ceil(timeout_s))))
     try:
-        from netmodel.drying import DryingModel
+        import netmodel
         from netmodel.results import write_result
-        from netmodel.scene import resolve_scene, scene_to_toml
 
         with warnings.catch_warnings(record=True) as w:
             warnings.simplefilter("always")
-            scene = resolve_scene(None, list(sets))
-            result = DryingModel(scene).run()
-            write_result(out, result, scene_to_toml(scene))
+            write_result(out, netmodel.run(netmodel.Scene.load(overrides=list(sets))))
         caught = sorted({f"{x.category.__name__}: {x.message}" for x in w})
     except _CaseTimeout:
         status, error = "timeout", f"no finish within {timeout_s:g} s"
