@@ -26,13 +26,13 @@ Loads (pore gauge pressures, (ny, nx) Pa, liquid < 0, air 0):
 
 from __future__ import annotations
 
-import os
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from netmodel.medium import Medium as NetmodelMedium
 
 from .errors import InputError
 from .packing import DemProblem, chain_problems, lattice_problem
@@ -47,22 +47,12 @@ SYNTHETIC_LOADS = ("finger", "random")
 
 
 @dataclass(frozen=True)
-class Medium:
-    """The mechanical medium of a netmodel scene (SI units).
+class Medium(NetmodelMedium):
+    """netmodel's :class:`~netmodel.medium.Medium`, checked for the DEM cross-check.
 
-    nx, ny: pores; a: half the lattice spacing (m); R: particle radius (m) = a;
-    E: Hertz modulus (Pa); eps0: pre-strain (h0 = eps0 2a); surface_tension (N/m);
-    mean_throat_radius r_bar (m).
+    The YADE packing needs touching spheres at the lattice spacing (R = a) and a
+    pre-strain in (0, 1); anything else is an :class:`InputError` naming the key.
     """
-
-    nx: int
-    ny: int
-    a: float
-    R: float
-    E: float
-    eps0: float
-    surface_tension: float = 0.07
-    mean_throat_radius: float = 0.4e-6
 
     def __post_init__(self):
         if abs(self.R - self.a) > 1e-9 * self.a:
@@ -71,36 +61,6 @@ class Medium:
                 f"the DEM cross-check (netmodel's contacts touch at the lattice spacing 2a)")
         if not (0.0 < self.eps0 < 1.0):
             raise InputError(f"grains.eps0 = {self.eps0!r} must be in (0, 1)")
-
-    @classmethod
-    def from_scene(cls, scene: dict) -> "Medium":
-        """The medium of a resolved netmodel scene dict."""
-        net, grains = scene["network"], scene["grains"]
-        return cls(nx=int(net["nx"]), ny=int(net["ny"]), a=net["lattice_spacing"] / 2,
-                   R=grains["radius"], E=grains["young_modulus"], eps0=grains["eps0"],
-                   surface_tension=scene["fluid"]["surface_tension"],
-                   mean_throat_radius=net["mean_throat_radius"])
-
-    @property
-    def h0(self) -> float:
-        """Initial contact overlap eps0 2a (m)."""
-        return self.eps0 * 2.0 * self.a
-
-    @property
-    def capillary_pressure(self) -> float:
-        """2 gamma / r_bar (Pa, > 0): the critical capillary pressure of the mean throat."""
-        return 2.0 * self.surface_tension / self.mean_throat_radius
-
-    def lattice(self):
-        """netmodel's :class:`~netmodel.mechanics.Lattice` of this medium."""
-        from netmodel.mechanics import Lattice
-        return Lattice(self.nx, self.ny, self.a, self.R, self.E, self.eps0)
-
-    def attrs(self) -> dict:
-        """The medium as flat HDF5 attributes (SI units)."""
-        return dict(nx=self.nx, ny=self.ny, a=self.a, R=self.R, E=self.E, eps0=self.eps0,
-                    h0=self.h0, surface_tension=self.surface_tension,
-                    mean_throat_radius=self.mean_throat_radius)
 
 
 @dataclass
@@ -188,21 +148,12 @@ def _resolve(path: str | None, overrides=()) -> dict:
 
 def resolve_scene_text(text: str, origin: str) -> dict:
     """Resolve the TOML text stored in a result file (attr ``scene``) as netmodel would."""
+    from netmodel.scene import resolve_scene_text as resolve
+
     try:
-        tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{origin}: its 'scene' attribute is not valid TOML: {exc}") from None
-    fd, tmp = tempfile.mkstemp(suffix=".toml", prefix=".dem_check_scene_")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        try:
-            from netmodel.scene import resolve_scene
-            return resolve_scene(tmp)
-        except _netmodel_error() as exc:
-            raise InputError(f"{origin}: stored scene is invalid: {exc}") from None
-    finally:
-        os.unlink(tmp)
+        return resolve(text, f"{origin}: its 'scene' attribute")
+    except _netmodel_error() as exc:
+        raise InputError(f"{origin}: stored scene is invalid: {exc}") from None
 
 
 def _scene_text(scene: dict) -> str:

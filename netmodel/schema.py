@@ -140,7 +140,7 @@ FIELDS: tuple[Field, ...] = (
     # ---- deformable drying runs
     Field("/series/open_contacts", "(n+1,)", "int", "-", "contacts with h <= 0 after each event",
           DEF),
-    Field("/series/max_displacement_over_R", "(n+1,)", "float", "-", "max particle |u| / R",
+    Field("/series/max_displacement_over_R", "(n+1,)", "float", "-", "max particle \\|u\\| / R",
           DEF),
     Field("/series/mechanics_fallbacks", "(n+1,)", "int", "-",
           "`paper`: chains handed to the exact chain solver in that event", DEF),
@@ -197,7 +197,7 @@ FIELDS: tuple[Field, ...] = (
     Field("/mechanics@residual", "", "float", "-", "force residual on free DOFs / f(h0)", M),
     Field("/mechanics@iterations", "", "int", "-", "solver iterations (or Taylor substeps)", M),
     Field("/mechanics@open_contacts", "", "int", "-", "contacts with h <= 0", M),
-    Field("/mechanics@max_displacement_over_R", "", "float", "-", "max particle |u| / R", M),
+    Field("/mechanics@max_displacement_over_R", "", "float", "-", "max particle \\|u\\| / R", M),
     Field("/mechanics@fallbacks", "", "int", "-", "`paper`: chains solved exactly instead", M),
     Field("/mechanics@clipped_throats", "", "int", "-",
           "throats raised to `mechanics.min_throat_radius`", M),
@@ -214,7 +214,7 @@ class SchemaError(ValueError):
 
 def run_kinds(scene: dict) -> tuple[str, ...]:
     """The run kinds a resolved scene's result belongs to."""
-    if scene["run"]["mode"] == "mechanics":
+    if scene.get("run", {}).get("mode", "drying") == "mechanics":
         return M
     model = scene["mechanics"]["model"]
     if model == "rigid":
@@ -334,10 +334,6 @@ def read_all(h5) -> dict[str, object]:
     return out
 
 
-def _section(kind: str) -> list[Field]:
-    return [f for f in FIELDS if kind in f.runs and (kind != "deformable" or "drying" not in f.runs)]
-
-
 def markdown_table(kind: str) -> str:
     """The fields written by run kind ``kind`` (deformable: those added to drying runs)."""
     rows = ["| name | shape | type | unit | meaning |", "|---|---|---|---|---|"]
@@ -362,3 +358,44 @@ def markdown_tables() -> str:
         markdown_table("deformable"),
         "A mechanics-only run (`run.mode = \"mechanics\"`) writes:", markdown_table("mechanics"),
     ])
+
+
+def check_layout(h5, kinds: tuple[str, ...], n: int, nx: int, ny: int,
+                 required: tuple[str, ...] = ()) -> None:
+    """Check the fields an open h5py file holds against the table, without reading data.
+
+    For files that hold a subset of a result (a report's extract): every dataset and
+    attribute present must be listed for ``kinds`` with the listed type and shape, and the
+    ``required`` paths must be there. Raises :class:`SchemaError` naming the field.
+    """
+    def probe(path, dtype, shape):
+        f = field_for(path)
+        if f is None or not set(f.runs) & set(kinds):
+            raise SchemaError(f"field {path!r} is not in the result schema")
+        if not f.is_attr:
+            if not _TYPES[f.type](dtype):
+                raise SchemaError(f"field {path!r} must be {f.type}, got {dtype}")
+            want = f.expected_shape(n, nx, ny)
+            if tuple(shape) != want:
+                raise SchemaError(f"field {path!r} has shape {tuple(shape)}, the schema says "
+                                  f"{f.shape} = {want}")
+
+    seen = set()
+
+    def visit(name, obj):
+        path = "/" + name
+        if hasattr(obj, "shape"):
+            probe(path, obj.dtype, obj.shape)
+            seen.add(path)
+        else:
+            for attr in obj.attrs:
+                probe(f"{path}@{attr}", None, ())
+                seen.add(f"{path}@{attr}")
+
+    for attr in h5.attrs:
+        if field_for(f"/@{attr}") is not None:
+            seen.add(f"/@{attr}")
+    h5.visititems(visit)
+    for path in required:
+        if path not in seen:
+            raise SchemaError(f"field {path!r} is missing")

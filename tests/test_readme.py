@@ -23,3 +23,20 @@ def test_ci_runs_the_readme_test_command():
 
 def test_readme_key_table_is_current():
     assert keys_table() in (ROOT / "README.md").read_text()
+
+
+def test_readme_result_tables_are_the_schema():
+    from netmodel.schema import markdown_tables
+
+    assert markdown_tables() in (ROOT / "README.md").read_text()
+
+
+def test_readme_api_example_runs(tmp_path, monkeypatch):
+    """The README's Python example runs as printed (in a scratch folder)."""
+    text = (ROOT / "README.md").read_text()
+    block = text.split("## Python API")[1].split("```python\n")[1].split("```")[0]
+    monkeypatch.chdir(tmp_path)
+    namespace: dict = {}
+    exec(compile(block, "README.md", "exec"), namespace)
+    assert (tmp_path / "paper.h5").exists()
+    assert namespace["paper"].complete and namespace["again"].breakthrough is not None

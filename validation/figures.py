@@ -13,6 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
+from netmodel.medium import Medium
+
 from .inputs import H5Input
 from .render import PALETTE, Figure, particle_mesh, pore_mesh
 
@@ -43,19 +45,21 @@ class Skipped:
 # ----------------------------------------------------------------------- netmodel runs
 @dataclass
 class RunInfo:
-    """A netmodel drying result with the scene values the figures need (SI units)."""
+    """A netmodel drying result with its medium (SI units), as the figures need them."""
 
     res: H5Input
     model: str
-    lam: float
-    eps0: float
-    E: float
-    nx: int
-    ny: int
-    rows: int
-    seed: int
-    R: float
+    medium: Medium
     bt: str | None  # snapshot key of the breakthrough
+
+    lam = property(lambda self: self.medium.disorder)
+    eps0 = property(lambda self: self.medium.eps0)
+    E = property(lambda self: self.medium.E)
+    nx = property(lambda self: self.medium.nx)
+    ny = property(lambda self: self.medium.ny)
+    rows = property(lambda self: self.medium.bl_rows)
+    seed = property(lambda self: self.medium.seed)
+    R = property(lambda self: self.medium.R)
 
     @property
     def deformable(self) -> bool:
@@ -76,11 +80,7 @@ class RunInfo:
 
 def run_info(res: H5Input) -> RunInfo:
     sc = res.scene
-    return RunInfo(res=res, model=str(sc["mechanics"]["model"]),
-                   lam=float(sc["disorder"]["lambda"]), eps0=float(sc["grains"]["eps0"]),
-                   E=float(sc["grains"]["young_modulus"]), nx=int(sc["network"]["nx"]),
-                   ny=int(sc["network"]["ny"]), rows=int(sc["boundary_layer"]["rows"]),
-                   seed=int(sc["disorder"]["seed"]), R=float(sc["grains"]["radius"]),
+    return RunInfo(res=res, model=str(sc["mechanics"]["model"]), medium=Medium.from_scene(sc),
                    bt=res.snapshot_key("breakthrough"))
 
 

@@ -117,26 +117,23 @@ class H5Input:
                 if key not in sc.get(section, {}):
                     raise InputFileError(f"input {str(self.path)!r}: stored scene lacks "
                                          f"{section}.{key}")
-            n = None
-            for name in ("time_nd", "saturation", "rate_nd"):
-                if f"series/{name}" not in self._h5:
-                    raise InputFileError(f"input {str(self.path)!r}: no /series/{name}")
-                size = self._h5[f"series/{name}"].shape
-                if len(size) != 1 or size[0] < 1 or (n is not None and size[0] != n):
-                    raise InputFileError(f"input {str(self.path)!r}: /series/{name} has "
-                                         f"shape {size}; all series must be (n+1,), n >= 0")
-                n = size[0]
-                self.ds(f"series/{name}")  # checked fields are part of every extract
-            ny, nx = int(sc["network"]["ny"]), int(sc["network"]["nx"])
-            for name, shape in (("network/throat_radius_initial_vertical", (ny, nx)),):
-                if name in self._h5 and self._h5[name].shape != shape:
-                    raise InputFileError(f"input {str(self.path)!r}: /{name} has shape "
-                                         f"{self._h5[name].shape}, the scene says {shape}")
-            for k in (self._h5["snapshots"].keys() if "snapshots" in self._h5 else []):
-                g = self._h5[f"snapshots/{k}"]
-                if "liquid" in g and g["liquid"].shape != (ny, nx):
-                    raise InputFileError(f"input {str(self.path)!r}: /snapshots/{k}/liquid "
-                                         f"has shape {g['liquid'].shape}, expected {(ny, nx)}")
+            from netmodel import schema
+
+            required = tuple(f"/series/{name}" for name in ("time_nd", "saturation", "rate_nd"))
+            if "series/time_nd" not in self._h5:
+                raise InputFileError(f"input {str(self.path)!r}: no /series/time_nd")
+            n = self._h5["series/time_nd"].shape[0] - 1
+            if self._h5["series/time_nd"].ndim != 1 or n < 0:
+                raise InputFileError(f"input {str(self.path)!r}: /series/time_nd has shape "
+                                     f"{self._h5['series/time_nd'].shape}; all series must be "
+                                     f"(n+1,), n >= 0")
+            try:
+                schema.check_layout(self._h5, schema.run_kinds(sc), n, int(sc["network"]["nx"]),
+                                    int(sc["network"]["ny"]), required)
+            except schema.SchemaError as exc:
+                raise InputFileError(f"input {str(self.path)!r}: {exc}") from None
+            for path in required:
+                self.ds(path.lstrip("/"))  # checked fields are part of every extract
         elif self.kind in ("dem_run", "dem_study"):
             cases = [""]
             if self.kind == "dem_study":
