@@ -482,8 +482,6 @@ class DryingModel:
         p = -self.surface_tension * c[np.maximum(self.state.cluster, 0)]
         return np.where(self.state.liquid, p, 0.0)
 
-    pressure = pressures
-
     # ------------------------------------------------ (v) mechanics, radii
     def deform(self, pressure: np.ndarray) -> None:
         """Stage (v): the coupling moves the grains and updates the throat radii."""

@@ -131,3 +131,90 @@ def test_export_command(tmp_path):
     bad = run_cli("export", str(tmp_path / "missing.h5"), "--vtk", str(tmp_path / "v2"))
     assert bad.returncode == 2 and bad.stderr.startswith("error: ")
     assert len(bad.stderr.strip().splitlines()) == 1
+
+
+class MinimalCoupling:
+    """Exactly the methods of :class:`netmodel.drying.Coupling`, nothing more: widens every
+    throat by a fixed 1e-4 relative per event (a made-up deformation)."""
+
+    name = "minimal"
+
+    def __init__(self):
+        self.rows = [0]
+
+    def deform(self, model, pressure):
+        model.state.throat_radius_vertical *= 1.0 + 1e-4
+        model.state.throat_radius_horizontal *= 1.0 + 1e-4
+        self.rows.append(len(self.rows))
+
+    def series(self, n_rows):
+        return {"open_contacts": np.array(self.rows[:n_rows], dtype=np.int64)}
+
+    def fields(self):
+        return {}
+
+    def snapshot_fields(self, model):
+        return {}
+
+    def flags(self):
+        return {"unstable_events": 0}
+
+    def warnings(self):
+        return ["made-up deformation"]
+
+
+def test_a_coupling_with_exactly_the_protocol_runs():
+    from netmodel.drying import Coupling, DryingModel
+
+    coupling = MinimalCoupling()
+    assert isinstance(coupling, Coupling)
+    scene = netmodel.Scene.load(overrides=["network.nx=8", "network.ny=8",
+                                           "boundary_layer.rows=4"]).values
+    model = DryingModel(scene, coupling=coupling)
+    res = model.run()
+    assert res.complete and len(res.series["open_contacts"]) == res.events + 1
+    assert res.mechanics_flags == {"unstable_events": 0}
+    # the coupling really acted: every throat is wider than at the start
+    assert np.all(res.network["throat_radius_vertical"]
+                  > res.network["throat_radius_initial_vertical"])
+
+
+def test_observers_see_every_record():
+    seen = []
+
+    class Count:
+        def on_advance(self, model, saturation_before, time_before_nd):
+            assert model.saturation() < saturation_before
+
+        def on_record(self, model, record):
+            seen.append(record.invaded_pore)
+
+    res = netmodel.run(None, observers=[Count()], **SMALL)
+    assert seen == list(res.series["invaded_pore"])
+
+
+def test_requested_stop_gives_the_state_after_the_last_record():
+    """A stop requested mid-run (what the CLI's signal handler does) takes effect after the
+    next record: the partial result's final pattern is exactly the one its series built."""
+    from netmodel.drying import DryingModel
+
+    scene = netmodel.Scene.load(overrides=["network.nx=20", "network.ny=20",
+                                           "boundary_layer.rows=10",
+                                           "mechanics.model=paper"]).values
+
+    class StopAt:
+        def on_advance(self, model, s, t):
+            pass
+
+        def on_record(self, model, record):
+            if model.state.events == 25:
+                model.request_stop()
+
+    res = DryingModel(scene, observers=[StopAt()]).run()
+    assert not res.complete and res.stop_reason == "interrupted" and res.events == 25
+    liquid = np.ones(400, dtype=bool)
+    liquid[res.series["invaded_pore"][1:]] = False
+    np.testing.assert_array_equal(res.final["liquid"].ravel(), liquid)
+    assert len(np.unique(res.final["cluster"][res.final["liquid"]])) \
+        == res.series["cluster_count"][-1]
+    assert all(len(v) == 26 for v in res.series.values())
