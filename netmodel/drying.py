@@ -46,7 +46,7 @@ from .clusters import critical_deficits, invasion_throats, split_deficit
 from .errors import NetmodelError
 from .meniscus import cluster_curvature, cluster_max_radius
 from .network import Network, initial_throat_radii
-from .vapour import Menisci, VapourSolver, find_menisci
+from .vapour import Menisci, find_menisci, make_vapour, meniscus_rates
 
 log = logging.getLogger(__name__)
 
@@ -294,8 +294,6 @@ class DryingModel:
         fluid = scene["fluid"]
         self.surface_tension = fluid["surface_tension"]
         self.liquid_density = fluid["liquid_density"]
-        prefactor = fluid["saturated_vapour_density"] * fluid["vapour_diffusivity"]
-        self.vapour = VapourSolver(net, prefactor)
         r_v, r_h = initial_throat_radii(
             net, scene["network"]["mean_throat_radius"],
             scene["disorder"]["lambda"], scene["disorder"]["seed"],
@@ -315,7 +313,11 @@ class DryingModel:
         self.open_area = net.nx * net.lattice_spacing**2
         self.total_volume = net.nx * net.ny * net.pore_volume
 
-        self.state = RunState.saturated(net.ny, net.nx, r_v, r_h)
+        self.state = s = RunState.saturated(net.ny, net.nx, r_v, r_h)
+        prefactor = fluid["saturated_vapour_density"] * fluid["vapour_diffusivity"]
+        self.vapour = make_vapour(net, prefactor, s.liquid, s.throat_radius_vertical,
+                                  s.throat_radius_horizontal, scene["vapour"]["solver"],
+                                  scene["vapour"]["refactor_every"])
 
     # ------------------------------------------------------- views of the state
     @property
@@ -384,9 +386,8 @@ class DryingModel:
         if not s.alive.any():
             return np.zeros(s.n_ids)
         t = _time.perf_counter()
-        psi, psi_bl = self.vapour.solve(s.liquid, s.throat_radius_vertical,
-                                        s.throat_radius_horizontal, m)
-        q_m = self.vapour.meniscus_rates(m, psi, psi_bl, self.liquid_density)
+        q_m = meniscus_rates(m, self.vapour.front_psi(m), self.vapour.prefactor,
+                             self.network.a, self.liquid_density)
         s.vapour_seconds += _time.perf_counter() - t
         return np.bincount(owner, q_m, minlength=s.n_ids)
 
@@ -429,6 +430,7 @@ class DryingModel:
         j, i = divmod(pore, nx)
         s.liquid[j, i] = False
         s.cluster[j, i] = -1
+        self.vapour.empty(pore)
         remaining = s.deficit[c] - self.network.pore_volume  # redistribution
         n_left = s.n_pores[c] - 1
         if n_left == 0:
@@ -485,11 +487,13 @@ class DryingModel:
     # ------------------------------------------------ (v) mechanics, radii
     def deform(self, pressure: np.ndarray) -> None:
         """Stage (v): the coupling moves the grains and updates the throat radii."""
+        s = self.state
         t = _time.perf_counter()
         try:
             self.coupling.deform(self, pressure)
         finally:
-            self.state.mechanics_seconds += _time.perf_counter() - t
+            s.mechanics_seconds += _time.perf_counter() - t
+        self.vapour.set_radii(s.throat_radius_vertical, s.throat_radius_horizontal)
 
     # ------------------------------------------------------------- recording
     def snapshot(self, kind: str, saturation: float, time_nd: float) -> Snapshot:
@@ -589,7 +593,10 @@ class DryingModel:
         wall = end - s.started if s.started is not None else 0.0
         timing = Record(wall_time_s=wall, vapour_solve_s=s.vapour_seconds,
                         events=float(s.events),
-                        events_per_s=s.events / wall if wall > 0 else 0.0)
+                        events_per_s=s.events / wall if wall > 0 else 0.0,
+                        vapour_backend=self.vapour.backend_name,
+                        vapour_factorisations=int(self.vapour.factorisations),
+                        vapour_solves=int(self.vapour.solves))
         complete = s.stop_reason not in ("interrupted", "failed")
         result = Result(
             scene=Scene(self.scene), run_mode="drying", complete=complete,

@@ -102,6 +102,14 @@ KEYS: tuple[Key, ...] = (
         lambda v: v >= 1),
     Key("mechanics", "min_throat_radius", "float", 1e-9, "m", "> 0",
         "throat radii are clipped at this floor (clips are counted per event)", _positive),
+    Key("vapour", "solver", "str", "incremental", "-", "incremental, direct",
+        "'incremental': one kept factorisation per refactor_every events, each event a "
+        "low-rank (Woodbury) update; equal to a direct solve up to rounding (1e-12 tested); "
+        "'direct': a fresh factorisation every event (the reference)",
+        choices=("incremental", "direct")),
+    Key("vapour", "refactor_every", "int", 32, "-", "1 <= refactor_every <= 4096",
+        "'incremental' only: events between refactorisations of the kept factor (the cost, "
+        "not the answer, depends on it)", lambda v: 1 <= v <= 4096),
     Key("run", "mode", "str", "drying", "-", "drying, mechanics",
         "'drying': the coupled drying run; 'mechanics': only the mechanical equilibrium "
         "under the pore pressures of run.pressure_file (no vapour, no drying)",

@@ -136,6 +136,12 @@ FIELDS: tuple[Field, ...] = (
     Field("/final/cluster", "(ny, nx)", "int", "-", "cluster id after the last recorded event", D),
     Field("/timing@vapour_solve_s", "", "float", "s", "wall time of the vapour solves", D),
     Field("/timing@events", "", "float", "-", "events recorded", D),
+    Field("/timing@vapour_backend", "", "str", "-",
+          "the sparse factorisation that ran: `cholmod` (scikit-sparse), `superlu` "
+          "(SciPy, the fallback) or `direct (superlu)` (`vapour.solver = \"direct\"`)", D),
+    Field("/timing@vapour_factorisations", "", "int", "-", "vapour factorisations", D),
+    Field("/timing@vapour_solves", "", "int", "-",
+          "solves with a factorisation (kept-factor columns and right-hand sides)", D),
     Field("/timing@events_per_s", "", "float", "1/s", "events per second of wall time", D),
     # ---- deformable drying runs
     Field("/series/open_contacts", "(n+1,)", "int", "-", "contacts with h <= 0 after each event",

@@ -187,3 +187,262 @@ class VapourSolver:
             psi_pores.ravel()[np.maximum(menisci.air_pore, 0)],
         )
         return np.maximum(g_m * front, 0.0) / liquid_density
+
+
+#: events between refactorisations of the kept vapour factor (measured, see benchmarks/)
+REFACTOR_EVERY = 32
+#: largest low-rank update (changed unknowns) before a refactorisation
+MAX_UPDATE = 192
+
+
+class _Factor:
+    """A sparse factorisation with one method, ``solve(rhs)``: CHOLMOD when scikit-sparse is
+    installed (the matrix is symmetric positive definite), else SuperLU. ``name`` says which."""
+
+    def __init__(self, matrix: sp.csc_matrix, backend: str = "auto"):
+        self.name = "superlu"
+        if backend in ("auto", "cholmod"):
+            try:
+                from sksparse.cholmod import cholesky
+            except ImportError:
+                if backend == "cholmod":
+                    raise
+            else:
+                self._f = cholesky(matrix)
+                self.name = "cholmod"
+                return
+        self._f = spla.splu(matrix, permc_spec="MMD_AT_PLUS_A")
+
+    def solve(self, rhs: np.ndarray) -> np.ndarray:
+        return self._f(rhs) if self.name == "cholmod" else self._f.solve(rhs)
+
+
+def make_vapour(network: Network, prefactor: float, liquid, r_v, r_h, solver: str = "incremental",
+                refactor_every: int = REFACTOR_EVERY):
+    """The vapour solver a scene names (``vapour.solver``), bound to the pattern arrays."""
+    if solver == "direct":
+        return DirectVapour(network, prefactor, liquid, r_v, r_h)
+    return IncrementalVapour(network, prefactor, liquid, r_v, r_h,
+                             refactor_every=refactor_every)
+
+
+
+class IncrementalVapour:
+    """psi at the menisci of a changing pattern: one kept factorisation + low-rank updates.
+
+    The unknowns are every pore and the nx cells of the first BL row (condensed exactly,
+    see :func:`bl_schur`); a liquid pore is a decoupled diagonal row (psi = 0). The matrix
+    A of the current pattern differs from the factorised A0 only on the set S of unknowns
+    touched by the pores emptied (and throats changed) since the factorisation, on the
+    block S x S: A = A0 + E_S D E_S^T. Then (Woodbury, in the capacitance form that needs
+    no inverse of D)
+
+        psi = psi0 - W (I + D G)^-1 D psi0[S],   psi0 = A0^-1 b,  W = A0^-1 E_S,  G = W[S]
+
+    where the column of W of an unknown that was a liquid pore in A0 is simply its unit
+    vector (its row of A0 is the identity), so only unknowns that were already air need a
+    solve with the kept factor. psi is evaluated only where rates are needed (in front of
+    the menisci). The factor is renewed every ``refactor_every`` events, when S grows past
+    ``max_update`` unknowns, or when throat radii change (``set_radii``).
+
+    The answer equals a direct solve up to rounding (tested to 1e-12 relative on the
+    meniscus rates of whole runs).
+    """
+
+    def __init__(self, network: Network, prefactor: float, liquid: np.ndarray,
+                 r_v: np.ndarray, r_h: np.ndarray, *, refactor_every: int = REFACTOR_EVERY,
+                 max_update: int = MAX_UPDATE, backend: str = "auto"):
+        self.network = net = network
+        self.prefactor = prefactor
+        self.refactor_every = refactor_every
+        self.max_update = max_update
+        self.backend = backend
+        ny, nx = net.ny, net.nx
+        self.n_pores = n_pores = ny * nx
+        self.n = n = n_pores + nx
+        a = net.a
+        g_cell = prefactor * 4 * a * a / (2 * a)
+        g_edge = prefactor * 4 * a * a / a
+        # A liquid pore's row is g_cell times the identity: the same scale as the
+        # conductances that replace it when the pore empties, so the update does not
+        # cancel a 1 against numbers 1e13 smaller
+        self.liquid_diagonal = g_cell
+        bl_matrix, bl_rhs = bl_schur(nx, net.bl_rows, g_cell, g_edge)
+        bi, bj = np.meshgrid(np.arange(nx), np.arange(nx), indexing="ij")
+        self._bl = (bi.ravel() + n_pores, bj.ravel() + n_pores, bl_matrix.ravel())
+        self.rhs = np.zeros(n)
+        self.rhs[n_pores:] = bl_rhs
+        # throats: vertical [j, i] (j = 0 joins BL cell i), then horizontal [j, i]
+        flat = np.arange(n_pores).reshape(ny, nx)
+        upper = np.vstack([n_pores + np.arange(nx)[None, :], flat[:-1]])
+        self.t_u = np.concatenate([upper.ravel(), flat[:, :-1].ravel()])
+        self.t_w = np.concatenate([flat.ravel(), flat[:, 1:].ravel()])
+        self.n_vertical = n_pores
+        adj = [[] for _ in range(n)]
+        for t, (u, w) in enumerate(zip(self.t_u, self.t_w)):
+            adj[u].append(t)
+            adj[w].append(t)
+        self.adjacent = np.full((n, 4), -1, dtype=np.int64)
+        for node, ts in enumerate(adj):
+            self.adjacent[node, :len(ts)] = ts
+        self.factorisations = 0
+        self.solves = 0
+        self._set_base(liquid, np.concatenate([r_v.ravel(), r_h.ravel()]))
+
+    # ------------------------------------------------------------------ base
+    def _node_air(self, liquid_flat: np.ndarray) -> np.ndarray:
+        return np.concatenate([~liquid_flat, np.ones(self.network.nx, dtype=bool)])
+
+    def _contributions(self, throats, air, radius):
+        """Matrix entries of ``throats`` for occupancy ``air`` (per node) and radii (m).
+
+        Returns (rows, cols, values): air-air links g (l = 2a) on both diagonals and
+        -g off them; a meniscus adds 2g (l = a) to its air side's diagonal.
+        """
+        u, w = self.t_u[throats], self.t_w[throats]
+        g = self.prefactor * np.pi * radius[throats] ** 2 / (2.0 * self.network.a)
+        au, aw = air[u], air[w]
+        both = au & aw
+        gb = g[both]
+        menisci_u, menisci_w = au & ~aw, ~au & aw
+        rows = np.concatenate([u[both], w[both], u[both], w[both], u[menisci_u], w[menisci_w]])
+        cols = np.concatenate([u[both], w[both], w[both], u[both], u[menisci_u], w[menisci_w]])
+        vals = np.concatenate([gb, gb, -gb, -gb, 2 * g[menisci_u], 2 * g[menisci_w]])
+        return rows, cols, vals
+
+    def _set_base(self, liquid: np.ndarray, radius: np.ndarray) -> None:
+        """Factorise the matrix of this pattern and radii; clear the update."""
+        liquid_flat = liquid.ravel().copy()
+        air = self._node_air(liquid_flat)
+        rows, cols, vals = self._contributions(np.arange(len(self.t_u)), air, radius)
+        ident = np.flatnonzero(liquid_flat)
+        matrix = sp.csc_matrix(
+            (np.concatenate([vals, self._bl[2], np.full(ident.size, self.liquid_diagonal)]),
+             (np.concatenate([rows, self._bl[0], ident]),
+              np.concatenate([cols, self._bl[1], ident]))), shape=(self.n, self.n))
+        self.factor = _Factor(matrix, self.backend)
+        self.backend_name = self.factor.name
+        self.factorisations += 1
+        self.base_liquid = liquid_flat
+        self.base_air = air
+        self.base_radius = radius.copy()
+        self.psi0 = self.factor.solve(self.rhs)
+        self.solves += 1
+        self.liquid = liquid_flat.copy()
+        self.radius = self.base_radius
+        self.events = 0
+        self.update_nodes: list[int] = []
+        self.position = np.full(self.n, -1, dtype=np.int64)
+        if not hasattr(self, "columns"):  #: W, one contiguous column per unknown of S
+            self.columns = np.zeros((self.n, self.max_update), order="F")
+
+    # --------------------------------------------------------------- changes
+    def _touch(self, nodes) -> None:
+        """Add unknowns to the update set S (with their column of W = A0^-1 E_S)."""
+        for node in nodes:
+            if self.position[node] >= 0:
+                continue
+            k = len(self.update_nodes)
+            self.position[node] = k
+            self.update_nodes.append(int(node))
+            column = self.columns[:, k]
+            if self.base_air[node]:
+                e = np.zeros(self.n)
+                e[node] = 1.0
+                column[:] = self.factor.solve(e)
+                self.solves += 1
+            else:  # a liquid row of A0: A0^-1 e = e / liquid_diagonal
+                column[:] = 0.0
+                column[node] = 1.0 / self.liquid_diagonal
+
+    def empty(self, pore: int) -> None:
+        """Pore ``pore`` (flat index) became air.
+
+        Only the pore and its air neighbours join S: a throat from the pore to a liquid
+        neighbour only adds a meniscus term to the pore's own diagonal.
+        """
+        self.liquid[pore] = False
+        self.events += 1
+        throats = self.adjacent[pore][self.adjacent[pore] >= 0]
+        others = np.where(self.t_u[throats] == pore, self.t_w[throats], self.t_u[throats])
+        others = others[self._node_air(self.liquid)[others]]
+        if (self.events >= self.refactor_every
+                or len(self.update_nodes) + 1 + len(others) > self.max_update):
+            self._set_base(self.liquid.reshape(self.network.ny, self.network.nx), self.radius)
+            return
+        self._touch([pore, *others])
+
+    def set_radii(self, r_v: np.ndarray, r_h: np.ndarray) -> None:
+        """Throat radii changed (deformation): refactorise for the new conductances."""
+        self._set_base(self.liquid.reshape(self.network.ny, self.network.nx),
+                       np.concatenate([r_v.ravel(), r_h.ravel()]))
+
+    # ----------------------------------------------------------------- solve
+    def psi(self, nodes: np.ndarray) -> np.ndarray:
+        """psi at ``nodes`` (flat pore indices, or n_pores + i for BL cell i) for the
+        current pattern."""
+        base = self.psi0[nodes]
+        k = len(self.update_nodes)
+        if k == 0:
+            return base
+        S = np.asarray(self.update_nodes)
+        # D: the change of the S x S block since the factorisation. Throats with one end
+        # outside S change only the diagonal of their end inside S (see ``empty``).
+        cand = np.unique(self.adjacent[S].ravel())
+        cand = cand[cand >= 0]
+        air = self._node_air(self.liquid)
+        r1, c1, v1 = self._contributions(cand, air, self.radius)
+        r0, c0, v0 = self._contributions(cand, self.base_air, self.base_radius)
+        rows = self.position[np.concatenate([r1, r0])]
+        cols = self.position[np.concatenate([c1, c0])]
+        vals = np.concatenate([v1, -v0])
+        keep = (rows >= 0) & (cols >= 0)
+        d = np.zeros((k, k))
+        np.add.at(d, (rows[keep], cols[keep]), vals[keep])
+        pores = np.minimum(S, self.n_pores - 1)
+        newly_air = (S < self.n_pores) & ~self.liquid[pores] & self.base_liquid[pores]
+        d[newly_air, newly_air] -= self.liquid_diagonal  # the liquid row is gone
+        w = self.columns[:, :k]
+        z = np.linalg.solve(np.eye(k) + d @ w[S], d @ self.psi0[S])
+        return base - w[nodes] @ z
+
+    def front_psi(self, menisci: Menisci) -> np.ndarray:
+        """psi in front of every meniscus (the air pore or BL cell it faces)."""
+        nodes = np.where(menisci.bl_column >= 0, self.n_pores + menisci.bl_column,
+                         menisci.air_pore)
+        return self.psi(nodes)
+
+
+class DirectVapour:
+    """The reference solver behind the same interface as :class:`IncrementalVapour`: a
+    fresh assembly and factorisation of the air-pore system for every evaluation
+    (:class:`VapourSolver`). ``vapour.solver = "direct"``."""
+
+    def __init__(self, network: Network, prefactor: float, liquid: np.ndarray,
+                 r_v: np.ndarray, r_h: np.ndarray):
+        self.solver = VapourSolver(network, prefactor)
+        self.prefactor = prefactor
+        self.backend_name = "direct (superlu)"
+        self.liquid, self.r_v, self.r_h = liquid, r_v, r_h  # views of the engine's state
+        self.factorisations = self.solves = 0
+
+    def empty(self, pore: int) -> None:
+        """Nothing to do: every evaluation reads the current pattern."""
+
+    def set_radii(self, r_v: np.ndarray, r_h: np.ndarray) -> None:
+        self.r_v, self.r_h = r_v, r_h
+
+    def front_psi(self, menisci: Menisci) -> np.ndarray:
+        psi, psi_bl = self.solver.solve(self.liquid, self.r_v, self.r_h, menisci)
+        self.factorisations += 1
+        self.solves += 1
+        return np.where(menisci.bl_column >= 0, psi_bl[np.maximum(menisci.bl_column, 0)],
+                        psi.ravel()[np.maximum(menisci.air_pore, 0)])
+
+
+def meniscus_rates(menisci: Menisci, front_psi: np.ndarray, prefactor: float, a: float,
+                   liquid_density: float) -> np.ndarray:
+    """Evaporation rate of every meniscus, g_m psi_front / rho_l (m^3/s), clamped >= 0;
+    g_m = rho_v_sat D pi r^2 / a (the half-throat from the meniscus to the pore centre)."""
+    g_m = prefactor * np.pi * menisci.radius * menisci.radius / a
+    return np.maximum(g_m * front_psi, 0.0) / liquid_density

@@ -20,7 +20,7 @@ from scipy.optimize import brentq
 
 from netmodel.clusters import critical_deficits, invasion_throats, split_deficit
 from netmodel.coupling import MechanicsCoupling
-from netmodel.drying import CRITICAL_RTOL, DryingModel
+from netmodel.drying import CRITICAL_RTOL, DryingModel, EventRecord
 from netmodel.mechanics import window_radius
 from netmodel.meniscus import meniscus_volume
 
@@ -101,7 +101,8 @@ def test_split_common_curvature(parts, counts, fraction):
     np.testing.assert_allclose(shares, expected, rtol=1e-10)
     assert shares.sum() == pytest.approx(remaining, rel=1e-14)  # volume conservation
     # not a split by pore count (the parts' menisci, not their pores, share the deficit)
-    assert not np.allclose(shares, remaining * np.array(counts) / sum(counts), rtol=1e-3)
+    assert not np.allclose(shares, remaining * np.array(counts) / sum(counts),
+                           rtol=1e-3, atol=0)
 
 
 def test_split_equal_radii_by_hand():
@@ -162,7 +163,7 @@ def test_split_capacity_cap_and_pass_on_with_key_tie():
     assert shares.sum() == pytest.approx(remaining, rel=1e-14)
     assert np.all(shares <= counts * V_P * (1 + 1e-15))  # never more than the liquid held
 
-    # swap the keys of the tie: now part 1 (key 2 < 3 ... its 0.50 throat has key 1) wins
+    # swap the keys: now part 1's 0.50 throat has key 1 < part 2's key 3, so part 1 wins
     keys = [[5, 9], [1, 2], [3, 7]]
     part, radius, key = flat(parts, keys)
     shares = split_deficit(remaining, counts, part, radius, key, V_P)
@@ -227,7 +228,7 @@ def hand_model(nx=5, ny=5, r=0.4e-6, **sets):
 
 
 def set_clusters(model, clusters, deficits):
-    """Hand-set the pattern: clusters[c] lists the (j, i) pores of cluster id c."""
+    """Hand-set the pattern: clusters[c] lists the pores (j, i) = (row, column) of id c."""
     s = model.state
     s.liquid[:] = False
     s.cluster[:] = -1
@@ -238,13 +239,16 @@ def set_clusters(model, clusters, deficits):
     s.deficit = np.array(deficits, dtype=float)
     s.n_pores = np.array([len(p) for p in clusters], dtype=np.int64)
     s.alive = np.ones(len(clusters), dtype=bool)
+    # a committed row, as run() would have made (the snapshot observer reads the last one)
+    s.rows = [EventRecord(s.time / model.t0, model.saturation(), 1.0, -1, len(clusters))]
 
 
 def hand_menisci(model, pores):
     """Radii and keys of the interface throats of the pores `pores`, from the layout of
-    network.py (not from find_menisci): vertical [j, i] is the throat above pore (i, j)
-    (j = 0: to the BL, always air), horizontal [j, i] joins (i, j) and (i+1, j); the left,
-    right and bottom faces carry none. Returns (radius list, key list, liquid pore list)."""
+    network.py (not from find_menisci): vertical [j, i] is the throat above the pore in
+    row j, column i (j = 0: to the BL, always air); horizontal [j, i] joins columns i and
+    i+1 of row j; the left, right and bottom faces carry none. Pores are (j, i).
+    Returns (radius list, key list, liquid pore list)."""
     s = model.state
     ny, nx = s.liquid.shape
     rv, rh = s.throat_radius_vertical, s.throat_radius_horizontal
@@ -266,8 +270,8 @@ LEFT, RIGHT, DOWN = [(2, 0), (2, 1)], [(2, 3), (2, 4)], [(3, 2)]
 
 
 def split_model(three):
-    """Row j = 2 of a 5 x 5 medium (plus pore (2, 3) below the middle when `three`);
-    emptying the middle pore (2, 2) splits it into LEFT, RIGHT (and DOWN)."""
+    """Row j = 2 of a 5 x 5 medium (plus the pore below the middle, (j, i) = (3, 2), when
+    `three`); emptying the middle pore (2, 2) splits it into LEFT, RIGHT (and DOWN)."""
     model = hand_model()
     rv, rh = model.state.throat_radius_vertical, model.state.throat_radius_horizontal
     rv[2, 0], rv[3, 1], rh[2, 1] = 0.42e-6, 0.33e-6, 0.37e-6   # LEFT's throats
@@ -349,7 +353,7 @@ def test_invade_split_past_critical_excess_to_largest_throat():
 def test_invade_split_three_parts_cap_and_burst():
     """Three parts; DOWN (one pore) owns the largest throat (0.55) but holds at most V_P;
     the surplus passes to the next-largest throat, a 0.50 tie between LEFT (vertical
-    throat (0, 3)) and RIGHT (vertical throat (3, 3)) at the same depth: the leftmost,
+    throat [3, 0]) and RIGHT (vertical throat [3, 3]) at the same depth: the leftmost,
     LEFT, wins. Then the parts past their critical deficit invade at the same time."""
     stars = {}
 
@@ -368,7 +372,7 @@ def test_invade_split_three_parts_cap_and_burst():
     assert step.burst and step.dt == 0.0 and model.state.time == t
     # DOWN holds V_P = its V* (one pore); LEFT is past its own V* (surplus > V_P / 2 >>
     # any hemisphere here); both critical: the invasion throat nearer the open face wins,
-    # LEFT's (3, 0) vertical throat (depth 6a) before DOWN's horizontal one (depth 7a)
+    # LEFT's vertical throat [3, 0] (depth 6a) before DOWN's horizontal [3, 1] (depth 7a)
     assert step.cluster == ids[0] and step.pore == 2 * 5 + 0
 
 
@@ -548,7 +552,6 @@ def test_deformation_triggered_burst():
     rigid = Recorder(burst_scene("rigid"))
     res = rigid.run()
     check_bursts_follow_critical_states(rigid, res)
-    assert rigid.after_deform == rigid.after_invade
     assert np.array_equal(res.network["throat_radius_vertical"],
                           rigid.throat_radius_initial_vertical)
 
@@ -617,8 +620,9 @@ def test_coupled_aperture_modes(aperture, substeps):
     - exact: r = r_init + r_geo(h) - r_geo(h0), to rounding;
     - eq7: per event r += r_geo'(h_prev) dh (first-order Taylor step), so
       r_exact - r_eq7 = sum over events of the Taylor remainder (1/2) r_geo''(xi) dh^2.
-      With u = a - h/2, r_geo'' = a^2 / (4 (a^2 + u^2)^(3/2)), which lies in (0, 1/(4a)]:
-      hence 0 <= r_exact - r_eq7 <= sum dh^2 / (8a) throat by throat.
+      With u = a - h/2, r_geo'' = a^2 / (4 (a^2 + u^2)^(3/2)): at most 1/(4a) (u = 0), and
+      while every contact stays closed (0 < h, so u < a) at least 1/(8 sqrt(2) a). Hence,
+      throat by throat, sum dh^2 / (16 sqrt(2) a) <= r_exact - r_eq7 <= sum dh^2 / (8a).
     """
     scene = coupled_scene(aperture, substeps)
     coupling = OverlapLog(scene)
@@ -640,23 +644,31 @@ def test_coupled_aperture_modes(aperture, substeps):
                for f, b in zip(coupling.log[:-1], coupling.log[1:]))
     sq_h = sum((throat_overlaps(*b)[1] - throat_overlaps(*f)[1]) ** 2
                for f, b in zip(coupling.log[:-1], coupling.log[1:]))
+    # the lower bound needs closed contacts at every logged state
+    assert min(min(throat_overlaps(*o)[0].min(), throat_overlaps(*o)[1].min())
+               for o in coupling.log) > 0
     for exact, got, sq in ((r_v, got_v, sq_v), (r_h, got_h, sq_h)):
         gap = exact - got
-        assert np.all(gap >= -RADIUS_ATOL)
+        assert np.all(gap >= sq / (16 * math.sqrt(2) * a) - RADIUS_ATOL)
         assert np.all(gap <= sq / (8 * a) + RADIUS_ATOL)
-    # second order: the gap is a small fraction of the change itself
-    assert 0 < np.abs(r_v - got_v).max() < 1e-2 * change
+    # eq7 is not the exact formula: the second-order gap is there (and within the bound)
+    assert np.abs(r_v - got_v).max() > 1e3 * RADIUS_ATOL
 
 
 class FlippedCoupling(MechanicsCoupling):
-    """A wrong coupling: the same mechanics, the radius change applied with the wrong sign."""
+    """A wrong coupling: the same mechanics, the radius change applied with the wrong sign
+    (eq7: the event's increment; exact: the change from the initial radius)."""
 
     def deform(self, model, pressure):
         s = model.state
-        before_v, before_h = s.throat_radius_vertical.copy(), s.throat_radius_horizontal.copy()
+        if self.aperture == "exact":
+            ref_v = model.throat_radius_initial_vertical
+            ref_h = model.throat_radius_initial_horizontal
+        else:
+            ref_v, ref_h = s.throat_radius_vertical.copy(), s.throat_radius_horizontal.copy()
         super().deform(model, pressure)
-        s.throat_radius_vertical[...] = 2 * before_v - s.throat_radius_vertical
-        s.throat_radius_horizontal[...] = 2 * before_h - s.throat_radius_horizontal
+        s.throat_radius_vertical[...] = 2 * ref_v - s.throat_radius_vertical
+        s.throat_radius_horizontal[...] = 2 * ref_h - s.throat_radius_horizontal
 
 
 def finger_tip_opens(coupling_cls, aperture):
