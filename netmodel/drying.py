@@ -215,8 +215,8 @@ class SnapshotRecorder:
 
     def on_advance(self, model, saturation_before, time_before_nd):
         sat = model.saturation()
-        rate_nd = model.state.rows[-1].rate_nd  # constant over the interval
         while self.pending and sat <= self.pending[0]:
+            rate_nd = model.state.rows[-1].rate_nd  # constant over the interval
             s = self.pending.pop(0)
             t_s = time_before_nd + (saturation_before - s) / rate_nd if rate_nd > 0 \
                 else time_before_nd

@@ -204,7 +204,7 @@ class _Factor:
         if backend in ("auto", "cholmod"):
             try:
                 from sksparse.cholmod import cholesky
-            except ImportError:
+            except (ImportError, ValueError):  # absent, or built against another numpy
                 if backend == "cholmod":
                     raise
             else:
@@ -311,22 +311,32 @@ class IncrementalVapour:
         return rows, cols, vals
 
     def _set_base(self, liquid: np.ndarray, radius: np.ndarray) -> None:
-        """Factorise the matrix of this pattern and radii; clear the update."""
+        """Factorise the matrix of this pattern and radii; clear the update.
+
+        Only the air unknowns are factorised (the liquid rows of A0 are diagonal):
+        ``self._compact`` maps an unknown to its row in the factor (-1 for liquid).
+        """
         liquid_flat = liquid.ravel().copy()
         air = self._node_air(liquid_flat)
+        compact = np.full(self.n, -1, dtype=np.int64)
+        air_nodes = np.flatnonzero(air)
+        compact[air_nodes] = np.arange(air_nodes.size)
         rows, cols, vals = self._contributions(np.arange(len(self.t_u)), air, radius)
-        ident = np.flatnonzero(liquid_flat)
+        keep = (compact[rows] >= 0) & (compact[cols] >= 0)  # menisci sit on air diagonals
         matrix = sp.csc_matrix(
-            (np.concatenate([vals, self._bl[2], np.full(ident.size, self.liquid_diagonal)]),
-             (np.concatenate([rows, self._bl[0], ident]),
-              np.concatenate([cols, self._bl[1], ident]))), shape=(self.n, self.n))
+            (np.concatenate([vals[keep], self._bl[2]]),
+             (compact[np.concatenate([rows[keep], self._bl[0]])],
+              compact[np.concatenate([cols[keep], self._bl[1]])])),
+            shape=(air_nodes.size, air_nodes.size))
         self.factor = _Factor(matrix, self.backend)
         self.backend_name = self.factor.name
         self.factorisations += 1
+        self._compact, self._air_nodes = compact, air_nodes
         self.base_liquid = liquid_flat
         self.base_air = air
         self.base_radius = radius.copy()
-        self.psi0 = self.factor.solve(self.rhs)
+        self.psi0 = np.zeros(self.n)
+        self.psi0[air_nodes] = self.factor.solve(self.rhs[air_nodes])
         self.solves += 1
         self.liquid = liquid_flat.copy()
         self.radius = self.base_radius
@@ -346,13 +356,13 @@ class IncrementalVapour:
             self.position[node] = k
             self.update_nodes.append(int(node))
             column = self.columns[:, k]
+            column[:] = 0.0
             if self.base_air[node]:
-                e = np.zeros(self.n)
-                e[node] = 1.0
-                column[:] = self.factor.solve(e)
+                e = np.zeros(self._air_nodes.size)
+                e[self._compact[node]] = 1.0
+                column[self._air_nodes] = self.factor.solve(e)
                 self.solves += 1
             else:  # a liquid row of A0: A0^-1 e = e / liquid_diagonal
-                column[:] = 0.0
                 column[node] = 1.0 / self.liquid_diagonal
 
     def empty(self, pore: int) -> None:
@@ -397,8 +407,7 @@ class IncrementalVapour:
         cols = self.position[np.concatenate([c1, c0])]
         vals = np.concatenate([v1, -v0])
         keep = (rows >= 0) & (cols >= 0)
-        d = np.zeros((k, k))
-        np.add.at(d, (rows[keep], cols[keep]), vals[keep])
+        d = np.bincount(rows[keep] * k + cols[keep], vals[keep], minlength=k * k).reshape(k, k)
         pores = np.minimum(S, self.n_pores - 1)
         newly_air = (S < self.n_pores) & ~self.liquid[pores] & self.base_liquid[pores]
         d[newly_air, newly_air] -= self.liquid_diagonal  # the liquid row is gone
