@@ -44,6 +44,7 @@ from scipy import ndimage
 
 from .clusters import critical_deficits, invasion_throats, split_deficit
 from .errors import NetmodelError
+from .interface import Interface, Topology
 from .meniscus import cluster_curvature, cluster_max_radius
 from .network import Network, initial_throat_radii
 from .vapour import Menisci, find_menisci, make_vapour, meniscus_rates
@@ -313,11 +314,26 @@ class DryingModel:
         self.open_area = net.nx * net.lattice_spacing**2
         self.total_volume = net.nx * net.ny * net.pore_volume
 
-        self.state = s = RunState.saturated(net.ny, net.nx, r_v, r_h)
+        self.state = RunState.saturated(net.ny, net.nx, r_v, r_h)
+        self.topology = Topology(net.nx, net.ny, self.key_v, self.key_h)
+        self.sync()
+
+    def sync(self) -> None:
+        """Rebuild what the engine derives from its :class:`RunState`: the interface
+        (menisci), the cluster bounding boxes, the per-throat radii and the vapour factor.
+        Done at construction; call it again after setting the state by hand."""
+        s, net, fluid = self.state, self.network, self.scene["fluid"]
+        self.interface = Interface(self.topology, s.liquid)
+        self._radius = self.topology.radius(s.throat_radius_vertical, s.throat_radius_horizontal)
+        boxes = np.zeros((s.n_ids, 4), dtype=np.int64)
+        for c, box in enumerate(ndimage.find_objects(s.cluster + 1, max_label=s.n_ids)):
+            if box is not None:
+                boxes[c] = box[0].start, box[0].stop, box[1].start, box[1].stop
+        self._box = boxes  #: per cluster id (y0, y1, x0, x1): contains every pore of it
         prefactor = fluid["saturated_vapour_density"] * fluid["vapour_diffusivity"]
         self.vapour = make_vapour(net, prefactor, s.liquid, s.throat_radius_vertical,
-                                  s.throat_radius_horizontal, scene["vapour"]["solver"],
-                                  scene["vapour"]["refactor_every"])
+                                  s.throat_radius_horizontal, self.scene["vapour"]["solver"],
+                                  self.scene["vapour"]["refactor_every"])
 
     # ------------------------------------------------------- views of the state
     @property
@@ -354,15 +370,17 @@ class DryingModel:
 
     # ----------------------------------------------------------------- pattern
     def pattern(self) -> Pattern:
-        """Interface throats of the current occupancy and radii, with their owners."""
+        """Interface throats of the current occupancy and radii, with their owners
+        (from the interface kept up to date by :meth:`invade`)."""
+        m = self.interface.menisci(self._radius)
+        return Pattern(m, self.state.cluster.ravel()[m.liquid_pore])
+
+    def menisci(self) -> tuple[Menisci, np.ndarray]:
+        """(menisci, owner) found from scratch in the current state (any hand-set state)."""
         s = self.state
         m = find_menisci(s.liquid, s.throat_radius_vertical, s.throat_radius_horizontal,
                          self.key_v, self.key_h)
-        return Pattern(m, s.cluster.ravel()[m.liquid_pore])
-
-    def menisci(self) -> tuple[Menisci, np.ndarray]:
-        """(menisci, owner) of the current pattern (see :meth:`pattern`)."""
-        return tuple(self.pattern())
+        return m, s.cluster.ravel()[m.liquid_pore]
 
     def critical_deficits(self, m: Menisci, owner: np.ndarray) -> np.ndarray:
         """V*_c (m^3) per cluster id (see :func:`netmodel.clusters.critical_deficits`)."""
@@ -418,9 +436,11 @@ class DryingModel:
                 obs.on_advance(self, sat_before, t_before_nd)
             critical = s.alive & (s.deficit >= vstar * (1.0 - CRITICAL_RTOL))
             critical[c_next] = True
-        best, key = invasion_throats(owner, m.radius, m.key, s.n_ids)
+        # the invasion throat of each critical cluster: its largest (tie: smallest key)
+        sub = np.flatnonzero(critical[owner])
+        best, key = invasion_throats(owner[sub], m.radius[sub], m.key[sub], s.n_ids)
         c = int(np.argmin(np.where(critical, key, np.iinfo(np.int64).max)))
-        return Step(c, int(m.liquid_pore[best[c]]), dt, burst)
+        return Step(c, int(m.liquid_pore[sub[best[c]]]), dt, burst)
 
     # ------------------------------------------- (iii) invade, redistribute, split
     def invade(self, c: int, pore: int) -> None:
@@ -430,26 +450,60 @@ class DryingModel:
         j, i = divmod(pore, nx)
         s.liquid[j, i] = False
         s.cluster[j, i] = -1
+        self.interface.empty(pore, s.liquid.ravel())
         self.vapour.empty(pore)
         remaining = s.deficit[c] - self.network.pore_volume  # redistribution
         n_left = s.n_pores[c] - 1
         if n_left == 0:
             s.retire(c)
             return
-        ys, xs = np.nonzero(s.cluster == c)
-        y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
-        sub = s.cluster[y0:y1, x0:x1] == c
-        lab, count = ndimage.label(sub)
-        if count == 1:
+        if self._ring_parts(j, i, c) <= 1:  # still one cluster (exact, see _ring_parts)
             s.deficit[c] = remaining
             s.n_pores[c] = n_left
             return
+        y0, y1, x0, x1 = self._box[c]
+        sub = s.cluster[y0:y1, x0:x1] == c
+        lab, count = ndimage.label(sub)
         ids = s.new_ids(count)
         box = s.cluster[y0:y1, x0:x1]
         box[sub] = ids[lab[sub] - 1]
         s.n_pores[ids] = np.bincount(lab[sub] - 1, minlength=count)
+        parts = np.array([(y0 + b[0].start, y0 + b[0].stop, x0 + b[1].start, x0 + b[1].stop)
+                          for b in ndimage.find_objects(lab)], dtype=np.int64)
+        self._box = np.concatenate([self._box, parts])
         s.retire(c)
         s.deficit[ids] = self._split_deficit(remaining, ids)
+
+    #: the 8 pores around a pore, in ring order (dy, dx); the odd ones share a throat with it
+    _RING = ((-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1))
+
+    def _ring_parts(self, j: int, i: int, c: int) -> int:
+        """Pieces of cluster ``c`` around the just-emptied pore (j, i), judged on its ring.
+
+        Counts the runs of cluster-``c`` pores along the ring of 8 neighbours that hold one
+        of the 4 throat neighbours. One run: the cluster is still connected. Two or more:
+        it has split into that many parts. Exact, because air is always connected to the
+        open face (every pore empties next to air), so no liquid path can close a loop
+        around an air pore: a path joining two runs would, with (j, i), enclose the air (or
+        the bottom and side walls, which lie outside the medium) between them.
+        """
+        cluster, (ny, nx) = self.state.cluster, self.state.cluster.shape
+        inside = [0 <= j + dy < ny and 0 <= i + dx < nx and cluster[j + dy, i + dx] == c
+                  for dy, dx in self._RING]
+        if all(inside):
+            return 1
+        start = inside.index(False)
+        runs, in_run, has_throat = 0, False, False
+        for k in range(1, 9):
+            pos = (start + k) % 8
+            if inside[pos]:
+                if not in_run:
+                    in_run, has_throat = True, False
+                has_throat |= pos % 2 == 1
+            elif in_run:
+                runs += has_throat
+                in_run = False
+        return runs
 
     def _split_deficit(self, remaining: float, ids: np.ndarray) -> np.ndarray:
         """The split rule (:func:`netmodel.clusters.split_deficit`) on the new parts."""
@@ -493,6 +547,7 @@ class DryingModel:
             self.coupling.deform(self, pressure)
         finally:
             s.mechanics_seconds += _time.perf_counter() - t
+        self._radius = self.topology.radius(s.throat_radius_vertical, s.throat_radius_horizontal)
         self.vapour.set_radii(s.throat_radius_vertical, s.throat_radius_horizontal)
 
     # ------------------------------------------------------------- recording

@@ -241,6 +241,7 @@ def set_clusters(model, clusters, deficits):
     s.alive = np.ones(len(clusters), dtype=bool)
     # a committed row, as run() would have made (the snapshot observer reads the last one)
     s.rows = [EventRecord(s.time / model.t0, model.saturation(), 1.0, -1, len(clusters))]
+    model.sync()  # the interface, cluster boxes and vapour factor of the hand-set state
 
 
 def hand_menisci(model, pores):

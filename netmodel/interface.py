@@ -1,0 +1,114 @@
+"""The liquid-air interface kept up to date event by event (no O(lattice) work per event).
+
+Throats are numbered once: vertical throat [j, i] is ``j * nx + i`` (j = 0: the top-face
+throat to boundary-layer cell i), horizontal throat [j, i] is ``ny * nx + j * (nx-1) + i``.
+:class:`Interface` holds the menisci of the current occupancy as compact arrays with an
+O(1) add / remove (swap with the last); emptying a pore changes only its <= 4 throats.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .vapour import Menisci
+
+#: ``other`` of a throat end that is a boundary-layer cell / that does not exist (a wall)
+BL, WALL = -2, -1
+
+
+class Topology:
+    """Which throats a pore has and what lies behind each (fixed for a lattice)."""
+
+    def __init__(self, nx: int, ny: int, key_v: np.ndarray, key_h: np.ndarray):
+        self.nx, self.ny = nx, ny
+        n = nx * ny
+        self.n_throats = n + ny * (nx - 1)
+        self.key = np.concatenate([key_v.ravel(), key_h.ravel()]).astype(np.int64)
+        throat = np.full((n, 4), -1, dtype=np.int64)
+        other = np.full((n, 4), WALL, dtype=np.int64)
+        j, i = np.divmod(np.arange(n), nx)
+        # up: vertical throat [j, i]; down: vertical [j+1, i]; left/right: horizontal
+        throat[:, 0] = j * nx + i
+        other[:, 0] = np.where(j > 0, (j - 1) * nx + i, BL)
+        down = j < ny - 1
+        throat[down, 1] = (j[down] + 1) * nx + i[down]
+        other[down, 1] = (j[down] + 1) * nx + i[down]
+        left = i > 0
+        throat[left, 2] = n + j[left] * (nx - 1) + i[left] - 1
+        other[left, 2] = j[left] * nx + i[left] - 1
+        right = i < nx - 1
+        throat[right, 3] = n + j[right] * (nx - 1) + i[right]
+        other[right, 3] = j[right] * nx + i[right] + 1
+        self.pore_throat, self.pore_other = throat, other
+
+    def radius(self, r_v: np.ndarray, r_h: np.ndarray) -> np.ndarray:
+        """Radii (m) indexed by throat number."""
+        return np.concatenate([r_v.ravel(), r_h.ravel()])
+
+
+class Interface:
+    """The menisci of the current occupancy: compact arrays, O(1) updates.
+
+    Arrays (first ``count`` entries valid): ``throat``, ``liquid_pore``, ``air_pore``
+    (-1 for a top-face meniscus), ``bl_column`` (-1 otherwise); ``slot[t]`` is the
+    position of throat t, or -1 if it carries no meniscus.
+    """
+
+    def __init__(self, topology: Topology, liquid: np.ndarray):
+        self.topology = topo = topology
+        self.slot = np.full(topo.n_throats, -1, dtype=np.int64)
+        size = max(16, 2 * topo.nx)
+        self.throat = np.empty(size, dtype=np.int64)
+        self.liquid_pore = np.empty(size, dtype=np.int64)
+        self.air_pore = np.empty(size, dtype=np.int64)
+        self.bl_column = np.empty(size, dtype=np.int64)
+        self.count = 0
+        flat = liquid.ravel()
+        for pore in np.flatnonzero(flat):
+            for t, o in zip(topo.pore_throat[pore], topo.pore_other[pore]):
+                if o == BL:
+                    self._add(t, pore, -1, pore % topo.nx)
+                elif o >= 0 and not flat[o]:
+                    self._add(t, pore, o, -1)
+
+    def _add(self, t, liquid_pore, air_pore, bl_column) -> None:
+        k = self.count
+        if k == len(self.throat):
+            for name in ("throat", "liquid_pore", "air_pore", "bl_column"):
+                old = getattr(self, name)
+                grown = np.empty(2 * len(old), dtype=np.int64)
+                grown[:k] = old[:k]
+                setattr(self, name, grown)
+        self.throat[k], self.liquid_pore[k] = t, liquid_pore
+        self.air_pore[k], self.bl_column[k] = air_pore, bl_column
+        self.slot[t] = k
+        self.count = k + 1
+
+    def _remove(self, t) -> None:
+        k, last = self.slot[t], self.count - 1
+        if k != last:
+            moved = self.throat[last]
+            for arr in (self.throat, self.liquid_pore, self.air_pore, self.bl_column):
+                arr[k] = arr[last]
+            self.slot[moved] = k
+        self.slot[t] = -1
+        self.count = last
+
+    def empty(self, pore: int, liquid_flat: np.ndarray) -> None:
+        """Pore ``pore`` just emptied (``liquid_flat`` already says so): its menisci to air
+        and the boundary layer go, its throats to liquid neighbours become menisci."""
+        topo = self.topology
+        for t, o in zip(topo.pore_throat[pore], topo.pore_other[pore]):
+            if t < 0 or o == WALL:
+                continue
+            if o == BL or not liquid_flat[o]:
+                self._remove(t)
+            else:
+                self._add(t, o, pore, -1)
+
+    def menisci(self, radius: np.ndarray) -> Menisci:
+        """The current menisci (copies), with radii from the per-throat ``radius`` (m)."""
+        k = self.count
+        t = self.throat[:k].copy()
+        return Menisci(self.liquid_pore[:k].copy(), self.air_pore[:k].copy(),
+                       self.bl_column[:k].copy(), radius[t], self.topology.key[t])
