@@ -70,23 +70,29 @@ class _Signals:
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="python -m netmodel", description=__doc__.splitlines()[0])
+    # -v / -q work before or after the command name
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("-v", "--verbose", action="count", default=argparse.SUPPRESS,
+                        help="more messages on stderr (-vv: debug)")
+    common.add_argument("-q", "--quiet", action="store_true", default=argparse.SUPPRESS,
+                        help="errors only on stderr")
+    p = _Parser(prog="python -m netmodel", description=__doc__.splitlines()[0],
+                parents=[common])
     p.add_argument("--version", action="version", version=f"netmodel {__version__}")
-    p.add_argument("-v", "--verbose", action="count", default=0,
-                   help="more messages on stderr (-vv: debug)")
-    p.add_argument("-q", "--quiet", action="store_true", help="errors only on stderr")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    run = sub.add_parser("run", help="run a scene (the paper's default scene without SCENE)")
+    run = sub.add_parser("run", help="run a scene (the paper's default scene without SCENE)",
+                         parents=[common])
     run.add_argument("scene", nargs="?", help="scene file (TOML)")
     run.add_argument("--out", required=True, help="result file (HDF5)")
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                      help="override one scene key (repeatable)")
     run.add_argument("--overwrite", action="store_true", help="replace an existing --out")
-    show = sub.add_parser("scene", help="print the resolved scene as TOML")
+    show = sub.add_parser("scene", help="print the resolved scene as TOML", parents=[common])
     show.add_argument("scene", nargs="?", help="scene file (TOML)")
     show.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
     sub.add_parser("keys", help="print the table of scene keys")
-    export = sub.add_parser("export", help="write a result as VTK files for ParaView")
+    export = sub.add_parser("export", help="write a result as VTK files for ParaView",
+                            parents=[common])
     export.add_argument("result", help="result file (HDF5)")
     export.add_argument("--vtk", required=True, metavar="DIR", help="output folder")
     return p
@@ -228,7 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     with _Signals() as signals:
         try:
             args = _parser().parse_args(argv)
-            _setup_logging(args.verbose, args.quiet)
+            _setup_logging(getattr(args, "verbose", 0), getattr(args, "quiet", False))
             if args.command == "keys":
                 from .scene import keys_table
 

@@ -119,6 +119,8 @@ def test_quiet_and_verbose(tmp_path):
     assert loud.returncode == 0 and "info: wrote" in loud.stderr
     quiet = run_cli("-q", *args)
     assert quiet.returncode == 0 and quiet.stderr == ""
+    after = run_cli(*args, "-v")  # the options work after the command name too
+    assert after.returncode == 0 and "info: wrote" in after.stderr
 
 
 def test_export_command(tmp_path):
