@@ -33,11 +33,18 @@ def rigid_run(n: int):
 
 
 def netmodel_solve_seconds(model: DryingModel, repeat: int) -> float:
-    m, owner = model.menisci()
+    """One fresh assembly + factorisation + solve of the pattern (``vapour.solver =
+    "direct"``), the same work as one OpenPNM re-solve."""
+    from netmodel.vapour import DirectVapour
+
+    s = model.state
+    direct = DirectVapour(model.network, model.vapour.prefactor, s.liquid,
+                          s.throat_radius_vertical, s.throat_radius_horizontal)
+    m = model.pattern().menisci
     times = []
     for _ in range(repeat):
         t0 = time.perf_counter()
-        model.rates(m, owner)
+        direct.front_psi(m)
         times.append(time.perf_counter() - t0)
     return statistics.median(times)
 
@@ -104,7 +111,7 @@ def main() -> None:
         print("openpnm not installed (pip install -e '.[test]'): comparison skipped")
         return
     print("\none vapour re-solve, 100 x 100 + 100 BL rows, pattern at breakthrough")
-    print(f"  netmodel VapourSolver.solve + rates : {ours * 1e3:8.2f} ms")
+    print(f"  netmodel direct re-solve            : {ours * 1e3:8.2f} ms")
     print(f"  OpenPNM FickianDiffusion (build+run): {theirs * 1e3:8.2f} ms")
     print(f"  ratio OpenPNM / netmodel            : {theirs / ours:8.1f}")
 
