@@ -333,7 +333,8 @@ class DryingModel:
         prefactor = fluid["saturated_vapour_density"] * fluid["vapour_diffusivity"]
         self.vapour = make_vapour(net, prefactor, s.liquid, s.throat_radius_vertical,
                                   s.throat_radius_horizontal, self.scene["vapour"]["solver"],
-                                  self.scene["vapour"]["refactor_every"])
+                                  self.scene["vapour"]["refactor_every"],
+                                  self.scene["vapour"]["radius_tolerance"])
 
     # ------------------------------------------------------- views of the state
     @property
@@ -404,7 +405,8 @@ class DryingModel:
         if not s.alive.any():
             return np.zeros(s.n_ids)
         t = _time.perf_counter()
-        q_m = meniscus_rates(m, self.vapour.front_psi(m), self.vapour.prefactor,
+        psi = self.vapour.front_psi(m)
+        q_m = meniscus_rates(self.vapour.conductance_radius(m), psi, self.vapour.prefactor,
                              self.network.a, self.liquid_density)
         s.vapour_seconds += _time.perf_counter() - t
         return np.bincount(owner, q_m, minlength=s.n_ids)

@@ -111,4 +111,4 @@ class Interface:
         k = self.count
         t = self.throat[:k].copy()
         return Menisci(self.liquid_pore[:k].copy(), self.air_pore[:k].copy(),
-                       self.bl_column[:k].copy(), radius[t], self.topology.key[t])
+                       self.bl_column[:k].copy(), radius[t], self.topology.key[t], t)

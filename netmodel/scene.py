@@ -110,6 +110,11 @@ KEYS: tuple[Key, ...] = (
     Key("vapour", "refactor_every", "int", 32, "-", "1 <= refactor_every <= 4096",
         "'incremental' only: events between refactorisations of the kept factor (the cost, "
         "not the answer, depends on it)", lambda v: 1 <= v <= 4096),
+    Key("vapour", "radius_tolerance", "float", 0.0, "-", "0 <= radius_tolerance < 0.1",
+        "'incremental' only, an approximation for deformable runs: a throat keeps the "
+        "conductance of the last factorisation until its radius has moved by more than this "
+        "fraction (0 = exact: refactorise whenever radii move); its error is measured by "
+        "benchmarks/vapour_tolerance.py", lambda v: 0.0 <= v < 0.1),
     Key("run", "mode", "str", "drying", "-", "drying, mechanics",
         "'drying': the coupled drying run; 'mechanics': only the mechanical equilibrium "
         "under the pore pressures of run.pressure_file (no vapour, no drying)",

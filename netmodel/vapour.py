@@ -41,6 +41,7 @@ class Menisci:
     bl_column: np.ndarray  #: BL column in front (top-face throats), or -1
     radius: np.ndarray  #: throat radius, m
     key: np.ndarray  #: tie-break key of the throat (smaller wins), see Network.throat_keys
+    throat: np.ndarray | None = None  #: throat numbers (netmodel.interface), if known
 
     def __len__(self) -> int:
         return len(self.radius)
@@ -218,12 +219,12 @@ class _Factor:
 
 
 def make_vapour(network: Network, prefactor: float, liquid, r_v, r_h, solver: str = "incremental",
-                refactor_every: int = REFACTOR_EVERY):
-    """The vapour solver a scene names (``vapour.solver``), bound to the pattern arrays."""
+                refactor_every: int = REFACTOR_EVERY, radius_tolerance: float = 0.0):
+    """The vapour solver a scene names (``vapour.*``), bound to the pattern arrays."""
     if solver == "direct":
         return DirectVapour(network, prefactor, liquid, r_v, r_h)
     return IncrementalVapour(network, prefactor, liquid, r_v, r_h,
-                             refactor_every=refactor_every)
+                             refactor_every=refactor_every, radius_tolerance=radius_tolerance)
 
 
 
@@ -251,10 +252,12 @@ class IncrementalVapour:
 
     def __init__(self, network: Network, prefactor: float, liquid: np.ndarray,
                  r_v: np.ndarray, r_h: np.ndarray, *, refactor_every: int = REFACTOR_EVERY,
-                 max_update: int = MAX_UPDATE, backend: str = "auto"):
+                 max_update: int = MAX_UPDATE, backend: str = "auto",
+                 radius_tolerance: float = 0.0):
         self.network = net = network
         self.prefactor = prefactor
         self.refactor_every = refactor_every
+        self.radius_tolerance = radius_tolerance
         self.max_update = max_update
         self.backend = backend
         ny, nx = net.ny, net.nx
@@ -339,8 +342,11 @@ class IncrementalVapour:
         self.psi0[air_nodes] = self.factor.solve(self.rhs[air_nodes])
         self.solves += 1
         self.liquid = liquid_flat.copy()
-        self.radius = self.base_radius
+        self.radius = self.base_radius  #: the radii the current matrix uses, m
+        self.actual_radius = self.base_radius  #: the throats' radii, m
         self.events = 0
+        self._stale = False  #: a refactorisation is due before the next evaluation
+        self._pending: list[int] = []  #: unknowns to join S before the next evaluation
         self.update_nodes: list[int] = []
         self.position = np.full(self.n, -1, dtype=np.int64)
         if not hasattr(self, "columns"):  #: W, one contiguous column per unknown of S
@@ -365,6 +371,11 @@ class IncrementalVapour:
             else:  # a liquid row of A0: A0^-1 e = e / liquid_diagonal
                 column[node] = 1.0 / self.liquid_diagonal
 
+    def _due(self, extra: int) -> bool:
+        """Is a refactorisation due (age, or the update would grow past max_update)?"""
+        return (self._stale or self.events >= self.refactor_every
+                or len(self.update_nodes) + len(self._pending) + extra > self.max_update)
+
     def empty(self, pore: int) -> None:
         """Pore ``pore`` (flat index) became air.
 
@@ -376,21 +387,52 @@ class IncrementalVapour:
         throats = self.adjacent[pore][self.adjacent[pore] >= 0]
         others = np.where(self.t_u[throats] == pore, self.t_w[throats], self.t_u[throats])
         others = others[self._node_air(self.liquid)[others]]
-        if (self.events >= self.refactor_every
-                or len(self.update_nodes) + 1 + len(others) > self.max_update):
-            self._set_base(self.liquid.reshape(self.network.ny, self.network.nx), self.radius)
+        if self._due(1 + len(others)):
+            self._stale = True
             return
-        self._touch([pore, *others])
+        self._pending.extend([pore, *others.tolist()])
 
     def set_radii(self, r_v: np.ndarray, r_h: np.ndarray) -> None:
-        """Throat radii changed (deformation): refactorise for the new conductances."""
-        self._set_base(self.liquid.reshape(self.network.ny, self.network.nx),
-                       np.concatenate([r_v.ravel(), r_h.ravel()]))
+        """Throat radii changed (deformation).
+
+        ``radius_tolerance = 0`` (exact): refactorise for the new conductances. Otherwise a
+        throat keeps its conductance of the last factorisation until its radius has moved
+        by more than that fraction of it; the throats past it enter the low-rank update.
+        """
+        self.actual_radius = np.concatenate([r_v.ravel(), r_h.ravel()])
+        if self.radius_tolerance == 0.0:
+            self.radius = self.actual_radius
+            self._stale = True
+            return
+        moved = np.abs(self.actual_radius - self.base_radius) \
+            > self.radius_tolerance * self.base_radius
+        effective = np.where(moved, self.actual_radius, self.base_radius)
+        changed = np.flatnonzero(effective != self.radius)
+        self.radius = effective
+        if changed.size == 0 or self._stale:
+            return
+        ends = np.concatenate([self.t_u[changed], self.t_w[changed]])
+        ends = np.unique(ends[self._node_air(self.liquid)[ends]])
+        if self._due(len(ends)):
+            self._stale = True
+            return
+        self._pending.extend(ends.tolist())
+
+    def conductance_radius(self, menisci: Menisci) -> np.ndarray:
+        """The radii (m) the vapour solve uses for the menisci's conductances (with a
+        radius tolerance: those of the last factorisation for throats that moved less)."""
+        return menisci.radius if menisci.throat is None else self.radius[menisci.throat]
 
     # ----------------------------------------------------------------- solve
     def psi(self, nodes: np.ndarray) -> np.ndarray:
         """psi at ``nodes`` (flat pore indices, or n_pores + i for BL cell i) for the
         current pattern."""
+        if self._stale:
+            self._set_base(self.liquid.reshape(self.network.ny, self.network.nx),
+                           self.actual_radius)
+        elif self._pending:
+            self._touch(self._pending)
+            self._pending = []
         base = self.psi0[nodes]
         k = len(self.update_nodes)
         if k == 0:
@@ -441,6 +483,9 @@ class DirectVapour:
     def set_radii(self, r_v: np.ndarray, r_h: np.ndarray) -> None:
         self.r_v, self.r_h = r_v, r_h
 
+    def conductance_radius(self, menisci: Menisci) -> np.ndarray:
+        return menisci.radius
+
     def front_psi(self, menisci: Menisci) -> np.ndarray:
         psi, psi_bl = self.solver.solve(self.liquid, self.r_v, self.r_h, menisci)
         self.factorisations += 1
@@ -449,9 +494,10 @@ class DirectVapour:
                         psi.ravel()[np.maximum(menisci.air_pore, 0)])
 
 
-def meniscus_rates(menisci: Menisci, front_psi: np.ndarray, prefactor: float, a: float,
+def meniscus_rates(radius: np.ndarray, front_psi: np.ndarray, prefactor: float, a: float,
                    liquid_density: float) -> np.ndarray:
     """Evaporation rate of every meniscus, g_m psi_front / rho_l (m^3/s), clamped >= 0;
-    g_m = rho_v_sat D pi r^2 / a (the half-throat from the meniscus to the pore centre)."""
-    g_m = prefactor * np.pi * menisci.radius * menisci.radius / a
+    g_m = rho_v_sat D pi r^2 / a (the half-throat from the meniscus to the pore centre),
+    r the meniscus throat's radius (m)."""
+    g_m = prefactor * np.pi * radius * radius / a
     return np.maximum(g_m * front_psi, 0.0) / liquid_density

@@ -4,6 +4,8 @@ The engine keeps the interface, the cluster split test and the vapour factor up 
 incrementally; each must equal what a from-scratch computation of the same state gives.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy import ndimage
@@ -96,3 +98,44 @@ def test_front_psi_matches_direct_to_1e12_every_event(sets):
     if not sets:
         assert model.vapour.factorisations < model.state.events / 32
     assert worst < 1e-12, worst
+
+
+def test_radius_tolerance_is_exactly_old_conductances_for_unmoved_throats():
+    """vapour.radius_tolerance = 1e-3: the rates are those of a direct solve in which every
+    throat whose radius moved by less than 1e-3 since the last factorisation keeps its old
+    radius, and no other approximation (1e-12, at every event); the effective radii stay
+    within the tolerance of the real ones, and some do lag (the option is exercised)."""
+    from netmodel.vapour import DirectVapour
+
+    tol = 1e-3
+    scene = small_scene(nx=20, ny=20, rows=20, seed=2, lam=0.1, mechanics__model="paper",
+                        grains__eps0=0.02, vapour__radius_tolerance=tol)
+    model = DryingModel(scene)
+    worst, lagging = 0.0, 0
+
+    class Compare:
+        def on_advance(self, *a):
+            pass
+
+        def on_record(self, m, record):
+            nonlocal worst, lagging
+            s, vap = m.state, m.vapour
+            pattern = m.pattern()
+            got = vap.front_psi(pattern.menisci)
+            n_v = s.throat_radius_vertical.size
+            r_v = vap.radius[:n_v].reshape(s.throat_radius_vertical.shape)
+            r_h = vap.radius[n_v:].reshape(s.throat_radius_horizontal.shape)
+            lagged = dataclasses.replace(pattern.menisci,
+                                         radius=vap.conductance_radius(pattern.menisci))
+            ref = DirectVapour(m.network, vap.prefactor, s.liquid, r_v, r_h).front_psi(lagged)
+            worst = max(worst, float(np.max(np.abs(got - ref) / np.abs(ref))))
+            actual = np.concatenate([s.throat_radius_vertical.ravel(),
+                                     s.throat_radius_horizontal.ravel()])
+            assert np.all(np.abs(vap.radius - actual) <= tol * vap.base_radius)
+            lagging += int(np.any(vap.radius != actual))
+
+    model.observers.append(Compare())
+    res = model.run()
+    assert worst < 1e-12, worst
+    assert lagging > res.events // 4
+    assert res.timing["vapour_factorisations"] < res.events
