@@ -9,6 +9,9 @@ with ``vapour.solver = "direct"`` (a fresh factorisation every event, the previo
 vapour path), and prints the whole-command wall time (start-up included), the events, the
 vapour time per event from ``/timing``, and the ratio direct / incremental. The invasion
 sequences of the two runs are compared too (they must be identical).
+
+``--refactor-every 16 32 64 128`` instead times the rigid run for each
+``vapour.refactor_every`` (the default 32 was chosen this way).
 """
 
 from __future__ import annotations
@@ -23,11 +26,11 @@ import time
 import numpy as np
 
 
-def cli_run(n: int, model: str, solver: str, out: str) -> float:
+def cli_run(n: int, model: str, solver: str, out: str, *extra: str) -> float:
     cmd = [sys.executable, "-m", "netmodel", "run", "--out", out, "--overwrite", "-q",
            "--set", f"network.nx={n}", "--set", f"network.ny={n}",
            "--set", f"boundary_layer.rows={n}", "--set", f"mechanics.model={model}",
-           "--set", f"vapour.solver={solver}"]
+           "--set", f"vapour.solver={solver}", *extra]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
     return time.perf_counter() - t0
@@ -38,8 +41,19 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--models", nargs="+", default=["rigid", "paper"])
+    ap.add_argument("--refactor-every", type=int, nargs="+", default=None)
     args = ap.parse_args()
     import netmodel
+
+    if args.refactor_every:
+        print(f"rigid, {args.n} x {args.n}, whole command, min of {args.repeat}")
+        with tempfile.TemporaryDirectory() as tmp:
+            out = os.path.join(tmp, "r.h5")
+            for k in args.refactor_every:
+                wall = min(cli_run(args.n, "rigid", "incremental", out, "--set",
+                                   f"vapour.refactor_every={k}") for _ in range(args.repeat))
+                print(f"  refactor_every {k:>4}: {wall:6.2f} s")
+        return
 
     print(f"{args.n} x {args.n} pores, {args.n} BL rows, lambda 0.1, seed 0, to breakthrough; "
           f"whole command, min of {args.repeat}")
