@@ -251,6 +251,25 @@ def _type_ok(field: Field, value) -> bool:
     return _TYPES[field.type](np.asarray(value).dtype)
 
 
+def _listed(path: str, kinds: tuple[str, ...], origin: str = "result field") -> Field:
+    """The table entry of ``path`` for a run of ``kinds``; SchemaError if it has none."""
+    f = field_for(path)
+    if f is None or not set(f.runs) & set(kinds):
+        raise SchemaError(f"{origin} {path!r} is not in the result schema for a "
+                          f"{'/'.join(kinds)} run")
+    return f
+
+
+def _check_dataset(f: Field, path: str, dtype, shape, n: int, nx: int, ny: int) -> None:
+    """A dataset's type and shape against its table entry."""
+    if not _TYPES[f.type](dtype):
+        raise SchemaError(f"result field {path!r} must be {f.type}, got {dtype}")
+    want = f.expected_shape(n, nx, ny)
+    if tuple(shape) != want:
+        raise SchemaError(f"result field {path!r} has shape {tuple(shape)}, the schema says "
+                          f"{f.shape} = {want}")
+
+
 def check(fields: dict[str, object], kinds: tuple[str, ...], n: int, nx: int, ny: int) -> None:
     """Check concrete fields ``{path: value}`` of one result against the table.
 
@@ -259,19 +278,13 @@ def check(fields: dict[str, object], kinds: tuple[str, ...], n: int, nx: int, ny
     naming the first offending field.
     """
     for path, value in fields.items():
-        f = field_for(path)
-        if f is None or not set(f.runs) & set(kinds):
-            raise SchemaError(f"result field {path!r} is not in the result schema for a "
-                              f"{'/'.join(kinds)} run")
-        if not _type_ok(f, value):
-            got = type(value).__name__ if f.is_attr else np.asarray(value).dtype
-            raise SchemaError(f"result field {path!r} must be {f.type}, got {got}")
-        if not f.is_attr:
-            want = f.expected_shape(n, nx, ny)
-            got = np.shape(value)
-            if got != want:
-                raise SchemaError(f"result field {path!r} has shape {got}, the schema says "
-                                  f"{f.shape} = {want}")
+        f = _listed(path, kinds)
+        if f.is_attr:
+            if not _type_ok(f, value):
+                raise SchemaError(f"result field {path!r} must be {f.type}, got "
+                                  f"{type(value).__name__}")
+        else:
+            _check_dataset(f, path, np.asarray(value).dtype, np.shape(value), n, nx, ny)
     for f in FIELDS:
         if f.optional or not set(f.runs) & set(kinds):
             continue
@@ -375,16 +388,9 @@ def check_layout(h5, kinds: tuple[str, ...], n: int, nx: int, ny: int,
     ``required`` paths must be there. Raises :class:`SchemaError` naming the field.
     """
     def probe(path, dtype, shape):
-        f = field_for(path)
-        if f is None or not set(f.runs) & set(kinds):
-            raise SchemaError(f"field {path!r} is not in the result schema")
+        f = _listed(path, kinds, "field")
         if not f.is_attr:
-            if not _TYPES[f.type](dtype):
-                raise SchemaError(f"field {path!r} must be {f.type}, got {dtype}")
-            want = f.expected_shape(n, nx, ny)
-            if tuple(shape) != want:
-                raise SchemaError(f"field {path!r} has shape {tuple(shape)}, the schema says "
-                                  f"{f.shape} = {want}")
+            _check_dataset(f, path, dtype, shape, n, nx, ny)
 
     seen = set()
 
