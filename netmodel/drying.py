@@ -34,10 +34,9 @@ Deterministic tie-breaks (documented in the README):
 
 from __future__ import annotations
 
-import logging
 import time as _time
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from scipy import ndimage
@@ -49,7 +48,8 @@ from .meniscus import cluster_curvature, cluster_max_radius
 from .network import Network, initial_throat_radii
 from .vapour import Menisci, find_menisci, make_vapour, meniscus_rates
 
-log = logging.getLogger(__name__)
+if TYPE_CHECKING:
+    from .result import Result
 
 #: a cluster whose deficit is within this fraction of its critical deficit is critical
 CRITICAL_RTOL = 1e-12
