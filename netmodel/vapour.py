@@ -342,6 +342,7 @@ class IncrementalVapour:
         self.psi0[air_nodes] = self.factor.solve(self.rhs[air_nodes])
         self.solves += 1
         self.liquid = liquid_flat.copy()
+        self.air = air.copy()  #: per unknown, air (or a BL cell) in the current pattern
         self.radius = self.base_radius  #: the radii the current matrix uses, m
         self.actual_radius = self.base_radius  #: the throats' radii, m
         self.events = 0
@@ -383,10 +384,11 @@ class IncrementalVapour:
         neighbour only adds a meniscus term to the pore's own diagonal.
         """
         self.liquid[pore] = False
+        self.air[pore] = True
         self.events += 1
         throats = self.adjacent[pore][self.adjacent[pore] >= 0]
         others = np.where(self.t_u[throats] == pore, self.t_w[throats], self.t_u[throats])
-        others = others[self._node_air(self.liquid)[others]]
+        others = others[self.air[others]]
         if self._due(1 + len(others)):
             self._stale = True
             return
@@ -412,7 +414,7 @@ class IncrementalVapour:
         if changed.size == 0 or self._stale:
             return
         ends = np.concatenate([self.t_u[changed], self.t_w[changed]])
-        ends = np.unique(ends[self._node_air(self.liquid)[ends]])
+        ends = np.unique(ends[self.air[ends]])
         if self._due(len(ends)):
             self._stale = True
             return
@@ -442,8 +444,7 @@ class IncrementalVapour:
         # outside S change only the diagonal of their end inside S (see ``empty``).
         cand = np.unique(self.adjacent[S].ravel())
         cand = cand[cand >= 0]
-        air = self._node_air(self.liquid)
-        r1, c1, v1 = self._contributions(cand, air, self.radius)
+        r1, c1, v1 = self._contributions(cand, self.air, self.radius)
         r0, c0, v0 = self._contributions(cand, self.base_air, self.base_radius)
         rows = self.position[np.concatenate([r1, r0])]
         cols = self.position[np.concatenate([c1, c0])]

@@ -1,0 +1,60 @@
+"""Scaling of the engine with the lattice size: time to breakthrough, events, peak memory.
+
+    python benchmarks/scaling.py [--sizes 25 50 100 141 200] [--models rigid paper]
+
+Runs ``python -m netmodel run`` (n x n pores, n BL rows, lambda 0.1, seed 0, to
+breakthrough) for each size and model as a separate process, and prints the whole-command
+wall time, the events, the peak resident memory of the process (``ru_maxrss`` of the child)
+and the exponent of a least-squares fit of log(time) against log(pores), per model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+
+def run(n: int, model: str, out: str) -> tuple[float, float]:
+    """(wall time s, peak RSS MB) of one whole command."""
+    cmd = [sys.executable, "-m", "netmodel", "run", "--out", out, "--overwrite", "-q",
+           "--set", f"network.nx={n}", "--set", f"network.ny={n}",
+           "--set", f"boundary_layer.rows={n}", "--set", f"mechanics.model={model}"]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
+    _, status, usage = os.wait4(proc.pid, 0)
+    wall = time.perf_counter() - t0
+    if status != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({status})")
+    return wall, usage.ru_maxrss / 1024.0  # Linux: kB
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[25, 50, 100, 141, 200])
+    ap.add_argument("--models", nargs="+", default=["rigid", "paper"])
+    args = ap.parse_args()
+    import netmodel
+
+    print(f"{'model':>8} {'pores':>11} {'events':>7} {'wall s':>8} {'peak RSS MB':>12}")
+    with tempfile.TemporaryDirectory() as tmp:
+        for model in args.models:
+            pores, walls = [], []
+            for n in args.sizes:
+                out = os.path.join(tmp, f"{model}_{n}.h5")
+                wall, rss = run(n, model, out)
+                events = netmodel.load(out).events
+                pores.append(n * n)
+                walls.append(wall)
+                print(f"{model:>8} {n:>5} x {n:<4} {events:>7d} {wall:>8.2f} {rss:>12.0f}")
+            slope = np.polyfit(np.log(pores), np.log(walls), 1)[0]
+            print(f"{model:>8} time ~ pores^{slope:.2f} over {args.sizes}")
+
+
+if __name__ == "__main__":
+    main()
