@@ -439,6 +439,13 @@ class DryingModel:
             critical = s.alive & (s.deficit >= vstar * (1.0 - CRITICAL_RTOL))
             critical[c_next] = True
         # the invasion throat of each critical cluster: its largest (tie: smallest key)
+        ids = np.flatnonzero(critical)
+        if ids.size == 1:  # the common case: no sort, the largest radius then the key
+            c = int(ids[0])
+            sub = np.flatnonzero(owner == c)
+            r = m.radius[sub]
+            tied = sub[r == r.max()]
+            return Step(c, int(m.liquid_pore[tied[np.argmin(m.key[tied])]]), dt, burst)
         sub = np.flatnonzero(critical[owner])
         best, key = invasion_throats(owner[sub], m.radius[sub], m.key[sub], s.n_ids)
         c = int(np.argmin(np.where(critical, key, np.iinfo(np.int64).max)))
