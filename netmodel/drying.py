@@ -43,9 +43,9 @@ from scipy import ndimage
 
 from .clusters import critical_deficits, invasion_throats, split_deficit
 from .errors import NetmodelError
-from .interface import Interface, Topology
+from .interface import Interface
 from .meniscus import cluster_curvature, cluster_max_radius
-from .network import Network, initial_throat_radii
+from .network import Network, Topology, initial_throat_radii
 from .vapour import Menisci, find_menisci, make_vapour, meniscus_rates
 
 if TYPE_CHECKING:
@@ -301,7 +301,6 @@ class DryingModel:
         )
         self.throat_radius_initial_vertical = r_v
         self.throat_radius_initial_horizontal = r_h
-        self.key_v, self.key_h = net.throat_keys()
         self.coupling = build_coupling(scene) if isinstance(coupling, str) and coupling == "auto" \
             else coupling
         self.observers = [SnapshotRecorder(scene["output"]["snapshots"]), *observers]
@@ -315,7 +314,8 @@ class DryingModel:
         self.total_volume = net.nx * net.ny * net.pore_volume
 
         self.state = RunState.saturated(net.ny, net.nx, r_v, r_h)
-        self.topology = Topology(net.nx, net.ny, self.key_v, self.key_h)
+        self.topology = Topology(net)
+        self.key_v, self.key_h = self.topology.key_v, self.topology.key_h  # tie-break keys
         self.sync()
 
     def sync(self) -> None:

@@ -1,8 +1,6 @@
 """The liquid-air interface kept up to date event by event (no O(lattice) work per event).
 
-Throats are numbered once: vertical throat [j, i] is ``j * nx + i`` (j = 0: the top-face
-throat to boundary-layer cell i), horizontal throat [j, i] is ``ny * nx + j * (nx-1) + i``.
-:class:`Interface` holds the menisci of the current occupancy as compact arrays with an
+Throats are numbered by :class:`netmodel.network.Topology`. :class:`Interface` holds the menisci of the current occupancy as compact arrays with an
 O(1) add / remove (swap with the last); emptying a pore changes only its <= 4 throats.
 """
 
@@ -10,41 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .network import BL, WALL, Topology
 from .vapour import Menisci
-
-#: ``other`` of a throat end that is a boundary-layer cell / that does not exist (a wall)
-BL, WALL = -2, -1
-
-
-class Topology:
-    """Which throats a pore has and what lies behind each (fixed for a lattice)."""
-
-    def __init__(self, nx: int, ny: int, key_v: np.ndarray, key_h: np.ndarray):
-        self.nx, self.ny = nx, ny
-        n = nx * ny
-        self.n_throats = n + ny * (nx - 1)
-        self.key = np.concatenate([key_v.ravel(), key_h.ravel()]).astype(np.int64)
-        throat = np.full((n, 4), -1, dtype=np.int64)
-        other = np.full((n, 4), WALL, dtype=np.int64)
-        j, i = np.divmod(np.arange(n), nx)
-        # up: vertical throat [j, i]; down: vertical [j+1, i]; left/right: horizontal
-        throat[:, 0] = j * nx + i
-        other[:, 0] = np.where(j > 0, (j - 1) * nx + i, BL)
-        down = j < ny - 1
-        throat[down, 1] = (j[down] + 1) * nx + i[down]
-        other[down, 1] = (j[down] + 1) * nx + i[down]
-        left = i > 0
-        throat[left, 2] = n + j[left] * (nx - 1) + i[left] - 1
-        other[left, 2] = j[left] * nx + i[left] - 1
-        right = i < nx - 1
-        throat[right, 3] = n + j[right] * (nx - 1) + i[right]
-        other[right, 3] = j[right] * nx + i[right] + 1
-        self.pore_throat, self.pore_other = throat, other
-
-    def radius(self, r_v: np.ndarray, r_h: np.ndarray) -> np.ndarray:
-        """Radii (m) indexed by throat number."""
-        return np.concatenate([r_v.ravel(), r_h.ravel()])
-
 
 class Interface:
     """The menisci of the current occupancy: compact arrays, O(1) updates.

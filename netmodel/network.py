@@ -73,6 +73,55 @@ class Network:
         return key_v.astype(np.int64), key_h.astype(np.int64)
 
 
+#: ``other`` of a throat end that is a boundary-layer cell / that does not exist (a wall)
+BL, WALL = -2, -1
+
+
+class Topology:
+    """The throat numbering of a lattice and what lies at each throat's ends (fixed).
+
+    Vertical throat [j, i] is number ``j * nx + i`` (j = 0: the top-face throat to
+    boundary-layer cell i), horizontal throat [j, i] is ``ny * nx + j * (nx-1) + i``.
+    ``pore_throat`` / ``pore_other`` (n_pores, 4): each pore's throats (up, down, left,
+    right; -1 where none) and the pore behind each (``BL`` or ``WALL`` codes).
+    ``throat_upper`` / ``throat_lower``: the two ends of every throat as unknowns of the
+    vapour system (pores by flat index, boundary-layer cell i as ``n_pores + i``); the
+    first is the upper (vertical) or left (horizontal) one. ``key``: tie-break keys.
+    """
+
+    def __init__(self, network: "Network"):
+        nx, ny = network.nx, network.ny
+        self.nx, self.ny = nx, ny
+        n = nx * ny
+        self.n_throats = n + ny * (nx - 1)
+        self.key_v, self.key_h = network.throat_keys()
+        self.key = np.concatenate([self.key_v.ravel(), self.key_h.ravel()])
+        flat = np.arange(n).reshape(ny, nx)
+        upper = np.vstack([n + np.arange(nx)[None, :], flat[:-1]])
+        self.throat_upper = np.concatenate([upper.ravel(), flat[:, :-1].ravel()])
+        self.throat_lower = np.concatenate([flat.ravel(), flat[:, 1:].ravel()])
+        throat = np.full((n, 4), -1, dtype=np.int64)
+        other = np.full((n, 4), WALL, dtype=np.int64)
+        j, i = np.divmod(np.arange(n), nx)
+        # up: vertical throat [j, i]; down: vertical [j+1, i]; left/right: horizontal
+        throat[:, 0] = j * nx + i
+        other[:, 0] = np.where(j > 0, (j - 1) * nx + i, BL)
+        down = j < ny - 1
+        throat[down, 1] = (j[down] + 1) * nx + i[down]
+        other[down, 1] = (j[down] + 1) * nx + i[down]
+        left = i > 0
+        throat[left, 2] = n + j[left] * (nx - 1) + i[left] - 1
+        other[left, 2] = j[left] * nx + i[left] - 1
+        right = i < nx - 1
+        throat[right, 3] = n + j[right] * (nx - 1) + i[right]
+        other[right, 3] = j[right] * nx + i[right] + 1
+        self.pore_throat, self.pore_other = throat, other
+
+    def radius(self, r_v: np.ndarray, r_h: np.ndarray) -> np.ndarray:
+        """Radii (m) indexed by throat number."""
+        return np.concatenate([r_v.ravel(), r_h.ravel()])
+
+
 def initial_throat_radii(
     network: Network, mean_radius: float, disorder: float, seed: int
 ) -> tuple[np.ndarray, np.ndarray]:

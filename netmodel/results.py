@@ -20,17 +20,6 @@ from .errors import InputFileError
 from .result import Result
 
 
-def write_group(parent, name: str, datasets: dict | None = None, attrs: dict | None = None,
-                **dataset_options):
-    """Create group ``name`` under ``parent`` holding ``datasets`` and ``attrs``."""
-    group = parent.create_group(name)
-    for key, values in (datasets or {}).items():
-        group.create_dataset(key, data=values, **dataset_options)
-    for key, value in (attrs or {}).items():
-        group.attrs[key] = value
-    return group
-
-
 def _compress(value) -> dict:
     """gzip for the occupancy and cluster maps (bool/int, compressible), nothing else."""
     arr = np.asarray(value)

@@ -29,7 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .network import Network
+from .network import Network, Topology
 
 
 @dataclass
@@ -179,15 +179,6 @@ class VapourSolver:
         psi_pores[air.ravel()] = psi[:n_air]
         return psi_pores.reshape(ny, nx), psi[n_air:]
 
-    def meniscus_rates(self, menisci: Menisci, psi_pores, psi_bl, liquid_density):
-        """Evaporation rate of every meniscus, g_m psi_front / rho_l (m^3/s), clamped >= 0."""
-        g_m = self.throat_conductance(menisci.radius, self.network.a)
-        front = np.where(
-            menisci.bl_column >= 0,
-            psi_bl[np.maximum(menisci.bl_column, 0)],
-            psi_pores.ravel()[np.maximum(menisci.air_pore, 0)],
-        )
-        return np.maximum(g_m * front, 0.0) / liquid_density
 
 
 #: events between refactorisations of the kept vapour factor (measured, see benchmarks/)
@@ -275,19 +266,12 @@ class IncrementalVapour:
         self._bl = (bi.ravel() + n_pores, bj.ravel() + n_pores, bl_matrix.ravel())
         self.rhs = np.zeros(n)
         self.rhs[n_pores:] = bl_rhs
-        # throats: vertical [j, i] (j = 0 joins BL cell i), then horizontal [j, i]
-        flat = np.arange(n_pores).reshape(ny, nx)
-        upper = np.vstack([n_pores + np.arange(nx)[None, :], flat[:-1]])
-        self.t_u = np.concatenate([upper.ravel(), flat[:, :-1].ravel()])
-        self.t_w = np.concatenate([flat.ravel(), flat[:, 1:].ravel()])
-        self.n_vertical = n_pores
-        adj = [[] for _ in range(n)]
-        for t, (u, w) in enumerate(zip(self.t_u, self.t_w)):
-            adj[u].append(t)
-            adj[w].append(t)
+        # throats as numbered by Topology; each unknown's (<= 4) throats
+        topo = Topology(net)
+        self.t_u, self.t_w = topo.throat_upper, topo.throat_lower
         self.adjacent = np.full((n, 4), -1, dtype=np.int64)
-        for node, ts in enumerate(adj):
-            self.adjacent[node, :len(ts)] = ts
+        self.adjacent[:n_pores] = topo.pore_throat
+        self.adjacent[n_pores:, 0] = np.arange(nx)  # BL cell i: top-face throat i
         self.factorisations = 0
         self.solves = 0
         self._set_base(liquid, np.concatenate([r_v.ravel(), r_h.ravel()]))
