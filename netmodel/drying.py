@@ -334,7 +334,8 @@ class DryingModel:
         self.vapour = make_vapour(net, prefactor, s.liquid, s.throat_radius_vertical,
                                   s.throat_radius_horizontal, self.scene["vapour"]["solver"],
                                   self.scene["vapour"]["refactor_every"],
-                                  self.scene["vapour"]["radius_tolerance"])
+                                  self.scene["vapour"]["radius_tolerance"],
+                                  self.scene["vapour"]["factorisation"])
 
     # ------------------------------------------------------- views of the state
     @property

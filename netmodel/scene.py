@@ -115,6 +115,12 @@ KEYS: tuple[Key, ...] = (
         "conductance of the last factorisation until its radius has moved by more than this "
         "fraction (0 = exact: refactorise whenever radii move); its error is measured by "
         "benchmarks/vapour_tolerance.py", lambda v: 0.0 <= v < 0.1),
+    Key("vapour", "factorisation", "str", "auto", "-", "auto, cholmod, superlu",
+        "'incremental' only: the sparse factorisation of the kept factor; 'cholmod' = "
+        "scikit-sparse's simplicial Cholesky (must be installed, see the README), "
+        "'superlu' = scipy's LU, 'auto' = CHOLMOD when importable, else SuperLU; the answer "
+        "is the same up to rounding, /timing@vapour_backend records which one ran",
+        choices=("auto", "cholmod", "superlu")),
     Key("run", "mode", "str", "drying", "-", "drying, mechanics",
         "'drying': the coupled drying run; 'mechanics': only the mechanical equilibrium "
         "under the pore pressures of run.pressure_file (no vapour, no drying)",
@@ -257,6 +263,14 @@ def _check_ranges(scene: dict[str, dict[str, Any]]) -> None:
                 f"grains.radius = {scene['grains']['radius']!r} is out of range for a "
                 f"deformable scene; allowed: lattice_spacing / 2 = {a!r} m (particles touch "
                 f"at the unstressed lattice spacing)"
+            )
+    if scene["vapour"]["factorisation"] == "cholmod":
+        from .vapour import cholmod_available
+
+        if not cholmod_available():
+            raise SceneError(
+                "vapour.factorisation = 'cholmod' needs scikit-sparse, which is not "
+                "importable here; allowed: 'auto', 'superlu' (or install scikit-sparse)"
             )
     if run["mode"] == "mechanics":
         if mech["model"] == "rigid":

@@ -187,35 +187,47 @@ REFACTOR_EVERY = 32
 MAX_UPDATE = 192
 
 
+def cholmod_available() -> bool:
+    """Is scikit-sparse's CHOLMOD importable (and built against this numpy)?"""
+    try:
+        from sksparse.cholmod import cholesky  # noqa: F401
+    except (ImportError, ValueError):  # absent, or built against another numpy
+        return False
+    return True
+
+
 class _Factor:
-    """A sparse factorisation with one method, ``solve(rhs)``: CHOLMOD when scikit-sparse is
-    installed (the matrix is symmetric positive definite), else SuperLU. ``name`` says which."""
+    """A sparse factorisation with one method, ``solve(rhs)``.
+
+    ``backend``: "cholmod" (scikit-sparse; the matrix is symmetric positive definite, so a
+    simplicial Cholesky factor, measured ~2.5x faster to build than SuperLU's LU here, see
+    benchmarks/engine_speed.py), "superlu" (scipy), or "auto" (CHOLMOD when importable,
+    else SuperLU). ``name`` says which one ran.
+    """
 
     def __init__(self, matrix: sp.csc_matrix, backend: str = "auto"):
-        self.name = "superlu"
-        if backend in ("auto", "cholmod"):
-            try:
-                from sksparse.cholmod import cholesky
-            except (ImportError, ValueError):  # absent, or built against another numpy
-                if backend == "cholmod":
-                    raise
-            else:
-                self._f = cholesky(matrix)
-                self.name = "cholmod"
-                return
-        self._f = spla.splu(matrix, permc_spec="MMD_AT_PLUS_A")
+        if backend == "cholmod" or (backend == "auto" and cholmod_available()):
+            from sksparse.cholmod import cholesky
+
+            self._f = cholesky(matrix, mode="simplicial")
+            self.name = "cholmod"
+        else:
+            self._f = spla.splu(matrix, permc_spec="MMD_AT_PLUS_A")
+            self.name = "superlu"
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         return self._f(rhs) if self.name == "cholmod" else self._f.solve(rhs)
 
 
 def make_vapour(network: Network, prefactor: float, liquid, r_v, r_h, solver: str = "incremental",
-                refactor_every: int = REFACTOR_EVERY, radius_tolerance: float = 0.0):
+                refactor_every: int = REFACTOR_EVERY, radius_tolerance: float = 0.0,
+                factorisation: str = "auto"):
     """The vapour solver a scene names (``vapour.*``), bound to the pattern arrays."""
     if solver == "direct":
         return DirectVapour(network, prefactor, liquid, r_v, r_h)
     return IncrementalVapour(network, prefactor, liquid, r_v, r_h,
-                             refactor_every=refactor_every, radius_tolerance=radius_tolerance)
+                             refactor_every=refactor_every, radius_tolerance=radius_tolerance,
+                             backend=factorisation)
 
 
 
@@ -334,8 +346,12 @@ class IncrementalVapour:
         self._pending: list[int] = []  #: unknowns to join S before the next evaluation
         self.update_nodes: list[int] = []
         self.position = np.full(self.n, -1, dtype=np.int64)
+        self._changes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         if not hasattr(self, "columns"):  #: W, one contiguous column per unknown of S
             self.columns = np.zeros((self.n, self.max_update), order="F")
+            self._d = np.zeros((self.max_update, self.max_update))
+        #: D = A - A0 on S x S (position order), accumulated from each change
+        self._d[:] = 0.0
 
     # --------------------------------------------------------------- changes
     def _touch(self, nodes) -> None:
@@ -377,6 +393,14 @@ class IncrementalVapour:
             self._stale = True
             return
         self._pending.extend([pore, *others.tolist()])
+        # the change of A: the pore's throats with the pore liquid (before) and air (after),
+        # and its liquid row (liquid_diagonal * identity) gone
+        r1, c1, v1 = self._contributions(throats, self.air, self.radius)
+        self.air[pore] = False
+        r0, c0, v0 = self._contributions(throats, self.air, self.radius)
+        self.air[pore] = True
+        self._changes.append((np.concatenate([r1, r0, [pore]]), np.concatenate([c1, c0, [pore]]),
+                              np.concatenate([v1, -v0, [-self.liquid_diagonal]])))
 
     def set_radii(self, r_v: np.ndarray, r_h: np.ndarray) -> None:
         """Throat radii changed (deformation).
@@ -394,7 +418,7 @@ class IncrementalVapour:
             > self.radius_tolerance * self.base_radius
         effective = np.where(moved, self.actual_radius, self.base_radius)
         changed = np.flatnonzero(effective != self.radius)
-        self.radius = effective
+        previous, self.radius = self.radius, effective
         if changed.size == 0 or self._stale:
             return
         ends = np.concatenate([self.t_u[changed], self.t_w[changed]])
@@ -403,6 +427,10 @@ class IncrementalVapour:
             self._stale = True
             return
         self._pending.extend(ends.tolist())
+        r1, c1, v1 = self._contributions(changed, self.air, self.radius)
+        r0, c0, v0 = self._contributions(changed, self.air, previous)
+        self._changes.append((np.concatenate([r1, r0]), np.concatenate([c1, c0]),
+                              np.concatenate([v1, -v0])))
 
     def conductance_radius(self, menisci: Menisci) -> np.ndarray:
         """The radii (m) the vapour solve uses for the menisci's conductances (with a
@@ -419,25 +447,16 @@ class IncrementalVapour:
         elif self._pending:
             self._touch(self._pending)
             self._pending = []
+        if self._changes:  # every changed entry lies in S x S (see ``empty``, ``set_radii``)
+            rows, cols, vals = (np.concatenate(x) for x in zip(*self._changes))
+            np.add.at(self._d, (self.position[rows], self.position[cols]), vals)
+            self._changes = []
         base = self.psi0[nodes]
         k = len(self.update_nodes)
         if k == 0:
             return base
         S = np.asarray(self.update_nodes)
-        # D: the change of the S x S block since the factorisation. Throats with one end
-        # outside S change only the diagonal of their end inside S (see ``empty``).
-        cand = np.unique(self.adjacent[S].ravel())
-        cand = cand[cand >= 0]
-        r1, c1, v1 = self._contributions(cand, self.air, self.radius)
-        r0, c0, v0 = self._contributions(cand, self.base_air, self.base_radius)
-        rows = self.position[np.concatenate([r1, r0])]
-        cols = self.position[np.concatenate([c1, c0])]
-        vals = np.concatenate([v1, -v0])
-        keep = (rows >= 0) & (cols >= 0)
-        d = np.bincount(rows[keep] * k + cols[keep], vals[keep], minlength=k * k).reshape(k, k)
-        pores = np.minimum(S, self.n_pores - 1)
-        newly_air = (S < self.n_pores) & ~self.liquid[pores] & self.base_liquid[pores]
-        d[newly_air, newly_air] -= self.liquid_diagonal  # the liquid row is gone
+        d = self._d[:k, :k]
         w = self.columns[:, :k]
         z = np.linalg.solve(np.eye(k) + d @ w[S], d @ self.psi0[S])
         return base - w[nodes] @ z

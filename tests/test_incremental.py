@@ -11,6 +11,8 @@ import pytest
 from scipy import ndimage
 
 from netmodel.drying import DryingModel
+from netmodel.errors import SceneError
+from netmodel.vapour import cholmod_available
 
 from conftest import small_scene
 
@@ -67,16 +69,23 @@ def test_incremental_vapour_equals_direct_solves_on_a_whole_run(seed, lam):
                                    atol=1e-15)
 
 
+needs_cholmod = pytest.mark.skipif(not cholmod_available(),
+                                   reason="scikit-sparse (CHOLMOD) is not installed")
+FACTORISATIONS = ["superlu", pytest.param("cholmod", marks=needs_cholmod)]
+
+
+@pytest.mark.parametrize("factorisation", FACTORISATIONS)
 @pytest.mark.parametrize("sets", [{}, {"mechanics__model": "paper", "grains__eps0": 0.02}])
-def test_front_psi_matches_direct_to_1e12_every_event(sets):
+def test_front_psi_matches_direct_to_1e12_every_event(sets, factorisation):
     """psi in front of every meniscus, incremental against direct on the same state, at
     every event of a run whose kept factor ages to 64 events (rigid) or is renewed each
-    event because the radii move (paper)."""
+    event because the radii move (paper); with either factorisation of the kept factor."""
     from netmodel.vapour import DirectVapour
 
     scene = small_scene(nx=20, ny=20, rows=20, seed=8, lam=0.3, vapour__refactor_every=64,
-                        **sets)
+                        vapour__factorisation=factorisation, **sets)
     model = DryingModel(scene)
+    assert model.vapour.backend_name == factorisation
     s = model.state
     direct = DirectVapour(model.network, model.vapour.prefactor, s.liquid,
                           s.throat_radius_vertical, s.throat_radius_horizontal)
@@ -139,3 +148,19 @@ def test_radius_tolerance_is_exactly_old_conductances_for_unmoved_throats():
     assert worst < 1e-12, worst
     assert lagging > res.events // 4
     assert res.timing["vapour_factorisations"] < res.events
+
+
+@needs_cholmod
+def test_auto_factorisation_is_cholmod_when_installed():
+    model = DryingModel(small_scene(nx=6, ny=6, rows=3))
+    assert model.vapour.backend_name == "cholmod"
+
+
+def test_cholmod_requested_without_scikit_sparse_is_one_scene_error(monkeypatch):
+    """Without scikit-sparse, 'auto' falls back to SuperLU and 'cholmod' is refused."""
+    import netmodel.vapour as vapour
+
+    monkeypatch.setattr(vapour, "cholmod_available", lambda: False)
+    assert DryingModel(small_scene(nx=6, ny=6, rows=3)).vapour.backend_name == "superlu"
+    with pytest.raises(SceneError, match=r"vapour.factorisation = 'cholmod' needs scikit-sparse"):
+        small_scene(nx=6, ny=6, rows=3, vapour__factorisation="cholmod")
