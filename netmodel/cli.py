@@ -1,4 +1,4 @@
-"""Command line: ``python -m netmodel run | scene | keys | export``.
+"""Command line: ``python -m netmodel run | sweep | scene | keys | export``.
 
 Every error a user can cause prints one line ``error: ...`` on stderr and exits 2.
 Ctrl-C or SIGTERM stops a run right after its current event and writes what it has, with
@@ -87,6 +87,16 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                      help="override one scene key (repeatable)")
     run.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    sw = sub.add_parser("sweep", help="run an ensemble: a grid of scene keys x seeds",
+                        parents=[common])
+    sw.add_argument("sweep", help="sweep file (TOML: a base scene, [grid], [realisations])")
+    sw.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    sw.add_argument("--workers", type=int, default=None,
+                    help="runs at a time on this machine (default: the number of cores)")
+    sw.add_argument("--dask", metavar="ADDRESS", default=None,
+                    help="run on an existing Dask scheduler (tcp://host:port) instead")
+    sw.add_argument("--resume", action="store_true",
+                    help="continue an existing sweep folder (a re-run does the same)")
     show = sub.add_parser("scene", help="print the resolved scene as TOML", parents=[common])
     show.add_argument("scene", nargs="?", help="scene file (TOML)")
     show.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE")
@@ -166,6 +176,10 @@ def _run(args, signals: _Signals) -> int:
     progress = Progress()
     model = DryingModel(scene, observers=[ProgressObserver(progress)])
     signals.model = model
+    net = scene["network"]
+    log.info("running %d x %d pores (%s, vapour %s, %s): the event loop starts",
+             net["nx"], net["ny"], scene["mechanics"]["model"], scene["vapour"]["solver"],
+             model.vapour.backend_name)
     try:
         result = model.run()
     except NetmodelError as exc:  # the run itself failed (e.g. a solver): keep the work
@@ -194,7 +208,8 @@ def _run(args, signals: _Signals) -> int:
 
 
 def _run_mechanics(scene, out, signals: _Signals) -> int:
-    from .mechanics_run import run_mechanics, summary as mechanics_summary
+    from .mechanics_run import run_mechanics
+    from .mechanics_run import summary as mechanics_summary
 
     signals.deferred = True  # one solve: let it finish, then write it
     result = run_mechanics(scene)
@@ -207,6 +222,59 @@ def _run_mechanics(scene, out, signals: _Signals) -> int:
     if not (flags["converged"] and flags["stable"]):
         log.warning(mechanics_summary(result))
     return 0
+
+
+class _StopPool:
+    """Lets the signal handler stop a sweep: no new runs, the signal passed on."""
+
+    def __init__(self, pool, signals: _Signals):
+        self.pool, self.signals = pool, signals
+
+    def request_stop(self, reason: str) -> None:
+        self.pool.stop(self.signals.received)
+
+
+def _sweep(args, signals: _Signals) -> int:
+    import os
+
+    from . import sweep as sw
+
+    sweep = sw.load_sweep(args.sweep)
+    if args.workers is not None and args.workers < 1:
+        raise sw.SweepError(f"--workers {args.workers}; allowed: >= 1")
+    if args.dask and args.workers is not None:
+        raise sw.SweepError("--workers applies to the local pool; allowed: --workers or "
+                            "--dask, not both (a Dask cluster sizes itself)")
+    out = Path(args.out)
+    workers = args.workers or os.cpu_count() or 1
+    pool = sw.DaskPool(args.dask) if args.dask else sw.LocalPool(workers)
+    try:
+        sw.prepare_folder(sweep, out, args.resume)
+    except BaseException:
+        if args.dask:
+            pool.close()
+        raise
+    log.info("sweep: %d runs (%d points x seeds) into %s, %s", len(sweep.runs),
+             len(sweep.points), out, f"Dask {args.dask}" if args.dask else f"{workers} workers")
+    signals.model = _StopPool(pool, signals)
+    try:
+        done, skipped, failed = sw.execute(sweep, out, pool,
+                                           verbose_runs=workers == 1 and not args.dask)
+    finally:
+        signals.model, signals.deferred = None, True
+        if args.dask:
+            pool.close()
+    sw.rebuild_tables(out)
+    complete = sum(sw.is_complete(out / "runs" / f"{r.name}.h5", r.scene.to_toml())
+                   for r in sweep.runs)
+    line = (f"sweep: {complete} of {len(sweep.runs)} runs complete ({done} run now, "
+            f"{skipped} already done, {failed} failed); {out / 'summary.csv'}, "
+            f"{out / 'ensemble.csv'}")
+    if signals.received is not None:
+        sys.stderr.write(f"interrupted: {line}; run the same command again to continue\n")
+        return SIGNAL_EXIT[signals.received]
+    print(line)
+    return 1 if failed else 0
 
 
 def _export(args) -> int:
@@ -247,6 +315,8 @@ def main(argv: list[str] | None = None) -> int:
                 return 0
             if args.command == "export":
                 return _export(args)
+            if args.command == "sweep":
+                return _sweep(args, signals)
             return _run(args, signals)
         except NetmodelError as exc:
             sys.stderr.write(f"error: {exc}\n")

@@ -140,9 +140,13 @@ def test_keys_table_lists_every_key():
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_interrupted_run_leaves_readable_incomplete_file(tmp_path, sig, code):
     out = tmp_path / "r.h5"
-    proc = subprocess.Popen([sys.executable, "-m", "netmodel", "run", "--out", str(out)],
+    # the 100 x 100 default scene dried to the end: far longer than the wait below
+    proc = subprocess.Popen([sys.executable, "-m", "netmodel", "-v", "run", "--out", str(out),
+                             "--set", "stop.at=saturation"],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    time.sleep(4.0)  # past start-up, into the event loop of the 100 x 100 default scene
+    first = proc.stderr.readline()  # -v: one line when the event loop starts
+    assert "the event loop starts" in first, first
+    time.sleep(0.5)  # a few hundred events in
     proc.send_signal(sig)
     _, err = proc.communicate(timeout=60)
     assert proc.returncode == code, err
