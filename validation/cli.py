@@ -1,7 +1,11 @@
-"""Command line: ``python -m validation report | all``.
+"""Command line: ``python -m validation report | all | paper``.
 
     python -m validation report --out DIR INPUT [INPUT ...]
     python -m validation all --out DIR [--quick] [--jobs N] [--work DIR] [--no-dem]
+    python -m validation paper --sweep SWEEP_DIR --out DIR
+
+``paper`` builds the paper's Figs. 2 and 4-7 with verdicts from a ``netmodel sweep``
+folder (see :mod:`validation.paper`).
 
 ``report`` builds ``DIR/index.html`` (PNGs beside it, extracts in ``DIR/data/``) from
 netmodel result files, dem_check result files and a stability-study manifest (.json);
@@ -58,6 +62,10 @@ def _parser() -> argparse.ArgumentParser:
                          "removed afterwards)")
     al.add_argument("--no-dem", action="store_true",
                     help="skip every dem_check job (no YADE needed)")
+    pp = sub.add_parser("paper", help="the paper's figures and verdicts from a sweep folder")
+    pp.add_argument("--sweep", required=True, metavar="DIR",
+                    help="a folder written by python -m netmodel sweep")
+    pp.add_argument("--out", required=True, help="report folder (index.html, PNGs, paper.json)")
     return p
 
 
@@ -67,7 +75,10 @@ def main(argv: list[str] | None = None) -> int:
     command = "python -m validation " + " ".join(shlex.quote(a) for a in argv)
     t0 = time.monotonic()
     try:
-        if args.command == "report":
+        if args.command == "paper":
+            from .paper import build_paper
+            res = build_paper(args.sweep, args.out, command=command)
+        elif args.command == "report":
             from .report import build_report
             res = build_report(args.out, args.inputs, command=command)
         else:

@@ -1,0 +1,137 @@
+"""``python -m validation paper``: a 3-seed 20 x 20 sweep end to end, figures and verdicts
+computed from the result files (editing one file moves the verdict's numbers)."""
+
+import json
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+from val_helpers import run_validation
+
+SWEEP = """
+[network]
+nx = 20
+ny = 20
+[boundary_layer]
+rows = 20
+[stop]
+at = "saturation"
+saturation = 0.05
+[realisations]
+seeds = 3
+[[grid]]
+"mechanics.model" = ["paper"]
+"disorder.lambda" = [0.1]
+"grains.eps0" = [0.01, 0.2]
+[[grid]]
+"mechanics.model" = ["paper"]
+"disorder.lambda" = [0.01, 0.1, 0.5]
+"grains.eps0" = [0.01, 0.05]
+[[grid]]
+"mechanics.model" = ["rigid"]
+"disorder.lambda" = [0.01, 0.1, 0.5]
+"""
+
+
+@pytest.fixture(scope="module")
+def paper_report(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("paper")
+    (tmp / "s.toml").write_text(SWEEP)
+    sweep = tmp / "sweep"
+    proc = subprocess.run([sys.executable, "-m", "netmodel", "sweep", str(tmp / "s.toml"),
+                           "--out", str(sweep)], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    out = tmp / "report"
+    proc = run_validation("paper", "--sweep", str(sweep), "--out", str(out))
+    assert proc.returncode == 0, proc.stderr
+    return sweep, out
+
+
+def _verdicts(out):
+    return {v["figure"] + ": " + v["statement"]: v
+            for v in json.loads((out / "paper.json").read_text())["verdicts"]}
+
+
+def _s_bt(path):
+    import netmodel
+
+    return netmodel.load(path).breakthrough["saturation"]
+
+
+def test_every_figure_is_drawn_with_content(paper_report):
+    import matplotlib.image as mpimg
+
+    _, out = paper_report
+    html = (out / "index.html").read_text()
+    for name in ("fig4_eps0.png", "fig5_lambda.png", "fig2_4_5_patterns.png",
+                 "fig6_drying_curves.png", "fig7_deformation.png"):
+        assert f"src='{name}'" in html
+        img = mpimg.imread(out / name)
+        assert img.shape[0] > 200 and img.shape[1] > 400
+        assert img[..., :3].std() > 0.05  # not a blank canvas
+    # every statement the sweep can test has a verdict (it has all the points they need)
+    verdicts = _verdicts(out)
+    assert {v["figure"] for v in verdicts.values()} == {"4e", "4f", "4g", "5e", "5f", "5g",
+                                                         "6a", "6d", "7b"}
+    for v in verdicts.values():
+        assert v["pairs"] == 3 and v["verdict"] in html
+
+
+def test_verdict_numbers_are_paired_differences_of_the_files(paper_report):
+    sweep, out = paper_report
+    runs = sweep / "runs"
+    low = [_s_bt(runs / f"disorder.lambda=0.1__grains.eps0=0.01__mechanics.model=paper__seed={s}.h5")
+           for s in range(3)]
+    high = [_s_bt(runs / f"disorder.lambda=0.1__grains.eps0=0.2__mechanics.model=paper__seed={s}.h5")
+            for s in range(3)]
+    d = np.subtract(low, high)
+    v = _verdicts(out)["4g: lower eps0 gives higher saturation at breakthrough"]
+    assert v["mean"] == pytest.approx(d.mean(), rel=1e-12, abs=1e-15)
+    assert v["sem"] == pytest.approx(d.std(ddof=1) / np.sqrt(3), rel=1e-12, abs=1e-15)
+
+
+def test_editing_one_file_changes_the_verdict(paper_report, tmp_path):
+    """Raise S_BT of one eps0 = 0.01 run by 0.3: the paired mean moves by 0.3 / 3 and the
+    report shows it. (The figures read the same values, so this also checks they are not
+    drawn from a cache or the CSV tables.)"""
+    import shutil
+
+    sweep, out = paper_report
+    copy = tmp_path / "sweep"
+    shutil.copytree(sweep, copy)
+    target = copy / "runs" / "disorder.lambda=0.1__grains.eps0=0.01__mechanics.model=paper__seed=1.h5"
+    with h5py.File(target, "a") as h5:
+        h5["breakthrough"].attrs["saturation"] = h5["breakthrough"].attrs["saturation"] + 0.3
+    report = tmp_path / "report"
+    proc = run_validation("paper", "--sweep", str(copy), "--out", str(report))
+    assert proc.returncode == 0, proc.stderr
+    key = "4g: lower eps0 gives higher saturation at breakthrough"
+    before, after = _verdicts(out)[key], _verdicts(report)[key]
+    assert after["mean"] == pytest.approx(before["mean"] + 0.1, rel=1e-9)
+    assert f"{after['mean']:+.3f}" in (report / "index.html").read_text()
+
+
+def test_not_a_sweep_folder_is_one_error(tmp_path):
+    proc = run_validation("paper", "--sweep", str(tmp_path), "--out", str(tmp_path / "r"))
+    assert proc.returncode == 2
+    assert proc.stderr.startswith("error: ") and "not a netmodel sweep folder" in proc.stderr
+
+
+@pytest.mark.parametrize("mean, sem, expected, flagged, verdict", [
+    (0.10, 0.04, +1, 0.0, "reproduced"),            # 2.5 SE with the paper's sign
+    (0.07, 0.04, +1, 0.0, "not reproduced"),        # 1.75 SE: not significant
+    (-0.10, 0.04, +1, 0.0, "not reproduced (opposite)"),
+    (-0.10, 0.04, -1, 0.0, "reproduced"),
+    (0.10, 0.04, +1, 0.06, "outside validity"),     # > 5 % flagged events
+    (0.10, 0.04, +1, 0.05, "reproduced"),           # exactly 5 %: still inside
+    (0.01, 0.015, 0, 0.0, "reproduced"),            # plateau: |0.01| + 2 * 0.015 < 0.05
+    (0.01, 0.025, 0, 0.0, "not reproduced"),        # 0.06 > 0.05
+])
+def test_verdict_rules(mean, sem, expected, flagged, verdict):
+    from validation.paper import Verdict
+
+    v = Verdict("4g", "s", "S_BT", "a", "b", mean, sem, 10, expected, flagged).decide()
+    assert v.verdict == verdict
