@@ -40,6 +40,8 @@ class Medium:
     bl_rows: int = 1
     disorder: float = 0.0
     seed: int = 0
+    pressure_area_factor: float = 1.0  #: A_p / R^2 (scene grains.pressure_area_factor)
+    pore_volume: float = 0.0  #: V_p (m^3), 0 = the cubic-cell void (scene network.pore_volume)
 
     @classmethod
     def from_scene(cls, scene: dict) -> "Medium":
@@ -50,7 +52,9 @@ class Medium:
                    surface_tension=scene["fluid"]["surface_tension"],
                    mean_throat_radius=net["mean_throat_radius"],
                    bl_rows=int(scene["boundary_layer"]["rows"]),
-                   disorder=scene["disorder"]["lambda"], seed=int(scene["disorder"]["seed"]))
+                   disorder=scene["disorder"]["lambda"], seed=int(scene["disorder"]["seed"]),
+                   pressure_area_factor=grains["pressure_area_factor"],
+                   pore_volume=net["pore_volume"])
 
     @property
     def lattice_spacing(self) -> float:
@@ -70,13 +74,14 @@ class Medium:
     @property
     def network(self) -> Network:
         """The pore-network geometry the drying engine and the vapour solver use."""
-        return Network(self.nx, self.ny, self.lattice_spacing, self.bl_rows)
+        return Network(self.nx, self.ny, self.lattice_spacing, self.bl_rows, self.pore_volume)
 
     def lattice(self):
         """The mechanics :class:`~netmodel.mechanics.Lattice` of this medium."""
         from .mechanics import Lattice
 
-        return Lattice(self.nx, self.ny, self.a, self.R, self.E, self.eps0)
+        return Lattice(self.nx, self.ny, self.a, self.R, self.E, self.eps0,
+                       self.pressure_area_factor)
 
     def attrs(self) -> dict:
         """The medium as flat HDF5 attributes (SI units), h0 included."""

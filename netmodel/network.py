@@ -26,6 +26,8 @@ class Network:
     ny: int
     lattice_spacing: float  #: 2a, m
     bl_rows: int
+    #: pore volume V_p (m^3); 0 = the cubic-cell void (8 - 4 pi / 3) a^3 (scene network.pore_volume)
+    void_volume: float = 0.0
 
     @property
     def a(self) -> float:
@@ -34,7 +36,10 @@ class Network:
 
     @property
     def pore_volume(self) -> float:
-        """Void of a cubic cell around a sphere of radius a: (8 - 4 pi / 3) a^3 (m^3)."""
+        """V_p (m^3): by default the void of a cubic cell around a sphere of radius a,
+        (8 - 4 pi / 3) a^3 (the paper gives none); ``void_volume`` when set."""
+        if self.void_volume > 0.0:
+            return self.void_volume
         return (8.0 - 4.0 * math.pi / 3.0) * self.a**3
 
     @property
@@ -55,7 +60,8 @@ class Network:
     @classmethod
     def from_scene(cls, scene: dict) -> "Network":
         net = scene["network"]
-        return cls(net["nx"], net["ny"], net["lattice_spacing"], scene["boundary_layer"]["rows"])
+        return cls(net["nx"], net["ny"], net["lattice_spacing"], scene["boundary_layer"]["rows"],
+                   net["pore_volume"])
 
     def throat_keys(self) -> tuple[np.ndarray, np.ndarray]:
         """Deterministic tie-break keys (smaller wins) for vertical and horizontal throats.

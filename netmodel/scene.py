@@ -58,6 +58,10 @@ KEYS: tuple[Key, ...] = (
     Key("network", "mean_throat_radius", "float", 0.4e-6, "m",
         "> 0, and mean_throat_radius * (1 + lambda) < lattice_spacing / 2",
         "mean initial throat radius r_bar", _positive),
+    Key("network", "pore_volume", "float", 0.0, "m^3", "0, or > 0",
+        "pore volume V_p; 0 = the void of a cubic cell around a sphere of radius a, "
+        "(8 - 4 pi / 3) a^3 (the paper gives no value); it sets the liquid per pore, the "
+        "porosity and so t0", lambda v: v >= 0.0),
     Key("boundary_layer", "rows", "int", 100, "-", ">= 1",
         "rows of air cells above the open face; BL height delta = rows * lattice_spacing",
         lambda v: v >= 1),
@@ -82,6 +86,10 @@ KEYS: tuple[Key, ...] = (
     Key("grains", "eps0", "float", 0.05, "-", "0 < eps0 < 0.5",
         "pre-compression strain: every contact starts overlapped by h0 = eps0 * lattice_spacing",
         lambda v: 0.0 < v < 0.5),
+    Key("grains", "pressure_area_factor", "float", 1.0, "-", "> 0",
+        "A_p / R^2: a pore's pressure p pushes each of its 4 corner particles with p A_p, "
+        "A_p = factor R^2 (the paper: 'A_p ~ R^2'; pi = the sphere's cross-section)",
+        _positive),
     Key("mechanics", "model", "str", "rigid", "-", "rigid, paper, chain_exact, newton_2d",
         "mechanics solver: 'rigid' builds no mechanics at all; 'paper' = decoupled chains, "
         "one Taylor increment per event (Eqs. 5-6), the paper's model and the default for "

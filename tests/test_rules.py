@@ -47,8 +47,8 @@ def test_meniscus_volume_is_eq3():
     for r in (0.3e-6, 0.4e-6, 0.55e-6):
         for x in (0.3, 0.7, 0.95, 1.0):  # C / C*, where the closed form has no cancellation
             c = x * 2.0 / r
-            assert meniscus_volume(c, r) == pytest.approx(eq3_closed_form(c, r), rel=1e-12)
-        assert meniscus_volume(2.0 / r, r) == pytest.approx(2.0 / 3.0 * math.pi * r**3, rel=1e-14)
+            assert meniscus_volume(c, r) == pytest.approx(eq3_closed_form(c, r), rel=1e-12, abs=0)
+        assert meniscus_volume(2.0 / r, r) == pytest.approx(2.0 / 3.0 * math.pi * r**3, rel=1e-14, abs=0)
 
 
 def union_volume(c, radii):
@@ -99,7 +99,7 @@ def test_split_common_curvature(parts, counts, fraction):
     expected = part_volumes(c_prime, parts)
     shares = split_deficit(remaining, np.array(counts), part, radius, key, V_P)
     np.testing.assert_allclose(shares, expected, rtol=1e-10)
-    assert shares.sum() == pytest.approx(remaining, rel=1e-14)  # volume conservation
+    assert shares.sum() == pytest.approx(remaining, rel=1e-14, abs=0)  # volume conservation
     # not a split by pore count (the parts' menisci, not their pores, share the deficit)
     assert not np.allclose(shares, remaining * np.array(counts) / sum(counts),
                            rtol=1e-3, atol=0)
@@ -127,13 +127,13 @@ def test_split_past_critical_two_parts():
     stars = part_volumes(c_star, TWO)
     # the largest meniscus is a hemisphere at C*
     assert meniscus_volume(c_star, 0.50e-6) == pytest.approx(2 / 3 * math.pi * 0.5e-6**3,
-                                                             rel=1e-14)
+                                                             rel=1e-14, abs=0)
     v_star = stars.sum()
     for excess in (0.0, 0.3 * v_star, 0.5 * V_P):
         remaining = v_star + excess
         shares = split_deficit(remaining, np.array([3, 7]), part, radius, key, V_P)
         np.testing.assert_allclose(shares, [stars[0], stars[1] + excess], rtol=1e-12)
-        assert shares.sum() == pytest.approx(remaining, rel=1e-14)
+        assert shares.sum() == pytest.approx(remaining, rel=1e-14, abs=0)
 
 
 def test_split_past_critical_three_parts_excess_to_largest_throat():
@@ -160,7 +160,7 @@ def test_split_capacity_cap_and_pass_on_with_key_tie():
     # part 0 full (V_P); it took V_P - stars[0] of the excess, the rest goes to part 2
     surplus = 1.5 * V_P - (V_P - stars[0])
     np.testing.assert_allclose(shares, [V_P, stars[1], stars[2] + surplus], rtol=1e-12)
-    assert shares.sum() == pytest.approx(remaining, rel=1e-14)
+    assert shares.sum() == pytest.approx(remaining, rel=1e-14, abs=0)
     assert np.all(shares <= counts * V_P * (1 + 1e-15))  # never more than the liquid held
 
     # swap the keys: now part 1's 0.50 throat has key 1 < part 2's key 3, so part 1 wins
@@ -181,7 +181,7 @@ def test_split_cap_chain_passes_on_twice():
     shares = split_deficit(remaining, counts, part, radius, key, V_P)
     np.testing.assert_allclose(shares, [remaining - 2 * V_P, V_P, V_P], rtol=1e-12)
     assert shares[0] > stars[0]
-    assert shares.sum() == pytest.approx(remaining, rel=1e-14)
+    assert shares.sum() == pytest.approx(remaining, rel=1e-14, abs=0)
 
 
 @pytest.mark.parametrize("remaining_over_vp", [-2.5, -1e-3, 0.0])
@@ -221,7 +221,7 @@ def test_invasion_throats_largest_radius_then_smallest_key():
 def hand_model(nx=5, ny=5, r=0.4e-6, **sets):
     """A small model whose throats all have radius r (state to be hand-set)."""
     model = DryingModel(small_scene(nx=nx, ny=ny, rows=3, **sets))
-    assert model.network.pore_volume == pytest.approx(V_P, rel=1e-15)
+    assert model.network.pore_volume == pytest.approx(V_P, rel=1e-15, abs=0)
     model.state.throat_radius_vertical[:] = r
     model.state.throat_radius_horizontal[:] = r
     return model
@@ -318,7 +318,7 @@ def invade_split(three, deficit_fn):
     assert list(s.n_pores[ids]) == [len(g) for g in groups]
     assert not s.liquid[2, 2] and s.cluster[2, 2] == -1
     # redistribution: the invaded pore's liquid stays in the cluster, so S is unchanged
-    assert model.saturation() == pytest.approx(sat_before, rel=1e-14)
+    assert model.saturation() == pytest.approx(sat_before, rel=1e-14, abs=0)
     assert s.deficit[ids].sum() == pytest.approx(deficit - V_P, rel=1e-13, abs=1e-30)
     return model, ids, radii, deficit - V_P
 
@@ -391,7 +391,7 @@ def test_invade_without_split_keeps_the_id():
     model.invade(0, 2 * 5 + 0)
     s = model.state
     assert s.alive[0] and s.n_pores[0] == 2 and len(s.deficit) == 1
-    assert s.deficit[0] == pytest.approx(-0.8 * V_P, rel=1e-14)
+    assert s.deficit[0] == pytest.approx(-0.8 * V_P, rel=1e-14, abs=0)
 
 
 def hand_vstar(model, pores):
@@ -429,7 +429,7 @@ def test_simultaneous_critical_clusters_smaller_key_first_then_burst():
     tau = (np.array([v_a, v_b]) - model.state.deficit) / q
     assert tau[1] < tau[0] and tau[0] - tau[1] < 1e-12 * tau[0]
     step = model.advance(model.pattern(), q)
-    assert not step.burst and step.dt == pytest.approx(tau[1], rel=1e-15)
+    assert not step.burst and step.dt == pytest.approx(tau[1], rel=1e-15, abs=0)
     assert step.cluster == 0 and step.pore == 1 * 5 + 1  # A, the pore behind (1, 1)'s top
     assert model.state.time == step.dt
     np.testing.assert_allclose(model.state.deficit, [v_a, v_b], rtol=1e-12)
@@ -474,7 +474,7 @@ def test_equal_radii_invade_nearest_the_open_face_then_leftmost():
     # tie on depth; the leftmost is above (1, 1)
     assert step.pore == 1 * 5 + 1
     # V* = 8 hemispheres of 0.4 um, reached after V* / Q
-    assert step.dt == pytest.approx(8 * 2 / 3 * math.pi * 0.4e-6**3 / 1e-18, rel=1e-13)
+    assert step.dt == pytest.approx(8 * 2 / 3 * math.pi * 0.4e-6**3 / 1e-18, rel=1e-13, abs=0)
 
 
 # ---------------------------------------------------------------- c. coupled runs

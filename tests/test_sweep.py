@@ -183,10 +183,10 @@ def test_summary_rows_are_the_files_and_ensemble_their_mean_and_sem(done_sweep):
                    if r["disorder.lambda"] == point["disorder.lambda"]
                    and r["mechanics.model"] == point["mechanics.model"]]
         assert int(point["n"]) == len(members) == 3
-        assert float(point["S_BT_mean"]) == pytest.approx(sum(members) / 3, rel=1e-14)
+        assert float(point["S_BT_mean"]) == pytest.approx(sum(members) / 3, rel=1e-14, abs=0)
         mean = sum(members) / 3
         sem = math.sqrt(sum((x - mean) ** 2 for x in members) / 2 / 3)
-        assert float(point["S_BT_sem"]) == pytest.approx(sem, rel=1e-12)
+        assert float(point["S_BT_sem"]) == pytest.approx(sem, rel=1e-12, abs=0)
 
 
 def test_rerun_skips_complete_files_and_redoes_missing_and_incomplete_ones(done_sweep):

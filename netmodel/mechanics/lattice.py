@@ -43,8 +43,9 @@ class Lattice:
     """Square block-spring lattice of nx x ny pores.
 
     nx, ny: pore columns and rows (>= 1). a: half the lattice spacing (m).
-    R: particle radius (m), sets the Hertz law and A_p = R^2. E: constrained
-    modulus (Pa). eps0: initial contact strain h0 / 2a (0 < eps0 < 1).
+    R: particle radius (m), sets the Hertz law and A_p = pressure_area_factor R^2.
+    E: constrained modulus (Pa). eps0: initial contact strain h0 / 2a (0 < eps0 < 1).
+    pressure_area_factor: A_p / R^2 (-), 1 by default (the paper's "A_p ~ R^2").
     """
 
     nx: int
@@ -53,13 +54,14 @@ class Lattice:
     R: float
     E: float
     eps0: float
+    pressure_area_factor: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("nx", "ny"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
                 raise ValueError(f"Lattice.{name} must be an integer >= 1, got {value!r}")
-        for name in ("a", "R", "E"):
+        for name in ("a", "R", "E", "pressure_area_factor"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0.0):
                 raise ValueError(f"Lattice.{name} must be a finite number > 0, got {value!r}")
@@ -84,8 +86,9 @@ class Lattice:
 
     @property
     def pressure_area(self) -> float:
-        """Area A_p = R^2 (m^2) on which a pore pressure pushes one corner particle."""
-        return self.R * self.R
+        """Area A_p = pressure_area_factor R^2 (m^2) on which a pore pressure pushes one
+        corner particle."""
+        return self.pressure_area_factor * self.R * self.R
 
     @property
     def initial_contact_force(self) -> float:

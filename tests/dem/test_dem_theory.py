@@ -109,4 +109,4 @@ def test_window_radius_change_and_eq7_remainder():
     assert np.all(rem[ok] >= lower[ok] * (1 - 1e-9))
     # r'' at h = 0 is 1 / (8 sqrt(2) a) analytically.
     assert theory.window_radius_second_derivative(0.0, A) == pytest.approx(
-        1 / (8 * np.sqrt(2) * A), rel=1e-14)
+        1 / (8 * np.sqrt(2) * A), rel=1e-14, abs=0)

@@ -13,7 +13,7 @@ EPS = np.finfo(float).eps
 def test_window_radius_of_the_unstrained_square_window():
     # h = 0, R = a: four spheres at the corners of a 2a x 2a square leave a circle of
     # radius sqrt(2) a - a (half diagonal minus the sphere radius)
-    assert window_radius(0.0, A, A) == pytest.approx((np.sqrt(2) - 1) * A, rel=4 * EPS)
+    assert window_radius(0.0, A, A) == pytest.approx((np.sqrt(2) - 1) * A, rel=4 * EPS, abs=0)
 
 
 def test_eq7_is_the_derivative_of_the_window_radius():

@@ -22,7 +22,7 @@ def test_force_is_the_closed_form():
     # (4/3) sqrt(R/2) E h^{3/2} written out independently; a few ulps of rounding
     expected = 4.0 / 3.0 * np.sqrt(R / 2.0) * E * H ** 1.5
     np.testing.assert_allclose(hertz_force(H, R, E), expected, rtol=8 * EPS)
-    assert hertz_coefficient(R, E) == pytest.approx(4.0 / 3.0 * np.sqrt(R / 2.0) * E, rel=4 * EPS)
+    assert hertz_coefficient(R, E) == pytest.approx(4.0 / 3.0 * np.sqrt(R / 2.0) * E, rel=4 * EPS, abs=0)
 
 
 def test_stiffness_is_the_derivative_of_the_force():

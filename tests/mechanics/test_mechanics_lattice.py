@@ -12,11 +12,11 @@ EPS = np.finfo(float).eps
 
 def test_initial_geometry():
     lat = make_lattice(4, 0.05, ny=3)
-    assert lat.h0 == pytest.approx(0.05 * 2 * A, rel=EPS)
+    assert lat.h0 == pytest.approx(0.05 * 2 * A, rel=EPS, abs=0)
     x = lat.initial_positions
     assert x.shape == (4, 5, 2)
-    assert x[2, 3, 0] == pytest.approx(3 * (2 * A - lat.h0), rel=4 * EPS)   # I = 3
-    assert x[2, 3, 1] == pytest.approx(2 * (2 * A - lat.h0), rel=4 * EPS)   # J = 2
+    assert x[2, 3, 0] == pytest.approx(3 * (2 * A - lat.h0), rel=4 * EPS, abs=0)   # I = 3
+    assert x[2, 3, 1] == pytest.approx(2 * (2 * A - lat.h0), rel=4 * EPS, abs=0)   # J = 2
     free = lat.free_dof_mask
     # x fixed on I = 0, nx; y fixed on J = 0, ny: (ny+1)(nx-1) free x, (nx+1)(ny-1) free y
     assert free[..., 0].sum() == 4 * 3 and free[..., 1].sum() == 5 * 2

@@ -110,7 +110,7 @@ def test_editing_one_file_changes_the_verdict(paper_report, tmp_path):
     assert proc.returncode == 0, proc.stderr
     key = "4g: lower eps0 gives higher saturation at breakthrough"
     before, after = _verdicts(out)[key], _verdicts(report)[key]
-    assert after["mean"] == pytest.approx(before["mean"] + 0.1, rel=1e-9)
+    assert after["mean"] == pytest.approx(before["mean"] + 0.1, rel=1e-9, abs=0)
     assert f"{after['mean']:+.3f}" in (report / "index.html").read_text()
 
 

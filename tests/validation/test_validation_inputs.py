@@ -164,7 +164,7 @@ def test_volume_balance_error_on_known_series(tmp_path):
     # S off by 1e-3 at the last event: relative error 1e-3 / 0.2
     bad = _series_file(tmp_path / "bad.h5", [0, 1, 3], [1.0, 0.9, 0.799], [0.1, 0.05, 0.0])
     r = H5Input(bad)
-    assert volume_balance_error(r) == pytest.approx(1e-3 / 0.201, rel=1e-9)
+    assert volume_balance_error(r) == pytest.approx(1e-3 / 0.201, rel=1e-9, abs=0)
     r.close()
 
 
