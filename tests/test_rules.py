@@ -714,3 +714,18 @@ def test_stop_at_positive_saturation():
     assert len(sat) >= 2
     # and the volume balance holds up to the stop
     np.testing.assert_allclose(integrated_rate(res.series)[1:], 1 - sat[1:], rtol=1e-10)
+
+
+@pytest.mark.parametrize("model", ["paper", "chain_exact", "newton_2d"])
+def test_lambda_zero_tie_break_holds_for_every_model(model):
+    """lambda = 0: every throat is r_bar and, right after redistribution, every pressure
+    the mechanics sees is zero (the spec's rule resets the deficit), so the grains must not
+    move and the deterministic tie-break must give exactly the rigid invasion sequence.
+    (An overlap computed from absolute positions carries +-1e-21 m of rounding, which
+    Eq. 7 turns into radius differences that override the tie-break.)"""
+    base = dict(nx=10, ny=10, rows=5, lam=0.0)
+    rigid = DryingModel(small_scene(**base)).run()
+    deformable = DryingModel(small_scene(mechanics__model=model, **base)).run()
+    np.testing.assert_array_equal(deformable.series["invaded_pore"],
+                                  rigid.series["invaded_pore"])
+    assert deformable.series["invaded_pore"][1] == 0  # pore (0, 0) first

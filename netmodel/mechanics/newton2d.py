@@ -104,6 +104,17 @@ def contact_topology(lattice: Lattice) -> _Topology:
                      entry_ab=np.concatenate(ab)[keep], entry_sign=np.concatenate(sign)[keep])
 
 
+@lru_cache(maxsize=16)
+def _contact_axes(lattice: Lattice) -> tuple[np.ndarray, np.ndarray]:
+    """Per contact: the axis of its initial separation (0 = x, 1 = y) and its sign (+-1)."""
+    topo = contact_topology(lattice)
+    x0 = lattice.initial_positions.reshape(-1, 2)
+    d0 = x0[topo.second] - x0[topo.first]
+    axis = np.where(np.arange(topo.first.size) < topo.n_horizontal, 0, 1)
+    sign = np.sign(d0[np.arange(axis.size), axis])
+    return axis, sign
+
+
 @dataclass(frozen=True)
 class ContactGeometry:
     """Geometry and forces of every contact at one configuration.
@@ -127,11 +138,20 @@ def contact_geometry(lattice: Lattice, displacement: np.ndarray) -> ContactGeome
     displacement: (ny+1, nx+1, 2) from the initial positions (m).
     """
     topo = contact_topology(lattice)
-    positions = (lattice.initial_positions + displacement).reshape(-1, 2)
-    d = positions[topo.second] - positions[topo.first]
+    axis, sign = _contact_axes(lattice)
+    s0, n = lattice.initial_spacing, topo.first.size
+    u = np.asarray(displacement, dtype=float).reshape(-1, 2)
+    delta = u[topo.second] - u[topo.first]  # relative displacement of q from p (m)
+    rows = np.arange(n)
+    along = sign * delta[rows, axis]  # stretch component along the initial p -> q direction
+    across = delta[rows, 1 - axis]
+    d = delta.copy()
+    d[rows, axis] += sign * s0  # p -> q = exact initial separation + relative displacement
     length = np.sqrt(d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1])
     normal = d / length[:, None]
-    overlap = lattice.lattice_spacing - length
+    # h = 2a - L = h0 - (L - s0), with L - s0 = (2 s0 along + along^2 + across^2) / (L + s0):
+    # no cancellation between absolute positions, so zero displacement gives exactly h0
+    overlap = lattice.h0 - (2.0 * s0 * along + along * along + across * across) / (length + s0)
     return ContactGeometry(normal=normal, length=length, overlap=overlap,
                            force=hertz_force(overlap, lattice.R, lattice.E),
                            stiffness=hertz_stiffness(overlap, lattice.R, lattice.E))

@@ -166,3 +166,24 @@ def test_non_convergence_is_reported():
     assert not result.converged
     assert result.iterations == 1 and result.residual > 1e-10
     assert np.all(np.isfinite(result.displacement))
+
+
+def test_overlaps_at_zero_displacement_are_exactly_h0():
+    """Overlaps come from relative displacements, not from differences of absolute
+    positions (which leave +-1e-21 m of rounding): at zero load every contact is h0."""
+    from netmodel.mechanics.newton2d import contact_geometry
+
+    lat = make_lattice(9, 0.05)
+    g = contact_geometry(lat, np.zeros(lat.particle_shape))
+    assert np.all(g.overlap == lat.h0)
+    # and away from zero the formula is the plain geometry 2a - |x_q - x_p|
+    rng = np.random.default_rng(1)
+    u = 0.05 * lat.a * rng.standard_normal(lat.particle_shape)
+    g = contact_geometry(lat, u)
+    x = (lat.initial_positions + u).reshape(-1, 2)
+    from netmodel.mechanics.newton2d import contact_topology
+
+    topo = contact_topology(lat)
+    plain = lat.lattice_spacing - np.linalg.norm(x[topo.second] - x[topo.first], axis=1)
+    # the plain formula itself carries eps * |x| ~ 4e-21 m of rounding here
+    np.testing.assert_allclose(g.overlap, plain, rtol=0, atol=1e-20)
