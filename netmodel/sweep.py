@@ -270,7 +270,7 @@ def prepare_folder(sweep: Sweep, out: Path, resume: bool) -> None:
             old_base, old_runs = old["base_scene"], old["runs"]
         except (OSError, ValueError, KeyError) as exc:
             raise SweepError(f"{str(manifest)!r} cannot be read: {exc}") from None
-        if old_base != base_text:
+        if not same_scene(old_base, base_text):
             raise SweepError(
                 f"--out {str(out)!r} holds a sweep of another base scene "
                 f"({_scene_diff(old_base, base_text)}); allowed for an existing folder: "
@@ -298,16 +298,31 @@ def prepare_folder(sweep: Sweep, out: Path, resume: bool) -> None:
             _atomic_text(path, text)
 
 
+def same_scene(stored_text: str, scene_text: str) -> bool:
+    """Do two scene texts resolve to the same scene? A text written before a key existed
+    resolves with that key at its default, so it still matches a scene at the default."""
+    from .scene import resolve_scene_text
+
+    if stored_text == scene_text:
+        return True
+    try:
+        return resolve_scene_text(stored_text) == resolve_scene_text(scene_text)
+    except SceneError:
+        return False
+
+
 def is_complete(path: Path, scene_text: str) -> bool:
-    """Is ``path`` a complete result of exactly this scene?"""
+    """Is ``path`` a complete result of this scene?"""
     import h5py
 
     try:
         with h5py.File(path, "r") as h5:
-            return bool(h5.attrs.get("complete", False)) and \
-                h5.attrs.get("scene", "") == scene_text
+            if not bool(h5.attrs.get("complete", False)):
+                return False
+            stored = h5.attrs.get("scene", "")
     except (OSError, ValueError):
         return False
+    return same_scene(stored, scene_text)
 
 
 # ------------------------------------------------------------------ execution

@@ -288,3 +288,20 @@ def test_dask_address_that_answers_nothing_is_one_error(tmp_path):
                    "tcp://127.0.0.1:9", timeout=120)
     assert proc.returncode == 2 and proc.stderr.startswith("error: --dask")
     assert proc.stderr.count("\n") == 1, proc.stderr
+
+
+def test_a_file_written_before_a_key_existed_still_counts_as_complete(tmp_path):
+    """A result whose stored scene lacks a key added since (here: one key removed from
+    the text) resolves with that key at its default: the same run, not redone. A stored
+    scene that differs in a value is redone."""
+    path = sweep_file(tmp_path, seeds="2")
+    out = tmp_path / "out"
+    assert run_cli("sweep", str(path), "--out", str(out), timeout=300).returncode == 0
+    runs = sorted((out / "runs").iterdir())
+    with h5py.File(runs[0], "a") as h5:
+        h5.attrs["scene"] = h5.attrs["scene"].replace("pressure_area_factor = 1.0\n", "")
+    with h5py.File(runs[1], "a") as h5:
+        h5.attrs["scene"] = h5.attrs["scene"].replace("pressure_area_factor = 1.0\n",
+                                                      "pressure_area_factor = 2.0\n")
+    proc = run_cli("sweep", str(path), "--out", str(out), timeout=300)
+    assert proc.returncode == 0 and "(1 run now, 3 already done" in proc.stdout, proc.stdout
