@@ -252,28 +252,43 @@ def verdicts(ens: Ensemble) -> list[Verdict]:
     eps_at_01 = sorted({p[2] for p in paper_pts if abs(p[1] - 0.1) < 1e-12})
     lam_at = {e: sorted({p[1] for p in paper_pts if abs(p[2] - e) < 1e-12}) for e in (0.01, 0.05)}
 
-    def trend(fig, statement, attr, qty, low, high, expected):
+    def trend(fig, statement, attr, qty, low, high, expected, alternatives=()):
+        """The statement between the extreme points; when that rests on flagged states,
+        also between the most extreme pair of ``alternatives`` (candidate low points,
+        most extreme first) that stays within validity."""
         m, se, n = paired(ens.get(*low), ens.get(*high), lambda r: getattr(r, attr))
-        out.append(Verdict(fig, statement, qty, _label(*low), _label(*high), m, se, n,
-                           expected, flag([low, high])).decide())
+        v = Verdict(fig, statement, qty, _label(*low), _label(*high), m, se, n, expected,
+                    flag([low, high])).decide()
+        out.append(v)
+        if v.verdict != "outside validity" or expected == 0:
+            return
+        for alt in alternatives:
+            if alt != high and ens.get(*alt) and flag([alt, high]) <= FLAGGED_SHARE:
+                m, se, n = paired(ens.get(*alt), ens.get(*high), lambda r: getattr(r, attr))
+                out.append(Verdict(fig, statement + " (within validity)", qty, _label(*alt),
+                                   _label(*high), m, se, n, expected,
+                                   flag([alt, high])).decide())
+                return
 
     if len(eps_at_01) >= 2:
         lo, hi = ("paper", 0.1, eps_at_01[0]), ("paper", 0.1, eps_at_01[-1])
+        alts = [("paper", 0.1, e) for e in eps_at_01[1:-1]]
         trend("4g", "lower eps0 gives higher saturation at breakthrough", "S_BT", "S_BT",
-              lo, hi, +1)
+              lo, hi, +1, alts)
         trend("4f", "lower eps0 gives a shorter time to breakthrough", "t_BT", "t~_BT",
-              lo, hi, -1)
+              lo, hi, -1, alts)
         trend("4e", "lower eps0 gives a higher drying rate at breakthrough", "e_BT", "e~_BT",
-              lo, hi, +1)
+              lo, hi, +1, alts)
     lams = lam_at[0.05]
     if len(lams) >= 2:
         lo, hi = ("paper", lams[0], 0.05), ("paper", lams[-1], 0.05)
+        alts = [("paper", lam, 0.05) for lam in lams[1:-1]]
         trend("5g", "lower lambda gives higher saturation at breakthrough (eps0 0.05)",
-              "S_BT", "S_BT", lo, hi, +1)
+              "S_BT", "S_BT", lo, hi, +1, alts)
         trend("5f", "lower lambda gives a shorter time to breakthrough (eps0 0.05)",
-              "t_BT", "t~_BT", lo, hi, -1)
+              "t_BT", "t~_BT", lo, hi, -1, alts)
         trend("5e", "lower lambda gives a higher drying rate at breakthrough (eps0 0.05)",
-              "e_BT", "e~_BT", lo, hi, +1)
+              "e_BT", "e~_BT", lo, hi, +1, alts)
     if {0.01, 0.1} <= set(np.round(lam_at[0.01], 12)):
         lo, hi = ("paper", 0.01, 0.01), ("paper", 0.1, 0.01)
         trend("5g", "at eps0 0.01, S_BT has a plateau between lambda 0.01 and 0.1",
@@ -419,6 +434,10 @@ def _curves(ax_rate, ax_time, groups, title):
     for c, (label, runs) in zip(COLOURS, groups):
         if not runs:
             continue
+        flagged = mean_sem([r.flagged_share for r in runs.values()])[0] > FLAGGED_SHARE
+        style = "--" if flagged else "-"
+        if flagged:
+            label += f" (flagged: {100 * mean_sem([r.flagged_share for r in runs.values()])[0]:.0f} % of events)"
         rates = np.array([rate_at(r) for r in runs.values()])
         times = np.array([time_at(r) for r in runs.values()])
         n = np.sum(np.isfinite(rates), axis=0)
@@ -428,9 +447,9 @@ def _curves(ax_rate, ax_time, groups, title):
             se = np.nanstd(rates, axis=0, ddof=1) / np.sqrt(n)
             tm = np.nanmean(times, axis=0)
             tse = np.nanstd(times, axis=0, ddof=1) / np.sqrt(n)
-        ax_rate.plot(S_GRID[ok], m[ok], color=c, lw=1.2, label=label)
+        ax_rate.plot(S_GRID[ok], m[ok], color=c, lw=1.2, ls=style, label=label)
         ax_rate.fill_between(S_GRID[ok], (m - se)[ok], (m + se)[ok], color=c, alpha=0.2, lw=0)
-        ax_time.plot(tm[ok], S_GRID[ok], color=c, lw=1.2, label=label)
+        ax_time.plot(tm[ok], S_GRID[ok], color=c, lw=1.2, ls=style, label=label)
         ax_time.fill_betweenx(S_GRID[ok], (tm - tse)[ok], (tm + tse)[ok], color=c, alpha=0.2,
                               lw=0)
     ax_rate.set_xlabel("S")
@@ -455,7 +474,8 @@ def fig6(ens: Ensemble, path: Path) -> Path | None:
             + [("rigid", ens.get("rigid", 0.1))], "(a-b) lambda 0.1")
     _curves(axes[2], axes[3], [(f"lambda {lam:g}", ens.get("paper", lam, 0.05)) for lam in lams],
             "(c-d) eps0 0.05")
-    fig.suptitle("Fig. 6: drying curves, mean with a +- SE band over the realisations",
+    fig.suptitle("Fig. 6: drying curves, mean with a +- SE band over the realisations (dashed: "
+                 "> 5 % of the events flagged)",
                  fontsize=9)
     fig.savefig(path)
     plt.close(fig)
@@ -525,7 +545,8 @@ def fig7(ens: Ensemble, path: Path) -> Path | None:
     fig, axes = plt.subplots(len(reps), 3, figsize=(10, 3.2 * len(reps)),
                              constrained_layout=True, squeeze=False)
     for i, (title, r) in enumerate(reps):
-        _pattern(axes[i][0], r, f"{title}\n(a) pattern, seed {r.seed}")
+        _pattern(axes[i][0], r, f"{title}\n(a) pattern, seed {r.seed}; flagged events "
+                                f"{100 * r.flagged_share:.0f} %")
         dx = np.abs(r.bt_dx_over_R)
         im = axes[i][1].imshow(dx, cmap="viridis", interpolation="nearest")
         axes[i][1].set_title(f"(b) |dx/R| (max {dx.max():.3f})", fontsize=8)
@@ -540,7 +561,8 @@ def fig7(ens: Ensemble, path: Path) -> Path | None:
             ax.set_yticks([])
             ax.grid(False)
     fig.suptitle("Fig. 7: deformation at breakthrough (representative realisations; each "
-                 "panel its own colour scale)", fontsize=9)
+                 "panel its own colour scale; titles give the share of flagged events)",
+                 fontsize=9)
     fig.savefig(path)
     plt.close(fig)
     return path

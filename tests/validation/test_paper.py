@@ -135,3 +135,38 @@ def test_verdict_rules(mean, sem, expected, flagged, verdict):
 
     v = Verdict("4g", "s", "S_BT", "a", "b", mean, sem, 10, expected, flagged).decide()
     assert v.verdict == verdict
+
+
+def test_published_paper_report_matches_its_published_summary():
+    """reports/paper_50: every breakthrough verdict's paired mean and SE follow from the
+    per-run rows of the summary.csv published beside it (the page and its data agree)."""
+    import csv
+    from pathlib import Path
+
+    folder = Path(__file__).resolve().parents[2] / "reports" / "paper_50"
+    blob = json.loads((folder / "paper.json").read_text())
+    with open(folder / "summary.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+
+    def label(r):
+        if r["mechanics.model"] == "rigid":
+            return f"rigid, lambda {float(r['disorder.lambda']):g}"
+        return f"lambda {float(r['disorder.lambda']):g}, eps0 {float(r['grains.eps0']):g}"
+
+    values = {}
+    for r in rows:
+        values.setdefault(label(r), {})[int(r["seed"])] = r
+    html = (folder / "index.html").read_text()
+    checked = 0
+    for v in blob["verdicts"]:
+        column = {"S_BT": "S_BT", "t~_BT": "t_BT", "e~_BT": "e_BT"}.get(v["quantity"])
+        if column is None:
+            continue
+        a, b = values[v["low"]], values[v["high"]]
+        d = np.array([float(a[s][column]) - float(b[s][column]) for s in sorted(set(a) & set(b))])
+        assert v["pairs"] == d.size == 20
+        assert v["mean"] == pytest.approx(d.mean(), rel=1e-12, abs=0)
+        assert v["sem"] == pytest.approx(d.std(ddof=1) / np.sqrt(d.size), rel=1e-12, abs=0)
+        assert v["detail"] in html and v["verdict"] in html
+        checked += 1
+    assert checked >= 9
