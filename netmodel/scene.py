@@ -326,14 +326,19 @@ def resolve_scene(path: str | Path | None = None, overrides: list[str] = ()) -> 
     if path is None:
         return _resolve({}, "defaults", overrides, None)
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SceneError(f"scene file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SceneError(f"scene file {str(path)!r} cannot be read: {exc}") from None
     origin = f"scene file {str(path)!r}"
+    text = read_text(path, origin)
     return _resolve(_parse(text, origin), repr(str(path)), overrides, path.parent)
+
+
+def read_text(path: Path, origin: str, error: type[SceneError] = SceneError) -> str:
+    """A UTF-8 text file, or one ``error`` line naming ``origin`` (missing, unreadable)."""
+    try:
+        return Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise error(f"{origin} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise error(f"{origin} cannot be read: {exc}") from None
 
 
 def resolve_scene_text(text: str, origin: str = "scene text", overrides: list[str] = ()) -> dict:

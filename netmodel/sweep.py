@@ -52,7 +52,7 @@ from typing import Any
 import numpy as np
 
 from .errors import NetmodelError, SceneError
-from .scene import KEY_INDEX, SECTIONS, Scene, _parse, _resolve, _suggest
+from .scene import KEY_INDEX, SECTIONS, Scene, _parse, _resolve, _suggest, read_text
 
 MANIFEST = "sweep.json"
 
@@ -161,13 +161,7 @@ def load_sweep(path: str | Path) -> Sweep:
     """Read and check a sweep file: every run's scene is resolved before anything runs."""
     path = Path(path)
     origin = f"sweep file {str(path)!r}"
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise SweepError(f"{origin} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise SweepError(f"{origin} cannot be read: {exc}") from None
-    doc = _parse(text, origin)
+    doc = _parse(read_text(path, origin, SweepError), origin)
     allowed = {"scene", "grid", "realisations", *SECTIONS}
     for key in doc:
         if key not in allowed:

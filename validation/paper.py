@@ -343,6 +343,16 @@ def _plt():
     return plt
 
 
+def _finish(fig, path: Path, title: str) -> Path:
+    """Title, save and close a figure."""
+    import matplotlib.pyplot as plt
+
+    fig.suptitle(title, fontsize=9)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
 COLOURS = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000"]
 
 
@@ -474,12 +484,8 @@ def fig6(ens: Ensemble, path: Path) -> Path | None:
             + [("rigid", ens.get("rigid", 0.1))], "(a-b) lambda 0.1")
     _curves(axes[2], axes[3], [(f"lambda {lam:g}", ens.get("paper", lam, 0.05)) for lam in lams],
             "(c-d) eps0 0.05")
-    fig.suptitle("Fig. 6: drying curves, mean with a +- SE band over the realisations (dashed: "
-                 "> 5 % of the events flagged)",
-                 fontsize=9)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _finish(fig, path, "Fig. 6: drying curves, mean with a +- SE band over the "
+                   "realisations (dashed: > 5 % of the events flagged)")
 
 
 def _pattern(ax, run: Run, title: str):
@@ -560,12 +566,9 @@ def fig7(ens: Ensemble, path: Path) -> Path | None:
             ax.set_xticks([])
             ax.set_yticks([])
             ax.grid(False)
-    fig.suptitle("Fig. 7: deformation at breakthrough (representative realisations; each "
-                 "panel its own colour scale; titles give the share of flagged events)",
-                 fontsize=9)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _finish(fig, path, "Fig. 7: deformation at breakthrough (representative "
+                   "realisations; each panel its own colour scale; titles give the share of "
+                   "flagged events)")
 
 
 # ------------------------------------------------------------------------ page
