@@ -163,8 +163,8 @@ def test_progress_bar_on_a_terminal(tmp_path):
     import pty
 
     out = tmp_path / "r.h5"
-    cmd = [sys.executable, "-m", "netmodel", "run", "--out", str(out), "--set", "network.nx=40",
-           "--set", "network.ny=40", "--set", "boundary_layer.rows=40"]
+    # the 100 x 100 default scene: several seconds, many redraws of the 0.2 s bar
+    cmd = [sys.executable, "-m", "netmodel", "run", "--out", str(out)]
     leader, follower = pty.openpty()
     proc = subprocess.Popen(cmd, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
                             stderr=follower, text=True)
