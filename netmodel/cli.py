@@ -265,9 +265,7 @@ def _sweep(args, signals: _Signals) -> int:
         if args.dask:
             pool.close()
     sw.rebuild_tables(out)
-    complete = sum(sw.is_complete(out / "runs" / f"{r.name}.h5", r.scene.to_toml())
-                   for r in sweep.runs)
-    line = (f"sweep: {complete} of {len(sweep.runs)} runs complete ({done} run now, "
+    line = (f"sweep: {done + skipped} of {len(sweep.runs)} runs complete ({done} run now, "
             f"{skipped} already done, {failed} failed); {out / 'summary.csv'}, "
             f"{out / 'ensemble.csv'}")
     if signals.received is not None:

@@ -55,6 +55,22 @@ def _default_mode() -> int:
     return 0o666 & ~umask
 
 
+def atomic_text(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to a temporary file beside ``path`` and rename it into place,
+    so ``path`` is never half-written; on any error the temporary file is removed."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.chmod(tmp, _default_mode())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
 @contextlib.contextmanager
 def atomic_h5(path: str | Path):
     """Open a temporary HDF5 file beside ``path``; on success it is closed and renamed to

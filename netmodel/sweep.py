@@ -36,11 +36,9 @@ import io
 import itertools
 import json
 import math
-import os
 import re
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from collections.abc import Callable
@@ -52,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from .errors import NetmodelError, SceneError
+from .results import atomic_text
 from .scene import KEY_INDEX, SECTIONS, Scene, _parse, _resolve, _suggest, read_text
 
 MANIFEST = "sweep.json"
@@ -89,7 +88,6 @@ class Sweep:
     base: Scene
     keys: list[str]
     runs: list[RunSpec]
-    origin: str = ""
 
     @property
     def points(self) -> list[tuple[tuple[str, Any], ...]]:
@@ -218,23 +216,10 @@ def load_sweep(path: str | Path) -> Sweep:
             for seed in seeds:
                 spec = RunSpec(point, seed, point_scene.override({"disorder.seed": seed}))
                 runs.setdefault(spec.name, spec)
-    return Sweep(base, keys, list(runs.values()), origin)
+    return Sweep(base, keys, list(runs.values()))
 
 
 # ----------------------------------------------------------------- the folder
-def _atomic_text(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def _scene_diff(old: str, new: str) -> str:
     from .scene import resolve_scene_text
 
@@ -282,14 +267,14 @@ def prepare_folder(sweep: Sweep, out: Path, resume: bool) -> None:
         (out / sub).mkdir(parents=True, exist_ok=True)
     from . import __version__
 
-    _atomic_text(manifest, json.dumps({
+    atomic_text(manifest, json.dumps({
         "netmodel_version": __version__, "base_scene": base_text, "grid_keys": sweep.keys,
         "runs": [r.name for r in sweep.runs]}, indent=1) + "\n")
     for run in sweep.runs:
         path = out / "scenes" / f"{run.name}.toml"
         text = run.scene.to_toml()
         if not path.exists() or path.read_text() != text:
-            _atomic_text(path, text)
+            atomic_text(path, text)
 
 
 def same_scene(stored_text: str, scene_text: str) -> bool:
@@ -362,7 +347,7 @@ class LocalPool:
             self._procs.pop(name, None)
         return Outcome(name, proc.returncode, out, err)
 
-    def run(self, tasks, on_done: Callable[[Outcome], None], on_start=None) -> None:
+    def run(self, tasks, on_done: Callable[[Outcome], None]) -> None:
         with ThreadPoolExecutor(self.workers) as ex:
             pending = {ex.submit(self._one, name, cmd) for name, cmd in tasks}
             while pending:
@@ -405,7 +390,7 @@ class DaskPool:
         self._futures: list = []
         self._stopping = False
 
-    def run(self, tasks, on_done: Callable[[Outcome], None], on_start=None) -> None:
+    def run(self, tasks, on_done: Callable[[Outcome], None]) -> None:
         from distributed import as_completed
 
         names = {}
@@ -488,7 +473,7 @@ def execute(sweep: Sweep, out: Path, pool, *, verbose_runs: bool = False,
             pass  # interrupted: its partial result (if any) is redone next time
         else:
             counts["failed"] += 1
-            _atomic_text(log, o.stderr)
+            atomic_text(log, o.stderr)
             progress.close()
             last = o.stderr.strip().splitlines()[-1] if o.stderr.strip() else f"exit {o.code}"
             sys.stderr.write(f"run {o.name} failed: {last} (see {log})\n")
@@ -501,6 +486,16 @@ def execute(sweep: Sweep, out: Path, pool, *, verbose_runs: bool = False,
 
 
 # --------------------------------------------------------------------- tables
+def mean_sem(values) -> tuple[float, float, int]:
+    """(mean, standard error of the mean, n) of the finite values; SE needs n >= 2 (NaN
+    otherwise), the mean n >= 1."""
+    x = np.asarray([v for v in values if np.isfinite(v)], dtype=float)
+    if x.size == 0:
+        return math.nan, math.nan, 0
+    sem = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
+    return float(x.mean()), sem, int(x.size)
+
+
 def _share(mask: np.ndarray) -> float:
     return float(np.mean(mask)) if mask.size else 0.0
 
@@ -544,12 +539,12 @@ def _write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:
     w.writerow(header)
     for row in rows:
         w.writerow([_csv_value(v) for v in row])
-    _atomic_text(path, buf.getvalue())
+    atomic_text(path, buf.getvalue())
 
 
-def rebuild_tables(out: Path) -> tuple[int, int]:
+def rebuild_tables(out: Path) -> None:
     """Rebuild DIR/summary.csv and DIR/ensemble.csv from the result files of the folder's
-    runs (as listed in its manifest). Returns (rows, points)."""
+    runs (as listed in its manifest)."""
     manifest = json.loads((out / MANIFEST).read_text())
     keys = manifest["grid_keys"]
     rows, groups = [], {}
@@ -572,15 +567,10 @@ def rebuild_tables(out: Path) -> tuple[int, int]:
         done = [m for m in members if m.get("complete")]
         line: list[Any] = [*point, len(done), len(members)]
         for f in ENSEMBLE_FIELDS:
-            x = np.array([m[f] for m in done], dtype=float)
-            x = x[np.isfinite(x)]
-            mean = float(x.mean()) if x.size else math.nan
-            sem = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
-            line += [mean, sem]
+            line += mean_sem(m[f] for m in done)[:2]
         ens.append(line)
     header = [*keys, "n", "n_runs"] + [f"{f}_{s}" for f in ENSEMBLE_FIELDS for s in ("mean", "sem")]
     _write_csv(out / "ensemble.csv", header, ens)
-    return len(rows), len(groups)
 
 
 def parse_run_name(name: str) -> dict[str, Any]:

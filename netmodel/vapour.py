@@ -286,6 +286,9 @@ class IncrementalVapour:
         self.adjacent[n_pores:, 0] = np.arange(nx)  # BL cell i: top-face throat i
         self.factorisations = 0
         self.solves = 0
+        #: exact deformable runs: the radii move every event and each set_radii renews the
+        #: factor, so an emptied pore only marks it stale (set by the first set_radii)
+        self._radii_renew = False
         self._set_base(liquid, np.concatenate([r_v.ravel(), r_h.ravel()]))
 
     # ------------------------------------------------------------------ base
@@ -331,7 +334,6 @@ class IncrementalVapour:
         self.backend_name = self.factor.name
         self.factorisations += 1
         self._compact, self._air_nodes = compact, air_nodes
-        self.base_liquid = liquid_flat
         self.base_air = air
         self.base_radius = radius.copy()
         self.psi0 = np.zeros(self.n)
@@ -386,6 +388,9 @@ class IncrementalVapour:
         self.liquid[pore] = False
         self.air[pore] = True
         self.events += 1
+        if self._radii_renew:  # the next set_radii refactorises anyway: no update to build
+            self._stale = True
+            return
         throats = self.adjacent[pore][self.adjacent[pore] >= 0]
         others = np.where(self.t_u[throats] == pore, self.t_w[throats], self.t_u[throats])
         others = others[self.air[others]]
@@ -393,14 +398,21 @@ class IncrementalVapour:
             self._stale = True
             return
         self._pending.extend([pore, *others.tolist()])
-        # the change of A: the pore's throats with the pore liquid (before) and air (after),
-        # and its liquid row (liquid_diagonal * identity) gone
+        # the pore's throats with the pore liquid (before) and air (after), and its liquid
+        # row (liquid_diagonal * identity) gone
+        before = self.air.copy()
+        before[pore] = False
+        self._record_change(throats, before, self.radius,
+                            (np.array([pore]), np.array([pore]), np.array([-self.liquid_diagonal])))
+
+    def _record_change(self, throats, air_before, radius_before, extra=None) -> None:
+        """Queue the change of A on ``throats`` (their entries now minus their entries for
+        ``air_before`` and ``radius_before``), plus ``extra`` (rows, cols, values), to be
+        added to D at the next evaluation (see :meth:`psi`)."""
         r1, c1, v1 = self._contributions(throats, self.air, self.radius)
-        self.air[pore] = False
-        r0, c0, v0 = self._contributions(throats, self.air, self.radius)
-        self.air[pore] = True
-        self._changes.append((np.concatenate([r1, r0, [pore]]), np.concatenate([c1, c0, [pore]]),
-                              np.concatenate([v1, -v0, [-self.liquid_diagonal]])))
+        r0, c0, v0 = self._contributions(throats, air_before, radius_before)
+        parts = [(r1, c1, v1), (r0, c0, -v0)] + ([extra] if extra is not None else [])
+        self._changes.append(tuple(np.concatenate(x) for x in zip(*parts)))
 
     def set_radii(self, r_v: np.ndarray, r_h: np.ndarray) -> None:
         """Throat radii changed (deformation).
@@ -413,6 +425,7 @@ class IncrementalVapour:
         if self.radius_tolerance == 0.0:
             self.radius = self.actual_radius
             self._stale = True
+            self._radii_renew = True
             return
         moved = np.abs(self.actual_radius - self.base_radius) \
             > self.radius_tolerance * self.base_radius
@@ -427,10 +440,7 @@ class IncrementalVapour:
             self._stale = True
             return
         self._pending.extend(ends.tolist())
-        r1, c1, v1 = self._contributions(changed, self.air, self.radius)
-        r0, c0, v0 = self._contributions(changed, self.air, previous)
-        self._changes.append((np.concatenate([r1, r0]), np.concatenate([c1, c0]),
-                              np.concatenate([v1, -v0])))
+        self._record_change(changed, self.air, previous)
 
     def conductance_radius(self, menisci: Menisci) -> np.ndarray:
         """The radii (m) the vapour solve uses for the menisci's conductances (with a

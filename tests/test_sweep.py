@@ -228,7 +228,7 @@ def test_a_failing_run_loses_only_itself(tmp_path):
     victim = sweep.runs[1].name
 
     class Crashing(sw.LocalPool):
-        def run(self, tasks, on_done, on_start=None):
+        def run(self, tasks, on_done):
             tasks = [(n, [sys.executable, "-c", "import os; os.kill(os.getpid(), 9)"]
                       if n == victim else c) for n, c in tasks]
             super().run(tasks, on_done)

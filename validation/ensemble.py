@@ -13,10 +13,9 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
 from netmodel.drying import DryingModel
 from netmodel.scene import resolve_scene
+from netmodel.sweep import mean_sem
 
 
 def breakthrough(n: int, lam: float, seed: int, model: str, eps0: float) -> dict[str, float]:
@@ -41,8 +40,8 @@ def main(argv: list[str] | None = None) -> int:
         bts = [breakthrough(args.n, args.lam, s, model, eps0) for s in range(args.seeds)]
         cells = []
         for key in ("saturation", "rate_nd", "time_nd"):
-            v = np.array([bt[key] for bt in bts])
-            cells.append(f"{v.mean():.3f} +- {v.std(ddof=1) / np.sqrt(len(v)):.3f}")
+            mean, sem, _ = mean_sem(bt[key] for bt in bts)
+            cells.append(f"{mean:.3f} +- {sem:.3f}")
         label = "-" if model == "rigid" else f"{eps0:g}"
         print(f"{model:>12} {label:>6} " + " ".join(f"{c:>16}" for c in cells), flush=True)
     return 0

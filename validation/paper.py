@@ -26,12 +26,14 @@ from __future__ import annotations
 import html
 import json
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from netmodel.results import atomic_text
+from netmodel.sweep import mean_sem
 
 from .errors import ValidationError
 
@@ -63,7 +65,6 @@ class Run:
     bt_front: np.ndarray | None
     bt_dx_over_R: np.ndarray | None  #: (ny+1, nx+1) horizontal particle displacement / R
     bt_dr_over_R: np.ndarray | None  #: (ny, nx) change of the vertical throat radii / R
-    path: str = ""
 
     @property
     def point(self) -> tuple[str, float, float]:
@@ -100,7 +101,7 @@ def read_run(path: Path) -> Run | None:
                float(r.breakthrough["time_nd"]), float(r.breakthrough["rate_nd"]),
                flagged, large, open_, np.asarray(r.series["saturation"]),
                np.asarray(r.series["time_nd"]), np.asarray(r.series["rate_nd"]),
-               liquid, front, dx, dr, str(path))
+               liquid, front, dx, dr)
 
 
 def read_sweep(sweep_dir: str | Path) -> tuple[list[Run], dict[str, Any], list[str]]:
@@ -140,14 +141,6 @@ def read_sweep(sweep_dir: str | Path) -> tuple[list[Run], dict[str, Any], list[s
 
 
 # ------------------------------------------------------------------ statistics
-def mean_sem(x) -> tuple[float, float, int]:
-    x = np.asarray([v for v in x if np.isfinite(v)], dtype=float)
-    if x.size == 0:
-        return math.nan, math.nan, 0
-    sem = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
-    return float(x.mean()), sem, int(x.size)
-
-
 class Ensemble:
     """Runs grouped by point and seed."""
 
@@ -362,7 +355,9 @@ def _errorbar(ax, x, runs_by_x, attr, colour, label):
         m, s, n = mean_sem([getattr(r, attr) for r in runs.values()])
         if n == 0:
             continue
-        xs.append(xv), ms.append(m), ss.append(s if np.isfinite(s) else 0.0)
+        xs.append(xv)
+        ms.append(m)
+        ss.append(s if np.isfinite(s) else 0.0)
         hollow.append(mean_sem([r.flagged_share for r in runs.values()])[0] > FLAGGED_SHARE)
     if not xs:
         return
@@ -371,7 +366,7 @@ def _errorbar(ax, x, runs_by_x, attr, colour, label):
         ax.plot([xv], [m], marker="o", ms=6, color=colour, mfc="white" if h else colour)
 
 
-def _rigid_band(ax, ens, lam, attr, x_range):
+def _rigid_band(ax, ens, lam, attr):
     runs = ens.get("rigid", lam)
     m, s, n = mean_sem([getattr(r, attr) for r in runs.values()])
     if n:
@@ -391,7 +386,7 @@ def fig4(ens: Ensemble, path: Path) -> Path | None:
     eps = [p[2] for p in pts]
     fig, axes = plt.subplots(1, 3, figsize=(10.5, 3.2), constrained_layout=True)
     for ax, (attr, name) in zip(axes, QTY):
-        _rigid_band(ax, ens, 0.1, attr, eps)
+        _rigid_band(ax, ens, 0.1, attr)
         _errorbar(ax, eps, [ens.get("paper", 0.1, e) for e in eps], attr, COLOURS[0],
                   "paper model, lambda 0.1")
         ax.set_xscale("log")
@@ -444,10 +439,10 @@ def _curves(ax_rate, ax_time, groups, title):
     for c, (label, runs) in zip(COLOURS, groups):
         if not runs:
             continue
-        flagged = mean_sem([r.flagged_share for r in runs.values()])[0] > FLAGGED_SHARE
-        style = "--" if flagged else "-"
-        if flagged:
-            label += f" (flagged: {100 * mean_sem([r.flagged_share for r in runs.values()])[0]:.0f} % of events)"
+        share = mean_sem([r.flagged_share for r in runs.values()])[0]
+        style = "--" if share > FLAGGED_SHARE else "-"
+        if share > FLAGGED_SHARE:
+            label += f" (flagged: {100 * share:.0f} % of events)"
         rates = np.array([rate_at(r) for r in runs.values()])
         times = np.array([time_at(r) for r in runs.values()])
         n = np.sum(np.isfinite(rates), axis=0)
@@ -609,7 +604,6 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "") -
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ens = Ensemble(runs)
-    figures, data = [], []
     f4 = fig4(ens, out / "fig4_eps0.png")
     f5 = fig5(ens, out / "fig5_lambda.png")
     fp, chosen = fig_patterns(ens, out / "fig2_4_5_patterns.png")
@@ -623,8 +617,7 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "") -
             "conventions": {"significance_se": SIGNIFICANCE, "flagged_share": FLAGGED_SHARE,
                             "plateau_margin": PLATEAU_MARGIN}}
     data_path = out / "paper.json"
-    _write_text(data_path, json.dumps(blob, indent=1, default=_json_default) + "\n")
-    data.append(data_path)
+    atomic_text(data_path, json.dumps(blob, indent=1, default=_json_default) + "\n")
     from netmodel.scene import resolve_scene_text
 
     base = resolve_scene_text(manifest["base_scene"], "the sweep's base scene")
@@ -636,24 +629,14 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "") -
                      else "") + f"; {len(runs)} complete runs")
     page = _page(vs, table, figures, conditions, notes, command, chosen)
     index = out / "index.html"
-    _write_text(index, page)
-    return PaperReport(index, figures, data, vs, notes)
+    atomic_text(index, page)
+    return PaperReport(index, figures, [data_path], vs, notes)
 
 
 def _json_default(x):
     if isinstance(x, (np.floating, np.integer)):
         return x.item()
     raise TypeError(type(x))
-
-
-def _write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-FIG_OF = {"4": "fig4_eps0.png", "5": "fig5_lambda.png", "6": "fig6_drying_curves.png",
-          "7": "fig7_deformation.png"}
 
 
 def _page(vs, table, figures, conditions, notes, command, chosen) -> str:
