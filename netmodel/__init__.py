@@ -13,12 +13,6 @@ The Python API, for notebooks and scripts::
 """
 
 from importlib import import_module
-from importlib.metadata import PackageNotFoundError, version as _version
-
-try:
-    __version__ = _version("netmodel")
-except PackageNotFoundError:  # a source tree that was never installed
-    __version__ = "0+unknown"
 
 __all__ = ["run", "load", "Scene", "Result", "Medium", "DryingModel", "__version__"]
 
@@ -26,7 +20,19 @@ _LAZY = {"run": ".api", "load": ".results", "Scene": ".scene", "Result": ".resul
          "Medium": ".medium", "DryingModel": ".drying"}
 
 
+def _package_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("netmodel")
+    except PackageNotFoundError:  # a source tree that was never installed
+        return "0+unknown"
+
+
 def __getattr__(name):
+    if name == "__version__":  # looked up on first use: ``python -m netmodel`` starts light
+        globals()["__version__"] = value = _package_version()
+        return value
     if name in _LAZY:
         return getattr(import_module(_LAZY[name], __name__), name)
     raise AttributeError(f"module 'netmodel' has no attribute {name!r}")

@@ -87,6 +87,12 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                      help="override one scene key (repeatable)")
     run.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    run.add_argument("--resume", action="store_true",
+                     help="continue the interrupted result in --out (complete = false) to the "
+                          "result an uninterrupted run gives; starts the run if --out is missing")
+    run.add_argument("--checkpoint-every", type=float, default=None, metavar="SECONDS",
+                     help="also write a resumable partial result to --out every SECONDS of "
+                          "wall time, so a crash or SIGKILL loses at most that much work")
     sw = sub.add_parser("sweep", help="run an ensemble: a grid of scene keys x seeds",
                         parents=[common])
     sw.add_argument("sweep", help="sweep file (TOML: a base scene, [grid], [realisations])")
@@ -123,8 +129,8 @@ def check_output(path: str, overwrite: bool) -> Path:
 class Progress:
     """A one-line progress display on a terminal; silent otherwise (an Observer callback)."""
 
-    def __init__(self, stream=sys.stderr, interval: float = 0.2):
-        self.stream = stream
+    def __init__(self, stream=None, interval: float = 0.2):
+        self.stream = stream = sys.stderr if stream is None else stream
         self.enabled = stream.isatty()
         self.interval = interval
         self.last = 0.0
@@ -157,6 +163,66 @@ def summary(result) -> str:
             f"wall {result.timing['wall_time_s']:.1f} s")
 
 
+def check_resume(path: str, scene: dict):
+    """The result ``run --resume`` continues: None to start afresh (no file), the loaded
+    :class:`~netmodel.result.Result` of an interrupted run, or ``"complete"``.
+
+    Raises :class:`ResumeError` for a file of another scene or version, a failed run, or
+    one without saved state; :class:`InputFileError` for a file that is not a result."""
+    from .errors import ResumeError
+    from .result import Result
+    from .results import read_fields
+    from .scene import resolve_scene_text, same_scene, scene_differences, scene_to_toml
+
+    out = Path(path)
+    if not out.exists():
+        log.info("--resume: %s does not exist; the run starts from the beginning", out)
+        return None
+    if out.is_dir():
+        raise OutputError(f"--out {path!r} is a folder; give a file name such as run.h5")
+    fields = read_fields(out)
+    stored = str(fields.get("/@netmodel_version", ""))
+    if stored != __version__:
+        raise ResumeError(f"--resume {path!r}: written by netmodel {stored!r}, this is "
+                          f"{__version__!r}; allowed: a result of this version")
+    if not same_scene(str(fields["/@scene"]), scene_to_toml(scene)):
+        differ = scene_differences(resolve_scene_text(str(fields["/@scene"])), scene)
+        raise ResumeError(f"--resume {path!r}: the file holds another scene (differs in "
+                          f"{', '.join(repr(k) for k in differ[:4])}); allowed: the scene and "
+                          f"--set options the run was started with")
+    result = Result.from_fields(fields)
+    if result.complete:
+        return "complete"
+    if result.stop_reason == "failed":
+        raise ResumeError(f"--resume {path!r}: the run failed at event {result.events}; "
+                          f"resuming would repeat the failure")
+    if result.resume_state is None:
+        raise ResumeError(f"--resume {path!r}: the file holds no resume state "
+                          f"(no /resume/state); allowed: a result interrupted by a signal "
+                          f"or written by --checkpoint-every")
+    return result
+
+
+class Checkpoints:
+    """Writes the resumable partial result every ``every`` seconds (an Observer)."""
+
+    def __init__(self, out: Path, every: float):
+        self.out, self.every = out, every
+        self.last = time.monotonic()
+        self.written = 0
+
+    def on_advance(self, model, saturation_before, time_before_nd):
+        pass
+
+    def on_record(self, model, record):
+        if time.monotonic() - self.last >= self.every:
+            from .results import write_result
+
+            write_result(self.out, model.result())
+            self.written += 1
+            self.last = time.monotonic()
+
+
 def _write(out: Path, result, signals: _Signals) -> None:
     from .results import write_result
 
@@ -170,11 +236,31 @@ def _run(args, signals: _Signals) -> int:
     from .scene import resolve_scene
 
     scene = resolve_scene(args.scene, args.set)
-    out = check_output(args.out, args.overwrite)
+    every = args.checkpoint_every
+    if every is not None and not (every > 0 and every < float("inf")):
+        raise OutputError(f"--checkpoint-every {every}; allowed: a number of seconds > 0")
+    previous = None
+    if args.resume:
+        previous = check_resume(args.out, scene)
+        if isinstance(previous, str):  # nothing left to do
+            from .results import load
+
+            print(f"{args.out} is already complete: {summary(load(args.out))}"
+                  if scene["run"]["mode"] != "mechanics" else f"{args.out} is already complete")
+            return 0
+        out = Path(args.out) if previous is not None else check_output(args.out, False)
+    else:
+        out = check_output(args.out, args.overwrite)
     if scene["run"]["mode"] == "mechanics":
         return _run_mechanics(scene, out, signals)
     progress = Progress()
-    model = DryingModel(scene, observers=[ProgressObserver(progress)])
+    observers = [ProgressObserver(progress)]
+    if every is not None:
+        observers.append(Checkpoints(out, every))
+    model = DryingModel(scene, observers=observers)
+    if previous is not None:
+        model.restore(previous, previous.resume_state)
+        log.info("resuming %s after event %d", out, previous.events)
     signals.model = model
     net = scene["network"]
     log.info("running %d x %d pores (%s, vapour %s, %s): the event loop starts",

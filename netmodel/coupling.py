@@ -117,6 +117,30 @@ class MechanicsCoupling:
                           clipped, bool(res.converged), res.residual,
                           res.min_tangent_eigenvalue_over_K))
 
+    #: the types of the columns of ``rows``
+    _ROW_TYPES = (int, float, int, int, bool, float, float)
+    _COUNTERS = ("unstable_events", "unconverged_events", "large_displacement_events")
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The coupling's evolving state (the solver's included), for a resumed run."""
+        out = {f"solver.{k}": v for k, v in self.solver.checkpoint().items()}
+        out.update({name: np.array(value) for name, value in self.fields().items()})
+        out["rows"] = np.array(self.rows, dtype=float)
+        out["counters"] = np.array([getattr(self, n) for n in self._COUNTERS], dtype=np.int64)
+        return out
+
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        self.solver.restore({k[len("solver."):]: v for k, v in state.items()
+                             if k.startswith("solver.")})
+        self.displacement = np.array(state["displacement"])
+        self.overlap_horizontal = np.array(state["overlap_horizontal"])
+        self.overlap_vertical = np.array(state["overlap_vertical"])
+        self.pressure = np.array(state["pressure"])
+        self.rows = [tuple(t(v) for t, v in zip(self._ROW_TYPES, row))
+                     for row in state["rows"].tolist()]
+        for name, value in zip(self._COUNTERS, state["counters"].tolist()):
+            setattr(self, name, int(value))
+
     def fields(self) -> dict[str, np.ndarray]:
         """Current mechanics fields, named as in the result file (``/mechanics/...``).
 

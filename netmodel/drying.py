@@ -132,6 +132,7 @@ class RunState:
     mechanics_seconds: float = 0.0
     started: float | None = None  #: perf_counter at the start of run()
     finished: float | None = None
+    earlier_wall_s: float = 0.0  #: wall time of the segments before a resume, s
 
     @classmethod
     def saturated(cls, ny: int, nx: int, r_v: np.ndarray, r_h: np.ndarray) -> "RunState":
@@ -601,6 +602,72 @@ class DryingModel:
         """Stop right after the next recorded event (safe to call from a signal handler)."""
         self.state.stop_requested = reason
 
+    # -------------------------------------------------------------- resume
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """What a result file does not hold of the state after the last recorded event,
+        as named arrays: per-cluster deficits and counts, time, the curvature warm start,
+        the cluster boxes, the interface in its kept order, the pending snapshot
+        saturations, and the vapour solver's and the coupling's own state. With the
+        result's series, snapshots, radii and pattern it is the whole :class:`RunState`
+        (see :meth:`restore`)."""
+        s, face = self.state, self.interface
+        k = face.count
+        out = {"deficit": s.deficit.copy(), "n_pores": s.n_pores.copy(),
+               "alive": s.alive.copy(), "time": np.float64(s.time),
+               "evaporated": np.float64(s.evaporated),
+               "curvature_guess": s.curvature_guess.copy(), "cluster_box": self._box.copy(),
+               "interface_throat": face.throat[:k].copy(),
+               "interface_liquid_pore": face.liquid_pore[:k].copy(),
+               "interface_air_pore": face.air_pore[:k].copy(),
+               "interface_bl_column": face.bl_column[:k].copy(),
+               "snapshot_pending": np.array(self.observers[0].pending, dtype=float),
+               "seconds": np.array([s.vapour_seconds, s.mechanics_seconds,
+                                    s.earlier_wall_s + self._wall()])}
+        out.update({f"vapour.{k}": v for k, v in self.vapour.checkpoint().items()})
+        if self.coupling is not None:
+            out.update({f"coupling.{k}": v for k, v in self.coupling.checkpoint().items()})
+        return out
+
+    def restore(self, result: "Result", state: dict[str, np.ndarray]) -> None:
+        """Set the run to the state after the last event of the partial ``result``, whose
+        :meth:`checkpoint` is ``state``; :meth:`run` then continues it to the result an
+        uninterrupted run gives (bit for bit, except ``/timing``)."""
+        s = self.state
+        series = result.series
+        s.rows = [EventRecord(float(t), float(sat), float(e), int(p), int(c)) for t, sat, e, p, c
+                  in zip(*(series[name].tolist() for name in EventRecord._fields))]
+        s.liquid = np.array(result.final["liquid"], dtype=bool)
+        s.cluster = np.array(result.final["cluster"], dtype=np.int64)
+        s.throat_radius_vertical = np.array(result.network["throat_radius_vertical"])
+        s.throat_radius_horizontal = np.array(result.network["throat_radius_horizontal"])
+        s.deficit, s.n_pores = np.array(state["deficit"]), np.array(state["n_pores"])
+        s.alive = np.array(state["alive"])
+        s.time, s.evaporated = float(state["time"]), float(state["evaporated"])
+        s.curvature_guess = np.array(state["curvature_guess"])
+        s.snapshots = list(result.snapshots)
+        s.breakthrough = dict(result.breakthrough) if result.breakthrough is not None else None
+        s.vapour_seconds, s.mechanics_seconds, s.earlier_wall_s = \
+            (float(v) for v in state["seconds"])
+        self.observers[0].pending = state["snapshot_pending"].tolist()
+        self.sync()
+        self._box = np.array(state["cluster_box"])
+        face = self.interface
+        face.slot[:] = -1
+        face.count = 0
+        for t, lp, ap, bl in zip(*(state[f"interface_{n}"].tolist() for n in
+                                   ("throat", "liquid_pore", "air_pore", "bl_column"))):
+            face._add(t, lp, ap, bl)
+        self.vapour.restore({k[len("vapour."):]: v for k, v in state.items()
+                             if k.startswith("vapour.")})
+        if self.coupling is not None:
+            self.coupling.restore({k[len("coupling."):]: v for k, v in state.items()
+                                   if k.startswith("coupling.")})
+
+    def _wall(self) -> float:
+        """Wall time of this segment of the run so far, s."""
+        end = self.state.finished if self.state.finished is not None else _time.perf_counter()
+        return end - self.state.started if self.state.started is not None else 0.0
+
     # --------------------------------------------------------------- the loop
     def run(self) -> "Result":
         """Dry until the scene's stop condition (or a requested stop); return the result.
@@ -611,12 +678,16 @@ class DryingModel:
         """
         s = self.state
         s.started = _time.perf_counter()
-        s.pending = EventRecord(0.0, self.saturation(), float("nan"), -1, int(s.alive.sum()))
+        resumed = bool(s.rows)  # restored: its last event is recorded, its rates known
+        if not resumed:
+            s.pending = EventRecord(0.0, self.saturation(), float("nan"), -1,
+                                    int(s.alive.sum()))
         try:
             while True:
                 pattern = self.pattern()
                 q = self.rates(*pattern)                                # (i)
-                record = self._commit(q)
+                record = s.rows[-1] if resumed else self._commit(q)
+                resumed = False
                 reason = self._stop_reason(record)
                 if reason is not None:
                     s.stop_reason = reason
@@ -630,7 +701,7 @@ class DryingModel:
                         self.deform(self.pressures())                   # (iv), (v)
                     except NetmodelError as exc:
                         s.failure = str(exc)
-        except NetmodelError:
+        except BaseException:  # a failure (or a bug): the state may be mid-event
             s.stop_reason = "failed"
             raise
         finally:
@@ -654,8 +725,7 @@ class DryingModel:
         types = (float, float, float, np.int64, np.int64)
         series = Record({name: np.array(col, dtype=t)
                          for name, col, t in zip(EventRecord._fields, cols, types)})
-        end = s.finished if s.finished is not None else _time.perf_counter()
-        wall = end - s.started if s.started is not None else 0.0
+        wall = s.earlier_wall_s + self._wall()
         timing = Record(wall_time_s=wall, vapour_solve_s=s.vapour_seconds,
                         events=float(s.events),
                         events_per_s=s.events / wall if wall > 0 else 0.0,
@@ -678,5 +748,7 @@ class DryingModel:
             result.mechanics = Record(self.coupling.fields())
             result.mechanics_flags = Record(self.coupling.flags())
             result.timing["mechanics_solve_s"] = s.mechanics_seconds
+        if s.stop_reason == "interrupted":  # stopped after a recorded event: resumable
+            result.resume_state = self.checkpoint()
         return result
 

@@ -15,3 +15,8 @@ class OutputError(NetmodelError):
 
 class InputFileError(NetmodelError):
     """An input data file named by the scene (for example a pressure field) is unusable."""
+
+
+class ResumeError(NetmodelError):
+    """``run --resume`` was given a file it cannot continue (other scene or version, a
+    failed run, no saved state)."""

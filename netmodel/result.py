@@ -7,12 +7,27 @@ Its parts are named as in the result file (:mod:`netmodel.schema`): ``result.ser
 
 from __future__ import annotations
 
+import io
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .drying import Snapshot
 from .scene import Scene
+
+
+def pack_state(state: dict[str, np.ndarray]) -> np.ndarray:
+    """Named arrays as one uint8 array (an uncompressed ``.npz`` archive, no pickles)."""
+    buffer = io.BytesIO()
+    np.savez(buffer, **state)
+    return np.frombuffer(buffer.getvalue(), dtype=np.uint8)
+
+
+def unpack_state(data: np.ndarray) -> dict[str, np.ndarray]:
+    """The inverse of :func:`pack_state` (object arrays refused)."""
+    with np.load(io.BytesIO(np.asarray(data, dtype=np.uint8).tobytes()),
+                 allow_pickle=False) as archive:
+        return {name: archive[name] for name in archive.files}
 
 
 class Record(dict):
@@ -51,6 +66,8 @@ class Result:
     input_pressure: np.ndarray | None = None
     timing: Record = field(default_factory=Record)
     version: str = ""
+    #: an interrupted drying run's engine state after its last event (``/resume``), else None
+    resume_state: dict[str, np.ndarray] | None = None
 
     @property
     def events(self) -> int:
@@ -81,6 +98,9 @@ class Result:
                 out[f"/{group}@{name}"] = value
         if self.input_pressure is not None:
             out["/input/pressure"] = self.input_pressure
+        if self.resume_state is not None:
+            out["/resume/state"] = pack_state(self.resume_state)
+            out["/resume@events"] = self.events
         for k, snap in enumerate(self.snapshots):
             g = f"/snapshots/{k}"
             out.update({f"{g}@kind": snap.kind, f"{g}@saturation": float(snap.saturation),
@@ -118,7 +138,9 @@ class Result:
                         else value
                 continue
             parts = path.strip("/").split("/", 1)
-            if parts[0] == "input" and parts[1] == "pressure":
+            if path == "/resume/state":
+                res.resume_state = unpack_state(value)
+            elif parts[0] == "input" and parts[1] == "pressure":
                 res.input_pressure = value
             elif parts[0] in ("series", "network", "final", "mechanics"):
                 getattr(res, parts[0])[parts[1]] = value

@@ -420,3 +420,23 @@ def keys_table() -> str:
             f"| `{k.path}` | {k.unit} | `{_toml_value(k.default)}` | {k.allowed} | {k.description} |"
         )
     return "\n".join(rows)
+
+
+def same_scene(stored_text: str, scene_text: str) -> bool:
+    """Do two scene texts resolve to the same scene? A text written before a key existed
+    resolves with that key at its default, so it still matches a scene at the default."""
+    if stored_text == scene_text:
+        return True
+    try:
+        return resolve_scene_text(stored_text) == resolve_scene_text(scene_text)
+    except SceneError:
+        return False
+
+
+def scene_differences(a: dict, b: dict) -> list[str]:
+    """``section.key`` of every value that differs between two resolved scenes."""
+    keys = sorted({f"{s}.{k}" for part in (a, b) for s, sec in part.items() for k in sec})
+    return [key for key in keys
+            if a.get(key.split(".")[0], {}).get(key.split(".", 1)[1])
+            != b.get(key.split(".")[0], {}).get(key.split(".", 1)[1])]
+

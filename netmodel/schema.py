@@ -110,6 +110,12 @@ FIELDS: tuple[Field, ...] = (
           "flat index j*nx+i of the pore emptied; -1 in row 0", D),
     Field("/series/cluster_count", "(n+1,)", "int", "-",
           "number of liquid clusters just after each event", D),
+    Field("/resume/state", "(*,)", "int", "-",
+          "interrupted runs only: the engine state after the last event that the other "
+          "fields do not hold (an uncompressed `.npz` archive as bytes), read by `run "
+          "--resume`; tied to the version that wrote it", D, optional=True),
+    Field("/resume@events", "", "int", "-", "events recorded when the state was saved",
+          D, optional=True),
     Field("/breakthrough@saturation", "", "float", "-",
           "S just after the first bottom-row invasion (group absent without breakthrough)",
           D, optional=True),
@@ -264,7 +270,10 @@ def _check_dataset(f: Field, path: str, dtype, shape, n: int, nx: int, ny: int) 
     """A dataset's type and shape against its table entry."""
     if not _TYPES[f.type](dtype):
         raise SchemaError(f"result field {path!r} must be {f.type}, got {dtype}")
-    want = f.expected_shape(n, nx, ny)
+    if "*" in f.shape:  # a length the table does not fix (one dimension)
+        want = (shape[0],) if len(shape) == 1 else ("any",)
+    else:
+        want = f.expected_shape(n, nx, ny)
     if tuple(shape) != want:
         raise SchemaError(f"result field {path!r} has shape {tuple(shape)}, the schema says "
                           f"{f.shape} = {want}")

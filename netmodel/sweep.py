@@ -51,7 +51,8 @@ import numpy as np
 
 from .errors import NetmodelError, SceneError
 from .results import atomic_text
-from .scene import KEY_INDEX, SECTIONS, Scene, _parse, _resolve, _suggest, read_text
+from .scene import (KEY_INDEX, SECTIONS, Scene, _parse, _resolve, _suggest, read_text,
+                    same_scene)
 
 MANIFEST = "sweep.json"
 
@@ -275,19 +276,6 @@ def prepare_folder(sweep: Sweep, out: Path, resume: bool) -> None:
         text = run.scene.to_toml()
         if not path.exists() or path.read_text() != text:
             atomic_text(path, text)
-
-
-def same_scene(stored_text: str, scene_text: str) -> bool:
-    """Do two scene texts resolve to the same scene? A text written before a key existed
-    resolves with that key at its default, so it still matches a scene at the default."""
-    from .scene import resolve_scene_text
-
-    if stored_text == scene_text:
-        return True
-    try:
-        return resolve_scene_text(stored_text) == resolve_scene_text(scene_text)
-    except SceneError:
-        return False
 
 
 def is_complete(path: Path, scene_text: str) -> bool:

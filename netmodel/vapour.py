@@ -447,6 +447,46 @@ class IncrementalVapour:
         radius tolerance: those of the last factorisation for throats that moved less)."""
         return menisci.radius if menisci.throat is None else self.radius[menisci.throat]
 
+    # ---------------------------------------------------------------- resume
+    _COUNTERS = ("events", "factorisations", "solves", "_stale", "_radii_renew")
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The solver's evolving state: the pattern and radii of the kept factor, the
+        update set S with its block D, and what is queued (see :meth:`restore`)."""
+        k = len(self.update_nodes)
+        changes = [np.concatenate(x) for x in zip(*self._changes)] if self._changes \
+            else [np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)]
+        return {"base_liquid": ~self.base_air[:self.n_pores], "base_radius": self.base_radius,
+                "update_nodes": np.array(self.update_nodes, dtype=np.int64),
+                "pending": np.array(self._pending, dtype=np.int64), "d": self._d[:k, :k].copy(),
+                "change_rows": changes[0], "change_cols": changes[1], "change_values": changes[2],
+                "liquid": self.liquid.copy(), "radius": self.radius,
+                "actual_radius": self.actual_radius,
+                "counters": np.array([int(getattr(self, n)) for n in self._COUNTERS],
+                                     dtype=np.int64)}
+
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        """Rebuild the state of :meth:`checkpoint`: the same factor (the same matrix
+        factorised), the same columns of W and D, so later answers are identical bit for
+        bit to those of the solver that was saved."""
+        net = self.network
+        counters = dict(zip(self._COUNTERS, state["counters"].tolist()))
+        if not counters["_stale"]:  # a stale factor is rebuilt from scratch before use
+            self._set_base(np.asarray(state["base_liquid"]).reshape(net.ny, net.nx),
+                           np.array(state["base_radius"]))
+            self._touch(state["update_nodes"].tolist())
+            k = len(self.update_nodes)
+            self._d[:k, :k] = state["d"]
+        self.liquid = np.array(state["liquid"])
+        self.air = self._node_air(self.liquid)
+        self.radius = np.array(state["radius"])
+        self.actual_radius = np.array(state["actual_radius"])
+        self._pending = state["pending"].tolist()
+        self._changes = [(np.array(state["change_rows"]), np.array(state["change_cols"]),
+                          np.array(state["change_values"]))] if state["change_rows"].size else []
+        for name, value in counters.items():
+            setattr(self, name, bool(value) if name.startswith("_") else int(value))
+
     # ----------------------------------------------------------------- solve
     def psi(self, nodes: np.ndarray) -> np.ndarray:
         """psi at ``nodes`` (flat pore indices, or n_pores + i for BL cell i) for the
@@ -493,6 +533,13 @@ class DirectVapour:
 
     def empty(self, pore: int) -> None:
         """Nothing to do: every evaluation reads the current pattern."""
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """No state beyond the pattern and radii (the engine's own)."""
+        return {"counters": np.array([self.factorisations, self.solves], dtype=np.int64)}
+
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        self.factorisations, self.solves = (int(v) for v in state["counters"])
 
     def set_radii(self, r_v: np.ndarray, r_h: np.ndarray) -> None:
         self.r_v, self.r_h = r_v, r_h

@@ -97,7 +97,9 @@ def test_every_field_a_run_writes_is_in_the_schema(tmp_path):
         with h5py.File(out) as h5:
             kinds, n = schema.validate_file(h5)
             fields = schema.read_all(h5)
-        listed = {f.path for f in schema.FIELDS if set(f.runs) & set(kinds)}
+        # /resume is written by interrupted runs only (tests/test_resume.py reads it back)
+        listed = {f.path for f in schema.FIELDS if set(f.runs) & set(kinds)
+                  and not f.path.startswith("/resume")}
         assert {schema.field_for(p).path for p in fields} == listed, name
 
 

@@ -234,8 +234,11 @@ def min_eigenvalue(matrix, method: str = "auto", tolerance: float = 1e-10) -> fl
     lower = _gershgorin_lower_bound(matrix)
     magnitude = float(np.max(np.abs(matrix.diagonal())))
     sigma = lower - 1e-3 * magnitude      # strictly below the spectrum: A - sigma I is SPD
+    # a fixed start vector: ARPACK's default is random, which makes the value differ in
+    # its last bits between two runs of the same scene
+    start = np.random.default_rng(0).standard_normal(size)
     try:
-        value = eigsh(matrix, k=1, sigma=sigma, which="LA", tol=tolerance,
+        value = eigsh(matrix, k=1, sigma=sigma, which="LA", tol=tolerance, v0=start,
                       return_eigenvectors=False, ncv=min(size - 1, 40), maxiter=5000)
     except ArpackNoConvergence as exc:  # pragma: no cover - reported, never hidden
         raise RuntimeError(f"smallest tangent eigenvalue did not converge: {exc}") from exc

@@ -125,7 +125,42 @@ def _frozen(array: np.ndarray) -> np.ndarray:
     return array
 
 
-class _ChainSolverBase:
+class _Resumable:
+    """Export and restore a solver's evolving state exactly (for a resumed drying run).
+
+    ``_RESUME`` names the attributes that change between solves: arrays, or lists of
+    arrays (stored as ``name.0``, ``name.1``, ...); the published ``state`` is stored
+    too. Restoring on a solver built from the same lattice and options gives the same
+    next solves bit for bit.
+    """
+
+    _RESUME: tuple[str, ...] = ()
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        out = {f"state.{name}": np.array(getattr(self.state, name))
+               for name in ("displacement", "overlap_horizontal", "overlap_vertical",
+                            "pressure")}
+        for name in self._RESUME:
+            value = getattr(self, name)
+            if isinstance(value, list):
+                out.update({f"{name}.{i}": np.array(v) for i, v in enumerate(value)})
+            else:
+                out[name] = np.array(value)
+        return out
+
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        for name in self._RESUME:
+            value = getattr(self, name)
+            if isinstance(value, list):
+                setattr(self, name, [np.array(state[f"{name}.{i}"]) for i in range(len(value))])
+            else:
+                setattr(self, name, np.array(state[name]))
+        self.state = MechanicsState(**{
+            name: np.array(state[f"state.{name}"])
+            for name in ("displacement", "overlap_horizontal", "overlap_vertical", "pressure")})
+
+
+class _ChainSolverBase(_Resumable):
     """Shared bookkeeping of the two chain models.
 
     The ny+1 x-chains (particle rows J, bonds = horizontal contacts [J, :]) and
@@ -140,6 +175,7 @@ class _ChainSolverBase:
     """
 
     model = ""
+    _RESUME = ("_cumulative", "_overlap", "_u", "_chain_residual")
 
     def __init__(self, lattice: Lattice) -> None:
         if not isinstance(lattice, Lattice):
@@ -246,6 +282,8 @@ class ChainExactSolver(_ChainSolverBase):
     """
 
     model = "chain_exact"
+
+    _RESUME = _ChainSolverBase._RESUME + ("_wall_force", "_compliance")
 
     def __init__(self, lattice: Lattice, *, tolerance: float = 1e-14,
                  max_iterations: int = 60) -> None:
@@ -376,7 +414,7 @@ _SINGULAR_SHIFTS = (1e-10, 1e-7, 1e-4, 1e-1)
 _SMALLEST_STEP = 2.0 ** -20
 
 
-class Newton2DSolver:
+class Newton2DSolver(_Resumable):
     """Full 2-D Hertz equilibrium (rotating normals, geometric stiffness), Newton's method.
 
     Residual r(u) = pressure forces + contact forces on the free DOFs (see
@@ -417,6 +455,8 @@ class Newton2DSolver:
     """
 
     model = "newton_2d"
+
+    _RESUME = ("_warm_start",)
 
     def __init__(self, lattice: Lattice, *, tolerance: float = 1e-10,
                  max_iterations: int = 50, stability: str = "eigenvalue") -> None:
