@@ -349,8 +349,9 @@ class IncrementalVapour:
         self.update_nodes: list[int] = []
         self.position = np.full(self.n, -1, dtype=np.int64)
         self._changes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        if not hasattr(self, "columns"):  #: W, one contiguous column per unknown of S
-            self.columns = np.zeros((self.n, self.max_update), order="F")
+        if not hasattr(self, "columns"):  #: W, column k for the k-th unknown of S; stored by
+            # rows, so that W at the front nodes (a gather of rows) reads contiguous memory
+            self.columns = np.zeros((self.n, self.max_update))
             self._d = np.zeros((self.max_update, self.max_update))
         #: D = A - A0 on S x S (position order), accumulated from each change
         self._d[:] = 0.0
@@ -364,15 +365,14 @@ class IncrementalVapour:
             k = len(self.update_nodes)
             self.position[node] = k
             self.update_nodes.append(int(node))
-            column = self.columns[:, k]
-            column[:] = 0.0
+            self.columns[:, k] = 0.0
             if self.base_air[node]:
                 e = np.zeros(self._air_nodes.size)
                 e[self._compact[node]] = 1.0
-                column[self._air_nodes] = self.factor.solve(e)
+                self.columns[self._air_nodes, k] = self.factor.solve(e)
                 self.solves += 1
             else:  # a liquid row of A0: A0^-1 e = e / liquid_diagonal
-                column[node] = 1.0 / self.liquid_diagonal
+                self.columns[node, k] = 1.0 / self.liquid_diagonal
 
     def _due(self, extra: int) -> bool:
         """Is a refactorisation due (age, or the update would grow past max_update)?"""
