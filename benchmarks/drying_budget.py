@@ -1,0 +1,184 @@
+"""The approximation budget on what users measure: S_BT, t~_BT, e~_BT and the invasion
+sequence of each mechanics approximation against the most exact model that converges,
+with its run time.
+
+    python benchmarks/drying_budget.py [--sizes 30 50] [--lambdas 0.01 0.1]
+        [--eps0 0.01 0.02 0.05] [--seeds 5] [--newton-size 30] [--out reports/budget]
+
+For every (size n, lambda, eps0, seed) the default scene at n x n pores and n BL rows runs to
+breakthrough once per variant, all in this process:
+
+- the reference, the most exact model that converges: ``newton_2d`` (full 2-D Hertz
+  equilibrium) when its run has no unconverged and no unstable event, else ``chain_exact``
+  with ``mechanics.aperture = "exact"`` (exact chain equilibrium, exact window geometry);
+- ``paper`` with ``mechanics.substeps`` 1, 4, 16 (Taylor-linearised springs, Eq. 7);
+- ``paper`` with ``mechanics.aperture = "exact"``;
+- ``paper`` with ``mechanics.linear_range`` 0.1 and 0.5 (the fallback threshold; 0.25 is
+  the default);
+- ``paper`` with ``vapour.radius_tolerance`` 1e-4 and 1e-3 (conductances kept until a throat
+  moved by that fraction);
+- ``chain_exact`` (Eq. 7 apertures).
+
+``newton_2d`` runs only at ``--newton-size`` (it takes ~1 min per run at 30 x 30 on this
+machine). Per variant and point the script reports the mean over seeds of |dS_BT|,
+|dt~_BT|, |de~_BT|, the share of invasion positions that differ from the reference's
+sequence (compared up to the shorter one), the wall time over the reference's, and the share
+of the variant's events the model flags (a particle moved > 0.5 R, or an open contact).
+Writes ``budget.csv`` (one row per run), ``budget.md`` (the table) and ``budget.png``
+(error against run time) into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+import numpy as np
+
+import netmodel
+
+VARIANTS = {
+    "paper (substeps 1)": {"mechanics__model": "paper", "mechanics__substeps": 1},
+    "paper (substeps 4)": {"mechanics__model": "paper", "mechanics__substeps": 4},
+    "paper (substeps 16)": {"mechanics__model": "paper", "mechanics__substeps": 16},
+    "paper + exact aperture": {"mechanics__model": "paper", "mechanics__aperture": "exact"},
+    "paper (linear_range 0.1)": {"mechanics__model": "paper", "mechanics__linear_range": 0.1},
+    "paper (linear_range 0.5)": {"mechanics__model": "paper", "mechanics__linear_range": 0.5},
+    "paper (radius_tolerance 1e-4)": {"mechanics__model": "paper",
+                                      "vapour__radius_tolerance": 1e-4},
+    "paper (radius_tolerance 1e-3)": {"mechanics__model": "paper",
+                                      "vapour__radius_tolerance": 1e-3},
+    "chain_exact": {"mechanics__model": "chain_exact"},
+}
+CHAIN_REFERENCE = {"mechanics__model": "chain_exact", "mechanics__aperture": "exact"}
+NEWTON = {"mechanics__model": "newton_2d"}
+
+
+def run(n: int, lam: float, eps0: float, seed: int, overrides: dict) -> dict:
+    t = time.perf_counter()
+    res = netmodel.run(None, network__nx=n, network__ny=n, boundary_layer__rows=n,
+                       disorder__lambda=lam, grains__eps0=eps0, disorder__seed=seed,
+                       **overrides)
+    wall = time.perf_counter() - t
+    bt = res.breakthrough or {"saturation": np.nan, "time_nd": np.nan, "rate_nd": np.nan}
+    s = res.series
+    flagged = (s["max_displacement_over_R"][1:] > 0.5) | (s["open_contacts"][1:] > 0)
+    flags = res.mechanics_flags
+    return {"S_BT": bt["saturation"], "t_BT": bt["time_nd"], "e_BT": bt["rate_nd"],
+            "sequence": s["invaded_pore"][1:], "wall_s": wall,
+            "flagged": float(flagged.mean()) if flagged.size else 0.0,
+            "converged": flags.get("unconverged_events", 0) == 0
+            and flags.get("unstable_events", 0) == 0}
+
+
+def compare(ref: dict, var: dict) -> dict:
+    m = min(len(ref["sequence"]), len(var["sequence"]))
+    differ = float(np.mean(ref["sequence"][:m] != var["sequence"][:m])) if m else 1.0
+    return {"dS_BT": abs(var["S_BT"] - ref["S_BT"]), "dt_BT": abs(var["t_BT"] - ref["t_BT"]),
+            "de_BT": abs(var["e_BT"] - ref["e_BT"]), "sequence_differs": differ,
+            "time_ratio": var["wall_s"] / ref["wall_s"], "flagged": var["flagged"]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sizes", type=int, nargs="+", default=[30, 50])
+    ap.add_argument("--lambdas", type=float, nargs="+", default=[0.01, 0.1])
+    ap.add_argument("--eps0", type=float, nargs="+", default=[0.01, 0.02, 0.05])
+    ap.add_argument("--seeds", type=int, default=5)
+    ap.add_argument("--newton-size", type=int, default=30,
+                    help="the one size at which newton_2d is tried as the reference")
+    ap.add_argument("--out", default="reports/budget")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for n in args.sizes:
+        for lam in args.lambdas:
+            for eps0 in args.eps0:
+                for seed in range(args.seeds):
+                    ref_name, ref = "chain_exact + exact aperture", run(n, lam, eps0, seed,
+                                                                       CHAIN_REFERENCE)
+                    chain_ref = ref
+                    if n == args.newton_size:
+                        newton = run(n, lam, eps0, seed, NEWTON)
+                        if newton["converged"]:
+                            ref_name, ref = "newton_2d", newton
+                        else:  # report it against the chain reference, flagged
+                            rows.append({"n": n, "lambda": lam, "eps0": eps0, "seed": seed,
+                                         "variant": "newton_2d (unconverged/unstable)",
+                                         "reference": "chain_exact + exact aperture",
+                                         **compare(chain_ref, newton)})
+                    variants = dict(VARIANTS)
+                    if ref_name == "newton_2d":
+                        variants["chain_exact + exact aperture"] = None
+                    for name, overrides in variants.items():
+                        var = chain_ref if overrides is None else run(n, lam, eps0, seed,
+                                                                      overrides)
+                        rows.append({"n": n, "lambda": lam, "eps0": eps0, "seed": seed,
+                                     "variant": name, "reference": ref_name,
+                                     **compare(ref, var)})
+                    print(f"n {n} lambda {lam} eps0 {eps0} seed {seed}: reference {ref_name}, "
+                          f"{ref['wall_s']:.1f} s", flush=True)
+    with open(out / "budget.csv", "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    table = summarise(rows)
+    (out / "budget.md").write_text(table)
+    print(table)
+    plot(rows, out / "budget.png")
+    return 0
+
+
+def summarise(rows: list[dict]) -> str:
+    """Per variant (over every point and seed): mean and max of each error, the median
+    time ratio and the mean flagged share."""
+    names = list(dict.fromkeys(r["variant"] for r in rows))
+    lines = ["| variant | runs | mean \\|dS_BT\\| (max) | mean \\|dt~_BT\\| (max) | "
+             "mean \\|de~_BT\\| (max) | invasion positions that differ | wall time / "
+             "reference (median) | flagged events |", "|---|---|---|---|---|---|---|---|"]
+    for name in names:
+        sel = [r for r in rows if r["variant"] == name]
+
+        def stat(key):
+            v = np.array([r[key] for r in sel], dtype=float)
+            return f"{np.nanmean(v):.3g} ({np.nanmax(v):.3g})"
+
+        lines.append(f"| {name} | {len(sel)} | {stat('dS_BT')} | {stat('dt_BT')} | "
+                     f"{stat('de_BT')} | {np.mean([r['sequence_differs'] for r in sel]):.1%} | "
+                     f"{np.median([r['time_ratio'] for r in sel]):.2f} | "
+                     f"{np.mean([r['flagged'] for r in sel]):.1%} |")
+    return "\n".join(lines) + "\n"
+
+
+def plot(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = list(dict.fromkeys(r["variant"] for r in rows))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
+    for k, name in enumerate(names):
+        sel = [r for r in rows if r["variant"] == name]
+        ratio = np.median([r["time_ratio"] for r in sel])
+        for ax, key, label in ((axes[0], "dS_BT", "mean |dS_BT|"),
+                               (axes[1], "sequence_differs", "invasion positions that differ")):
+            value = np.nanmean([r[key] for r in sel])
+            ax.scatter(ratio, max(value, 1e-6), marker="os^vD<>px*h"[k % 11], s=50, label=name)
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.set_xlabel("wall time / reference (median over runs)")
+            ax.set_ylabel(label + " against the reference")
+            ax.grid(True, which="both", alpha=0.3)
+    axes[1].legend(fontsize=7, loc="best")
+    fig.suptitle("Drying outputs: error against run time of each mechanics approximation "
+                 "(values < 1e-6 drawn at 1e-6)", fontsize=10)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
