@@ -32,6 +32,7 @@ def solver_from_scene(scene: dict, lattice: Lattice):
     options: dict = {}
     if model == "paper":
         options["substeps"] = mech["substeps"]
+        options["linear_range"] = mech["linear_range"]
     elif model == "newton_2d":
         options["tolerance"] = mech["tolerance"]
         options["max_iterations"] = mech["max_iterations"]

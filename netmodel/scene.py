@@ -99,6 +99,12 @@ KEYS: tuple[Key, ...] = (
     Key("mechanics", "substeps", "int", 1, "-", ">= 1",
         "'paper' only: split each event's load increment into this many Taylor steps",
         lambda v: v >= 1),
+    Key("mechanics", "linear_range", "float", 0.25, "-", "0 < linear_range <= 1",
+        "'paper' only: a chain leaves the Taylor step for the exact chain solver (counted in "
+        "/series/mechanics_fallbacks) when a step would change a contact overlap h by "
+        "abs(dh) >= linear_range * h; the Taylor force error of a step is about abs(dh) / (4 h) "
+        "of the force change, so 0.25 keeps it to about 6 %; 1 = only where a contact would "
+        "open (h + dh <= 0) or is open", lambda v: 0.0 < v <= 1.0),
     Key("mechanics", "aperture", "str", "eq7", "-", "eq7, exact",
         "throat radius update: 'eq7' = the paper's linearised increment; 'exact' = "
         "r_init + r_geo(h) - r_geo(h0) from the window geometry", choices=("eq7", "exact")),

@@ -52,3 +52,45 @@ def test_pore_volume_sets_the_time_to_empty_a_pore():
         model.run()
         times[volume] = model.state.time
     assert times[2 * vp] / times[0.0] == pytest.approx(2.0, rel=1e-13, abs=0)
+
+
+def _one_particle_chains_run(tmp_path, **sets):
+    """2 x 1 pores, eps0 0.05: one pore's pressure pulls the middle particle of both x-chains
+    (rows J = 0, 1) with F_x = -0.9 f(h0); no y-chain has an interior particle."""
+    from netmodel.mechanics import hertz_force
+    a = R = 1e-6
+    h0 = 0.05 * 2 * a
+    load = -0.9 * float(hertz_force(h0, R, 1e8))                  # N
+    pressure = np.array([[load * np.sqrt(2) / R ** 2, 0.0]])     # Pa: F_x = p R^2 / sqrt 2
+    path = tmp_path / "p.npy"
+    np.save(path, pressure)
+    return netmodel.run(None, network__nx=2, network__ny=1, boundary_layer__rows=1,
+                        grains__eps0=0.05, mechanics__model="paper", run__mode="mechanics",
+                        run__pressure_file=str(path), **sets)
+
+
+@pytest.mark.parametrize("linear_range, fallbacks", [(None, 2), (0.29, 2), (0.31, 0), (1.0, 0)])
+def test_linear_range_decides_which_chains_leave_the_taylor_step(tmp_path, linear_range,
+                                                                  fallbacks):
+    """mechanics.linear_range reaches the 'paper' solver. The Taylor trial step of a
+    two-bond chain under F is du = F / (2 K(h0)), so |dh| / h0 = |F| / (2 K h0) = 0.9 / 3 =
+    0.3 exactly (K h = 1.5 f for Hertz): a range at or below 0.3 (the default 0.25, 0.29)
+    hands both x-chains to the exact solver, one above it (0.31, 1) keeps the Taylor step."""
+    sets = {} if linear_range is None else {"mechanics__linear_range": linear_range}
+    result = _one_particle_chains_run(tmp_path, **sets)
+    assert result.mechanics_flags["fallbacks"] == fallbacks
+    assert result.mechanics_flags["open_contacts"] == 0
+
+
+def test_linear_range_reaches_the_coupled_solver():
+    scene = small_scene(nx=5, ny=5, rows=3, mechanics__model="paper",
+                        mechanics__linear_range=0.5)
+    assert DryingModel(scene).coupling.solver.linear_range == 0.5
+
+
+@pytest.mark.parametrize("value", [0.0, -0.1, 1.5])
+def test_linear_range_outside_its_range_is_a_scene_error(value):
+    from netmodel.errors import SceneError
+    with pytest.raises(SceneError, match=r"mechanics.linear_range .* allowed: 0 < linear_range <= 1"):
+        small_scene(nx=5, ny=5, rows=3, mechanics__model="paper",
+                    mechanics__linear_range=value)
