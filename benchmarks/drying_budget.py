@@ -3,7 +3,8 @@ sequence of each mechanics approximation against the most exact model that conve
 with its run time.
 
     python benchmarks/drying_budget.py [--sizes 30 50] [--lambdas 0.01 0.1]
-        [--eps0 0.01 0.02 0.05] [--seeds 5] [--newton-size 30] [--out reports/budget]
+        [--eps0 0.01 0.02 0.05] [--seeds 5] [--newton-size 30] [--newton-eps0 0.05]
+        [--out reports/budget]
 
 For every (size n, lambda, eps0, seed) the default scene at n x n pores and n BL rows runs to
 breakthrough once per variant, all in this process:
@@ -19,8 +20,8 @@ breakthrough once per variant, all in this process:
   moved by that fraction);
 - ``chain_exact`` (Eq. 7 apertures).
 
-``newton_2d`` runs only at ``--newton-size`` (it takes ~1 min per run at 30 x 30 on this
-machine). Per variant and point the script reports the mean over seeds of |dS_BT|,
+``newton_2d`` runs only at ``--newton-size`` and ``--newton-eps0`` (at 30 x 30 it takes
+about a minute per run at eps0 0.02 and more below, with most events unstable). Per variant and point the script reports the mean over seeds of |dS_BT|,
 |dt~_BT|, |de~_BT|, the share of invasion positions that differ from the reference's
 sequence (compared up to the shorter one), the wall time over the reference's, and the share
 of the variant's events the model flags (a particle moved > 0.5 R, or an open contact).
@@ -89,10 +90,15 @@ def main(argv=None) -> int:
     ap.add_argument("--seeds", type=int, default=5)
     ap.add_argument("--newton-size", type=int, default=30,
                     help="the one size at which newton_2d is tried as the reference")
+    ap.add_argument("--newton-eps0", type=float, nargs="+", default=[0.05],
+                    help="the eps0 values at which newton_2d is tried (below them it spends "
+                         "minutes per run on unstable tangents and open contacts)")
     ap.add_argument("--out", default="reports/budget")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    for overrides in (CHAIN_REFERENCE, NEWTON, *VARIANTS.values()):  # imports, caches: untimed
+        run(6, 0.1, 0.05, 0, overrides)
     rows = []
     for n in args.sizes:
         for lam in args.lambdas:
@@ -101,7 +107,7 @@ def main(argv=None) -> int:
                     ref_name, ref = "chain_exact + exact aperture", run(n, lam, eps0, seed,
                                                                        CHAIN_REFERENCE)
                     chain_ref = ref
-                    if n == args.newton_size:
+                    if n == args.newton_size and eps0 in args.newton_eps0:
                         newton = run(n, lam, eps0, seed, NEWTON)
                         if newton["converged"]:
                             ref_name, ref = "newton_2d", newton

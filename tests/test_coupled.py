@@ -229,3 +229,38 @@ def test_critical_deficit_never_exceeds_the_liquid_held():
     uncapped = 6 * 2 / 3 * np.pi * 0.99e-6**3
     assert uncapped > 2 * model.network.pore_volume
     assert model.critical_deficits(m, owner)[0] == 2 * model.network.pore_volume
+
+
+@pytest.mark.parametrize("model", CHAIN_SOLVERS)
+def test_coupling_moves_each_throat_by_eq7_of_its_own_contact(model):
+    """One coupling step against Eq. 7 derived here from the window geometry: the throat
+    crossing a contact of overlap h (before the step) changes by
+    dr = -dh (1 - eps) / (2 sqrt(1 + (1 - eps)^2)), eps = h / (2a), with dh the overlap
+    change the solver reports (d r_geo / dh of r_geo = sqrt(a^2 + (a - h/2)^2) - R). A
+    flipped sign, a wrong contact-to-throat map or a skipped update fails at round-off
+    (rtol 1e-12: one product and a square root). Physically: the throat ahead of an air
+    finger's tip opens."""
+    scene = coupled(model, 0.1, 0.02, n=8)
+    m = DryingModel(scene)
+    c = m.coupling
+    a = c.lattice.a
+    p = np.full((8, 8), -2 * 0.07 / 0.4e-6)
+    p[:3, 4] = 0.0  # an air finger from the open face
+    r_v0, r_h0 = m.throat_radius_vertical.copy(), m.throat_radius_horizontal.copy()
+    h_before, v_before = c.overlap_horizontal.copy(), c.overlap_vertical.copy()
+    m.deform(p)
+
+    def eq7(h, dh):
+        eps = h / (2 * a)
+        return -dh * (1 - eps) / (2 * np.sqrt(1 + (1 - eps) ** 2))
+
+    # vertical throat (i, j) crosses horizontal contact [j, i]; horizontal throat (i, j)
+    # crosses vertical contact [j, i + 1]
+    dr_v = eq7(h_before[:8, :], (c.overlap_horizontal - h_before)[:8, :])
+    dr_h = eq7(v_before[:, 1:8], (c.overlap_vertical - v_before)[:, 1:8])
+    np.testing.assert_allclose(m.throat_radius_vertical - r_v0, dr_v, rtol=1e-12,
+                               atol=1e-12 * np.abs(dr_v).max())
+    np.testing.assert_allclose(m.throat_radius_horizontal - r_h0, dr_h, rtol=1e-12,
+                               atol=1e-12 * np.abs(dr_h).max())
+    assert m.throat_radius_vertical[3, 4] > r_v0[3, 4]  # ahead of the tip: opens
+    assert np.abs(dr_v).max() > 1e-4 * a  # the loads did move the grains
