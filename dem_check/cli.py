@@ -90,16 +90,17 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def check_output(path: str, overwrite: bool) -> Path:
-    """Validate the output path before any work is done."""
-    out = Path(path)
-    if out.is_dir():
-        raise InputError(f"--out {path!r} is a folder; give a file name such as check.h5")
-    if not out.parent.is_dir():
-        raise InputError(f"--out {path!r}: folder {str(out.parent)!r} does not exist")
-    if out.exists() and not overwrite:
-        raise InputError(f"--out {path!r} exists; pass --overwrite to replace it")
-    return out
+def check_output(path: str, overwrite: bool, inputs=()) -> Path:
+    """Validate the output path before any work is done (netmodel's rules, see
+    :func:`netmodel.results.check_target`): never a folder, an input, a FIFO or device, or
+    a file that is not a result; an existing result only with ``overwrite``."""
+    from netmodel.errors import OutputError
+    from netmodel.results import check_target
+
+    try:
+        return check_target(path, overwrite, "--out", inputs)
+    except OutputError as exc:
+        raise InputError(str(exc)) from None
 
 
 def _check_yade() -> None:
@@ -113,7 +114,7 @@ def _run(args) -> int:
     from .scenes import load_source
 
     t0 = time.monotonic()
-    out = check_output(args.out, args.overwrite)
+    out = check_output(args.out, args.overwrite, inputs=(args.source,))
     source = load_source(args.source, args.snapshot, args.load, args.seed)
     _check_yade()
     case = run_case("run", source.medium, source.load, kinds=(args.kind,),

@@ -108,16 +108,14 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def check_output(path: str, overwrite: bool) -> Path:
-    """Validate the result path before any work is done."""
-    out = Path(path)
-    if out.is_dir():
-        raise OutputError(f"--out {path!r} is a folder; give a file name such as run.h5")
-    if not out.parent.exists() or not out.parent.is_dir():
-        raise OutputError(f"--out {path!r}: folder {str(out.parent)!r} does not exist")
-    if out.exists() and not overwrite:
-        raise OutputError(f"--out {path!r} exists; pass --overwrite to replace it")
-    return out
+def check_output(path: str, overwrite: bool, inputs=()) -> Path:
+    """Validate the result path before any work is done (see
+    :func:`netmodel.results.check_target`): never a folder, an input, a FIFO or device, or
+    a file that is not a result; an existing result only with ``overwrite``; the folder
+    must take a temporary file of that name."""
+    from .results import check_target
+
+    return check_target(path, overwrite, "--out", inputs)
 
 
 class Progress:
@@ -170,7 +168,8 @@ def _run(args, signals: _Signals) -> int:
     from .scene import resolve_scene
 
     scene = resolve_scene(args.scene, args.set)
-    out = check_output(args.out, args.overwrite)
+    out = check_output(args.out, args.overwrite,
+                       inputs=(args.scene, scene["run"]["pressure_file"] or None))
     if scene["run"]["mode"] == "mechanics":
         return _run_mechanics(scene, out, signals)
     progress = Progress()
@@ -316,9 +315,9 @@ def main(argv: list[str] | None = None) -> int:
             if args.command == "sweep":
                 return _sweep(args, signals)
             return _run(args, signals)
-        except NetmodelError as exc:
+        except NetmodelError as exc:  # bad input: 2; a write or run failure: 1
             sys.stderr.write(f"error: {exc}\n")
-            return 2
+            return exc.exit_code
         except Interrupted as exc:
             sys.stderr.write("interrupted before the run started; nothing was written\n")
             return SIGNAL_EXIT[exc.signum]

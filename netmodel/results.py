@@ -8,7 +8,9 @@ schema before it writes anything; :func:`load` reads a file back into a ``Result
 from __future__ import annotations
 
 import contextlib
+import itertools
 import os
+import stat
 import tempfile
 from pathlib import Path
 
@@ -16,7 +18,7 @@ import h5py
 import numpy as np
 
 from . import schema
-from .errors import InputFileError
+from .errors import InputFileError, OutputError, WriteError
 from .result import Result
 
 
@@ -55,38 +57,179 @@ def _default_mode() -> int:
     return 0o666 & ~umask
 
 
+#: the temporary file of a write is ``.<name>.<8 random characters>.tmp`` beside the target
+TEMP_SUFFIX = ".tmp"
+_TEMP_RANDOM = 8  # characters tempfile adds
+
+
+def name_max(folder: str | Path) -> int:
+    """The longest file name (bytes) the file system of ``folder`` allows (NAME_MAX)."""
+    try:
+        return int(os.pathconf(folder, "PC_NAME_MAX"))
+    except (OSError, ValueError):
+        return 255
+
+
+def temp_prefix(path: str | Path) -> str:
+    """``.<name>.``, the name shortened (on its encoded bytes) so that the whole temporary
+    name, prefix + 8 random characters + ``.tmp``, fits the folder's NAME_MAX."""
+    path = Path(path)
+    budget = name_max(path.parent) - _TEMP_RANDOM - len(TEMP_SUFFIX) - 2
+    name = path.name
+    while name and len(os.fsencode(name)) > budget:
+        name = name[:-1]
+    return f".{name}."
+
+
+def _mkstemp(path: Path) -> tuple[int, str]:
+    return tempfile.mkstemp(prefix=temp_prefix(path), suffix=TEMP_SUFFIX, dir=path.parent)
+
+
+def _write_failed(path: Path, exc: OSError, option: str = "") -> WriteError:
+    what = f"{option} {str(path)!r}" if option else repr(str(path))
+    reason = exc.strerror or " ".join(str(exc).split())
+    return WriteError(f"writing {what} failed: {reason}; nothing was written under that name "
+                      f"(a previous file there is kept)")
+
+
+def _check_name_length(path: Path, option: str) -> None:
+    limit = name_max(path.parent) if path.parent.is_dir() else 255
+    if len(os.fsencode(path.name)) > limit:
+        raise OutputError(f"{option} {str(path)!r}: the file name is "
+                          f"{len(os.fsencode(path.name))} bytes long; allowed: at most "
+                          f"{limit} (NAME_MAX of the folder)")
+
+
+def probe_writable(path: str | Path, option: str = "--out") -> None:
+    """Create and remove a temporary file beside ``path`` exactly as a write would; raise
+    :class:`OutputError` (one line) if that fails: a folder the user may not write, a
+    read-only file system, a name too long for the file system."""
+    path = Path(path)
+    _check_name_length(path, option)
+    try:
+        fd, tmp = _mkstemp(path)
+    except OSError as exc:
+        raise OutputError(f"{option} {str(path)!r}: cannot create a file in folder "
+                          f"{str(path.parent)!r} ({exc.strerror or exc}); allowed: a folder "
+                          f"this user can write on a writable file system") from None
+    os.close(fd)
+    os.unlink(tmp)
+
+
+def _is_result_file(path: Path) -> bool:
+    """An HDF5 file with a root attribute ``scene``: a netmodel or dem_check result."""
+    try:
+        if not h5py.is_hdf5(str(path)):
+            return False
+        with h5py.File(path, "r") as h5:
+            return "scene" in h5.attrs
+    except (OSError, ValueError):
+        return False
+
+
+def check_target(path: str | Path, overwrite: bool, option: str = "--out",
+                 inputs=()) -> Path:
+    """Check a result path before any work is done; raise :class:`OutputError` (one line).
+
+    Refused, whatever ``overwrite`` says: a folder, a missing folder, one of ``inputs``
+    (the files the command reads), anything that is not a regular file (a FIFO, a device
+    such as /dev/null, a socket), and an existing file that is not a result (HDF5 with a
+    ``scene`` attribute). An existing result needs ``overwrite``. Last, a temporary file is
+    created and removed beside it (:func:`probe_writable`).
+    """
+    out = Path(path)
+    text = str(path)
+    _check_name_length(out, option)
+    if out.is_dir():
+        raise OutputError(f"{option} {text!r} is a folder; give a file name such as run.h5")
+    if not out.parent.exists() or not out.parent.is_dir():
+        raise OutputError(f"{option} {text!r}: folder {str(out.parent)!r} does not exist")
+    for source in inputs:
+        if source is None:
+            continue
+        try:
+            same = out.exists() and os.path.samefile(out, source)
+        except OSError:
+            same = False
+        if same or os.path.abspath(out) == os.path.abspath(source):
+            raise OutputError(f"{option} {text!r} is the input file {str(source)!r}; allowed: "
+                              f"a different file name")
+    if out.exists() or out.is_symlink():
+        try:
+            mode = os.stat(out).st_mode
+        except OSError as exc:  # a dangling link, say
+            raise OutputError(f"{option} {text!r} exists but cannot be inspected "
+                              f"({exc.strerror or exc}); allowed: a new name or a result "
+                              f"file") from None
+        if not stat.S_ISREG(mode):
+            raise OutputError(f"{option} {text!r} exists and is not a regular file (a FIFO, a "
+                              f"device or a socket); it is never replaced, even with "
+                              f"--overwrite; allowed: a new name or a result file")
+        if not _is_result_file(out):
+            raise OutputError(f"{option} {text!r} exists and is not a result file (not HDF5 "
+                              f"with a 'scene' attribute); it is never replaced, even with "
+                              f"--overwrite; allowed: a new name, or remove it yourself")
+        if not overwrite:
+            raise OutputError(f"{option} {text!r} exists; pass --overwrite to replace it")
+    probe_writable(out, option)
+    return out
+
+
+def _write_bytes(fd: int, data: bytes) -> None:
+    view = memoryview(data)
+    while view:
+        view = view[os.write(fd, view):]
+    os.fsync(fd)
+
+
 def atomic_text(path: str | Path, text: str) -> None:
     """Write ``text`` (UTF-8) to a temporary file beside ``path`` and rename it into place,
-    so ``path`` is never half-written; on any error the temporary file is removed."""
+    so ``path`` is never half-written; on any error the temporary file is removed (an
+    ``OSError`` such as a full disk becomes :class:`~netmodel.errors.WriteError`)."""
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    _atomic_bytes(path, text.encode("utf-8"))
+
+
+def _atomic_bytes(path: Path, data: bytes) -> None:
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.chmod(tmp, _default_mode())
+        fd, tmp = _mkstemp(path)
+    except OSError as exc:
+        raise _write_failed(path, exc) from None
+    try:
+        try:
+            _write_bytes(fd, data)
+        finally:
+            os.close(fd)
+        os.chmod(tmp, _default_mode())  # mkstemp makes 0600; results are for sharing
         os.replace(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         if os.path.exists(tmp):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise _write_failed(path, exc) from None
         raise
+
+
+_IMAGES = itertools.count()  # distinct names for the in-memory files
 
 
 @contextlib.contextmanager
 def atomic_h5(path: str | Path):
-    """Open a temporary HDF5 file beside ``path``; on success it is closed and renamed to
-    ``path``, on any error it is removed, so ``path`` is never a half-written file."""
+    """An HDF5 file built in memory; on success its image is written to a temporary file
+    beside ``path`` and renamed to ``path``; on any error nothing is left, so ``path`` is
+    never a half-written file and a previous file there is kept.
+
+    Building the file in memory keeps HDF5 away from a full disk (its own writes fail
+    inside the library, which can crash the process): the bytes are written here, where
+    a full disk is an ``OSError``, reported as :class:`~netmodel.errors.WriteError`.
+    """
     path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    try:
-        with h5py.File(tmp, "w") as h5:
-            yield h5
-        os.chmod(tmp, _default_mode())  # mkstemp makes 0600; results are for sharing
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with h5py.File(f"{path.name}.{os.getpid()}.{next(_IMAGES)}", "w", driver="core",
+                   backing_store=False) as h5:
+        yield h5
+        h5.flush()
+        image = h5.id.get_file_image()
+    _atomic_bytes(path, image)
 
 
 def write_result(path: str | Path, result: Result) -> Path:
