@@ -66,9 +66,10 @@ def run_all(out: str | Path, quick: bool = False, jobs: int | None = None,
     from .stability import run_study
 
     say = log or (lambda s: None)
+    from .report import check_out_folder
+
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputFileError(f"--out {str(out)!r} is a file; give a folder")
+    check_out_folder(out)  # before any job: a folder the report may not rebuild is refused
     jobs = jobs or os.cpu_count() or 1
     keep = work is not None
     wdir = Path(work) if keep else Path(tempfile.mkdtemp(prefix="validation_all_"))

@@ -19,10 +19,11 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import h5py
 import numpy as np
 
 from .errors import InputFileError
-from .inputs import H5Input, StabilityManifest, open_input, sha256
+from .inputs import STABILITY_FORMAT, H5Input, StabilityManifest, open_input, sha256
 from .metrics import LEFT_LATTICE_OVER_R, case_summary
 
 __all__ = ["build_report", "verdict", "VOLUME_BALANCE_TOL", "ReportResult"]
@@ -278,8 +279,85 @@ overflow-x:auto;font-size:.85em}
 """
 
 
+#: how every page :func:`build_report` writes begins (to recognise one it may replace)
+PAGE_START = "<!DOCTYPE html><html lang='en'><head><meta charset='utf-8'><title>netmodel " \
+             "validation report</title>"
+
+
+def _is_extract(path: Path) -> bool:
+    """An HDF5 extract this module wrote (attribute ``validation_source_sha256``)."""
+    try:
+        with h5py.File(path, "r") as h5:
+            return "validation_source_sha256" in h5.attrs
+    except (OSError, ValueError):
+        return False
+
+
+def _is_manifest(path: Path) -> bool:
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return False
+    return isinstance(data, dict) and data.get("format") == STABILITY_FORMAT
+
+
+def _foreign_data(data: Path) -> list[str]:
+    """What in ``data/`` a report did not write: anything but its HDF5 extracts, the
+    stability manifest ``stability.json`` and the ``stability/`` folder of extracts."""
+    foreign = []
+    for p in sorted(data.iterdir()):
+        if p.is_symlink():
+            foreign.append(p.name)
+        elif p.is_dir() and p.name == "stability":
+            foreign += [f"stability/{q.name}" for q in sorted(p.iterdir())
+                        if q.is_symlink() or not q.is_file() or q.suffix != ".h5"
+                        or not _is_extract(q)]
+        elif p.name == "stability.json" and p.is_file():
+            if not _is_manifest(p):
+                foreign.append(p.name)
+        elif not (p.is_file() and p.suffix == ".h5" and _is_extract(p)):
+            foreign.append(p.name)
+    return foreign
+
+
+def check_out_folder(out: str | Path) -> None:
+    """Refuse (one line) a report folder whose ``index.html`` or ``data/`` this module did
+    not write: a build replaces both, and must not delete someone else's files."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputFileError(f"--out {str(out)!r} is a file; give a folder")
+    index, data = out / "index.html", out / "data"
+    if index.is_symlink() or (index.exists() and not _starts_with(index, PAGE_START)):
+        raise InputFileError(f"--out {str(out)!r} holds an index.html that is not a "
+                             f"validation report; it is not replaced: choose another --out "
+                             f"or move it away")
+    if data.is_symlink() or (data.exists() and not data.is_dir()):
+        raise InputFileError(f"--out {str(out)!r}: 'data' there is not a folder this report "
+                             f"wrote; it is not replaced: choose another --out or move it "
+                             f"away")
+    if data.is_dir():
+        foreign = _foreign_data(data)
+        if foreign:
+            shown = ", ".join(repr(f) for f in foreign[:3]) + (", ..." if len(foreign) > 3
+                                                               else "")
+            raise InputFileError(f"--out {str(out)!r}: its data/ folder holds files a "
+                                 f"validation report did not write ({shown}); data/ is "
+                                 f"rebuilt on every build, so it is not deleted: choose "
+                                 f"another --out or move them away")
+
+
+def _starts_with(path: Path, text: str) -> bool:
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(len(text.encode())) == text.encode()
+    except OSError:
+        return False
+
+
 def _clean(out: Path) -> None:
-    """Remove what a previous build wrote (only our own files)."""
+    """Remove what a previous build wrote (only our own files; see
+    :func:`check_out_folder`, which refuses a folder holding anything else)."""
+    check_out_folder(out)
     for p in out.glob("fig_*.png"):
         p.unlink()
     for name in ("index.html",):
@@ -310,8 +388,7 @@ def build_report(out: str | Path, inputs: list[str], command: str = "",
     t0 = time.perf_counter()
     say = log or (lambda s: None)
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InputFileError(f"--out {str(out)!r} is a file; give a folder")
+    check_out_folder(out)
     if not inputs:
         raise InputFileError("no input files given")
     opened = []
