@@ -69,6 +69,15 @@ class _Signals:
             raise Interrupted(signum)
 
 
+def _size(text: str) -> int:
+    from .resources import parse_size
+
+    try:
+        return parse_size(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _parser() -> argparse.ArgumentParser:
     # -v / -q work before or after the command name
     common = argparse.ArgumentParser(add_help=False)
@@ -87,6 +96,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--set", action="append", default=[], metavar="SECTION.KEY=VALUE",
                      help="override one scene key (repeatable)")
     run.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    run.add_argument("--max-memory", type=_size, default=None, metavar="SIZE",
+                     help="refuse scenes whose memory estimate exceeds SIZE (e.g. 8GiB; "
+                          "default: the machine's memory)")
     sw = sub.add_parser("sweep", help="run an ensemble: a grid of scene keys x seeds",
                         parents=[common])
     sw.add_argument("sweep", help="sweep file (TOML: a base scene, [grid], [realisations])")
@@ -165,11 +177,14 @@ def _write(out: Path, result, signals: _Signals) -> None:
 
 def _run(args, signals: _Signals) -> int:
     from .drying import DryingModel, ProgressObserver
+    from .resources import check_memory, format_size
     from .scene import resolve_scene
 
     scene = resolve_scene(args.scene, args.set)
     out = check_output(args.out, args.overwrite,
                        inputs=(args.scene, scene["run"]["pressure_file"] or None))
+    need = check_memory(scene, args.max_memory)  # before anything is built
+    log.debug("memory estimate %s", format_size(need))
     if scene["run"]["mode"] == "mechanics":
         return _run_mechanics(scene, out, signals)
     progress = Progress()
@@ -188,6 +203,9 @@ def _run(args, signals: _Signals) -> int:
         sys.stderr.write(f"error: {exc}; partial result written to {out} (complete = false, "
                          f"{result.events} events)\n")
         return 1
+    except MemoryError:  # the estimate was passed (--max-memory) or others took memory
+        progress.close()
+        raise
     except Exception:  # a bug: keep the work, then show the traceback
         progress.close()
         _write(out, model.result(), signals)
@@ -210,8 +228,17 @@ def _run_mechanics(scene, out, signals: _Signals) -> int:
     from .mechanics_run import run_mechanics
     from .mechanics_run import summary as mechanics_summary
 
+    from .coupling import MechanicsFailure
+
     signals.deferred = True  # one solve: let it finish, then write it
-    result = run_mechanics(scene)
+    try:
+        result = run_mechanics(scene)
+    except MechanicsFailure as exc:  # a solver failure: exit 1, its result kept
+        if exc.result is None:
+            raise MechanicsFailure(f"{exc}; nothing was written") from None
+        _write(out, exc.result, signals)
+        sys.stderr.write(f"error: {exc}; result written to {out} (complete = false)\n")
+        return 1
     _write(out, result, signals)
     if signals.received is not None:
         sys.stderr.write(f"interrupted: the finished result was written to {out}\n")
@@ -220,6 +247,12 @@ def _run_mechanics(scene, out, signals: _Signals) -> int:
     flags = result.mechanics_flags
     if not (flags["converged"] and flags["stable"]):
         log.warning(mechanics_summary(result))
+    from .coupling import LARGE_DISPLACEMENT
+
+    if flags["max_displacement_over_R"] > LARGE_DISPLACEMENT:
+        log.warning(f"a particle moved {flags['max_displacement_over_R']:.3g} R, more than "
+                    f"{LARGE_DISPLACEMENT} R: outside the small-displacement lattice the "
+                    f"mechanics assumes")
     return 0
 
 
@@ -318,6 +351,10 @@ def main(argv: list[str] | None = None) -> int:
         except NetmodelError as exc:  # bad input: 2; a write or run failure: 1
             sys.stderr.write(f"error: {exc}\n")
             return exc.exit_code
+        except MemoryError:
+            sys.stderr.write("error: out of memory; allowed: a smaller scene (see the memory "
+                             "estimate of python -m netmodel -vv run, and --max-memory)\n")
+            return 1
         except Interrupted as exc:
             sys.stderr.write("interrupted before the run started; nothing was written\n")
             return SIGNAL_EXIT[exc.signum]

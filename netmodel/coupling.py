@@ -12,13 +12,34 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import NetmodelError
+from .errors import SolverError
 from .medium import Medium
 from .mechanics import Lattice, make_solver, tangent_min_eigenvalue_over_K, update_throat_radii
 
 
-class MechanicsFailure(NetmodelError):
-    """A mechanics solver produced a non-finite state; the run stops and says so."""
+class MechanicsFailure(SolverError):
+    """A mechanics solver failed or produced a non-finite state; the run stops and says so.
+
+    ``result``: the partial result, when the caller has one (mechanics-only runs)."""
+
+    def __init__(self, message: str, result=None):
+        super().__init__(message)
+        self.result = result
+
+
+#: what numerical libraries raise when a solve breaks down (a singular matrix, overflow)
+SOLVER_ERRORS = (ArithmeticError, np.linalg.LinAlgError, RuntimeError)
+
+
+def solve_or_fail(solver, pressure, model_name: str, where: str):
+    """``solver.solve(pressure)``; a breakdown inside it becomes :class:`MechanicsFailure`."""
+    try:
+        return solver.solve(pressure)
+    except SOLVER_ERRORS as exc:
+        detail = " ".join(str(exc).split()) or type(exc).__name__
+        raise MechanicsFailure(f"mechanics.model = {model_name!r} failed {where}: {detail}; "
+                               f"try 'chain_exact', more mechanics.substeps, or a stiffer "
+                               f"grains.young_modulus") from None
 
 
 def lattice_from_scene(scene: dict) -> Lattice:
@@ -77,7 +98,14 @@ class MechanicsCoupling:
         A non-finite solve keeps the last state, appends a row marked unconverged and
         raises :class:`MechanicsFailure`.
         """
-        res = self.solver.solve(pressure)
+        try:
+            res = solve_or_fail(self.solver, pressure, self.model_name,
+                                f"after event {len(self.rows)}")
+        except MechanicsFailure:
+            kept = self.rows[-1]
+            self.rows.append((kept[0], kept[1], 0, 0, False, float("nan"), float("nan")))
+            self.unconverged_events += 1
+            raise
         if not (np.all(np.isfinite(res.displacement))
                 and np.all(np.isfinite(res.overlap_horizontal))
                 and np.all(np.isfinite(res.overlap_vertical))):

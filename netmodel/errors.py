@@ -27,5 +27,12 @@ class WriteError(OutputError):
     exit_code = 1
 
 
+class SolverError(NetmodelError):
+    """A solver failed during the run (a mechanics state that is not finite, a vapour
+    system that cannot be factorised): the run stops, its partial result is kept, exit 1."""
+
+    exit_code = 1
+
+
 class InputFileError(NetmodelError):
     """An input data file named by the scene (for example a pressure field) is unusable."""

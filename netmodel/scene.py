@@ -40,8 +40,22 @@ class Key:
         return f"{self.section}.{self.name}"
 
 
-def _positive(v: float) -> bool:
-    return v > 0 and math.isfinite(v)
+#: dimensional inputs (SI units) must lie within [SCALE_MIN, SCALE_MAX]: the model raises
+#: lengths to the 4th power and multiplies several such scales (t0, rates, Hertz forces),
+#: which must stay representable doubles (about 1e-308 .. 1e308)
+SCALE_MIN, SCALE_MAX = 1e-30, 1e30
+SCALE = "> 0, within 1e-30 .. 1e30"
+#: volumes (m^3): the cube of the length range
+VOLUME_MIN, VOLUME_MAX = 1e-90, 1e90
+
+#: largest lattice side and boundary-layer height (cells); the memory estimate
+#: (netmodel.resources) refuses far smaller scenes on an ordinary machine
+MAX_SIDE = 1_000_000_000
+MAX_BL_ROWS = 1_000_000
+
+
+def _scale(v: float) -> bool:
+    return SCALE_MIN <= v <= SCALE_MAX
 
 
 def _unit_interval_list(v: list[float]) -> bool:
@@ -49,67 +63,67 @@ def _unit_interval_list(v: list[float]) -> bool:
 
 
 KEYS: tuple[Key, ...] = (
-    Key("network", "nx", "int", 100, "-", ">= 1",
-        "pores across the medium (columns)", lambda v: v >= 1),
-    Key("network", "ny", "int", 100, "-", ">= 1",
-        "pores in depth (rows); row 0 is the open top face", lambda v: v >= 1),
-    Key("network", "lattice_spacing", "float", 2e-6, "m", "> 0",
-        "pore-centre spacing 2a of the unstressed square lattice", _positive),
+    Key("network", "nx", "int", 100, "-", ">= 1 and <= 1000000000",
+        "pores across the medium (columns)", lambda v: 1 <= v <= MAX_SIDE),
+    Key("network", "ny", "int", 100, "-", ">= 1 and <= 1000000000",
+        "pores in depth (rows); row 0 is the open top face", lambda v: 1 <= v <= MAX_SIDE),
+    Key("network", "lattice_spacing", "float", 2e-6, "m", SCALE,
+        "pore-centre spacing 2a of the unstressed square lattice", _scale),
     Key("network", "mean_throat_radius", "float", 0.4e-6, "m",
-        "> 0, and mean_throat_radius * (1 + lambda) < lattice_spacing / 2",
-        "mean initial throat radius r_bar", _positive),
-    Key("network", "pore_volume", "float", 0.0, "m^3", "0, or > 0",
+        f"{SCALE}, and mean_throat_radius * (1 + lambda) < lattice_spacing / 2",
+        "mean initial throat radius r_bar", _scale),
+    Key("network", "pore_volume", "float", 0.0, "m^3", "0, or > 0 within 1e-90 .. 1e90",
         "pore volume V_p; 0 = the void of a cubic cell around a sphere of radius a, "
         "(8 - 4 pi / 3) a^3 (the paper gives no value); it sets the liquid per pore, the "
-        "porosity and so t0", lambda v: v >= 0.0),
-    Key("boundary_layer", "rows", "int", 100, "-", ">= 1",
+        "porosity and so t0", lambda v: v == 0.0 or VOLUME_MIN <= v <= VOLUME_MAX),
+    Key("boundary_layer", "rows", "int", 100, "-", ">= 1 and <= 1000000",
         "rows of air cells above the open face; BL height delta = rows * lattice_spacing",
-        lambda v: v >= 1),
+        lambda v: 1 <= v <= MAX_BL_ROWS),
     Key("disorder", "lambda", "float", 0.1, "-", "0 <= lambda < 1",
         "throat-size disorder: r = r_bar (1 + lambda U), U ~ Uniform(-1, 1) per throat",
         lambda v: 0.0 <= v < 1.0),
     Key("disorder", "seed", "int", 0, "-", ">= 0",
         "seed of the realisation; the same seed gives the same U for every lambda",
         lambda v: v >= 0),
-    Key("fluid", "surface_tension", "float", 0.07, "N/m", "> 0",
-        "liquid-air surface tension gamma", _positive),
-    Key("fluid", "vapour_diffusivity", "float", 2.07e-5, "m^2/s", "> 0",
-        "binary diffusion coefficient D of vapour in air", _positive),
-    Key("fluid", "saturated_vapour_density", "float", 0.0279, "kg/m^3", "> 0",
-        "saturated vapour density rho_v_sat", _positive),
-    Key("fluid", "liquid_density", "float", 1000.0, "kg/m^3", "> 0",
-        "liquid density rho_l", _positive),
-    Key("grains", "radius", "float", 1e-6, "m", "> 0",
-        "particle radius R (used by mechanics)", _positive),
-    Key("grains", "young_modulus", "float", 1e8, "Pa", "> 0",
-        "constrained Young modulus E of the Hertz law (used by mechanics)", _positive),
+    Key("fluid", "surface_tension", "float", 0.07, "N/m", SCALE,
+        "liquid-air surface tension gamma", _scale),
+    Key("fluid", "vapour_diffusivity", "float", 2.07e-5, "m^2/s", SCALE,
+        "binary diffusion coefficient D of vapour in air", _scale),
+    Key("fluid", "saturated_vapour_density", "float", 0.0279, "kg/m^3", SCALE,
+        "saturated vapour density rho_v_sat", _scale),
+    Key("fluid", "liquid_density", "float", 1000.0, "kg/m^3", SCALE,
+        "liquid density rho_l", _scale),
+    Key("grains", "radius", "float", 1e-6, "m", SCALE,
+        "particle radius R (used by mechanics)", _scale),
+    Key("grains", "young_modulus", "float", 1e8, "Pa", SCALE,
+        "constrained Young modulus E of the Hertz law (used by mechanics)", _scale),
     Key("grains", "eps0", "float", 0.05, "-", "0 < eps0 < 0.5",
         "pre-compression strain: every contact starts overlapped by h0 = eps0 * lattice_spacing",
         lambda v: 0.0 < v < 0.5),
-    Key("grains", "pressure_area_factor", "float", 1.0, "-", "> 0",
+    Key("grains", "pressure_area_factor", "float", 1.0, "-", SCALE,
         "A_p / R^2: a pore's pressure p pushes each of its 4 corner particles with p A_p, "
         "A_p = factor R^2 (the paper: 'A_p ~ R^2'; pi = the sphere's cross-section)",
-        _positive),
+        _scale),
     Key("mechanics", "model", "str", "rigid", "-", "rigid, paper, chain_exact, newton_2d",
         "mechanics solver: 'rigid' builds no mechanics at all; 'paper' = decoupled chains, "
         "one Taylor increment per event (Eqs. 5-6), the paper's model and the default for "
         "deformable scenes; 'chain_exact' = exact Hertz equilibrium of every chain; "
         "'newton_2d' = full 2-D Hertz equilibrium with real contact directions",
         choices=("rigid", "paper", "chain_exact", "newton_2d")),
-    Key("mechanics", "substeps", "int", 1, "-", ">= 1",
+    Key("mechanics", "substeps", "int", 1, "-", ">= 1 and <= 1024",
         "'paper' only: split each event's load increment into this many Taylor steps",
-        lambda v: v >= 1),
+        lambda v: 1 <= v <= 1024),
     Key("mechanics", "aperture", "str", "eq7", "-", "eq7, exact",
         "throat radius update: 'eq7' = the paper's linearised increment; 'exact' = "
         "r_init + r_geo(h) - r_geo(h0) from the window geometry", choices=("eq7", "exact")),
     Key("mechanics", "tolerance", "float", 1e-10, "-", "0 < tolerance < 1e-2",
         "'newton_2d' only: force residual on free DOFs over the initial contact force",
         lambda v: 0.0 < v < 1e-2),
-    Key("mechanics", "max_iterations", "int", 50, "-", ">= 1",
+    Key("mechanics", "max_iterations", "int", 50, "-", ">= 1 and <= 10000",
         "'newton_2d' only: Newton iterations per event before it reports non-convergence",
-        lambda v: v >= 1),
-    Key("mechanics", "min_throat_radius", "float", 1e-9, "m", "> 0",
-        "throat radii are clipped at this floor (clips are counted per event)", _positive),
+        lambda v: 1 <= v <= 10000),
+    Key("mechanics", "min_throat_radius", "float", 1e-9, "m", SCALE,
+        "throat radii are clipped at this floor (clips are counted per event)", _scale),
     Key("vapour", "solver", "str", "incremental", "-", "incremental, direct",
         "'incremental': one kept factorisation per refactor_every events, each event a "
         "low-rank (Woodbury) update; equal to a direct solve up to rounding (1e-12 tested); "
@@ -160,7 +174,13 @@ def default_scene() -> dict[str, dict[str, Any]]:
 
 def _suggest(name: str, candidates: list[str]) -> str:
     close = difflib.get_close_matches(name, candidates, n=1, cutoff=0.5)
-    return f" (did you mean '{close[0]}'?)" if close else ""
+    return f" (did you mean {close[0]!r}?)" if close else ""
+
+
+def _section_name(section: str) -> str:
+    """``[name]`` for a plain TOML name, else ``[<repr>]``: a message stays one line."""
+    plain = section and all(c.isascii() and (c.isalnum() or c in "_-") for c in section)
+    return f"[{section}]" if plain else f"[{section!r}]"
 
 
 def _type_name(kind: str, key: Key) -> str:
@@ -216,8 +236,8 @@ def _merge(scene: dict[str, dict[str, Any]], doc: dict[str, Any], origin: str) -
     for section, body in doc.items():
         if section not in SECTIONS:
             raise SceneError(
-                f"unknown section [{section}] in {origin}{_suggest(section, list(SECTIONS))}; "
-                f"sections are: {', '.join(SECTIONS)}"
+                f"unknown section {_section_name(section)} in {origin}"
+                f"{_suggest(section, list(SECTIONS))}; sections are: {', '.join(SECTIONS)}"
             )
         if not isinstance(body, dict):
             raise SceneError(f"[{section}] in {origin} must be a table of keys, got {body!r}")
@@ -226,19 +246,26 @@ def _merge(scene: dict[str, dict[str, Any]], doc: dict[str, Any], origin: str) -
             key = KEY_INDEX.get(path)
             if key is None:
                 raise SceneError(
-                    f"unknown key '{path}' in {origin}{_suggest(path, list(KEY_INDEX))}"
+                    f"unknown key {path!r} in {origin}{_suggest(path, list(KEY_INDEX))}"
                 )
             scene[section][name] = _coerce(key, value)
 
 
 def parse_override(text: str) -> tuple[str, Any]:
-    """Parse one ``--set section.key=value``. Strings may be given without quotes."""
+    """Parse one ``--set section.key=value``. Strings may be given without quotes.
+
+    One key, one value, on one line: a line break (which would let the value carry more
+    TOML, silently dropped) is refused.
+    """
+    if any(c in text for c in "\n\r\x0b\x0c\x1c\x1d\x1e\x85\u2028\u2029"):
+        raise SceneError(f"--set {text!r} holds a line break; allowed: one "
+                         f"section.key=value on one line")
     if "=" not in text:
         raise SceneError(f"--set {text!r} must have the form section.key=value")
     path, raw = (s.strip() for s in text.split("=", 1))
     key = KEY_INDEX.get(path)
     if key is None:
-        raise SceneError(f"unknown key '{path}' in --set{_suggest(path, list(KEY_INDEX))}")
+        raise SceneError(f"unknown key {path!r} in --set{_suggest(path, list(KEY_INDEX))}")
     if key.kind == "str" and not (raw.startswith('"') or raw.startswith("'")):
         return path, raw
     try:
@@ -390,7 +417,7 @@ class Scene:
         values = {sec: dict(body) for sec, body in self.values.items()}
         for dotted, value in changes.items():
             if dotted not in KEY_INDEX:
-                raise SceneError(f"unknown key '{dotted}'{_suggest(dotted, list(KEY_INDEX))}")
+                raise SceneError(f"unknown key {dotted!r}{_suggest(dotted, list(KEY_INDEX))}")
             section, name = dotted.split(".", 1)
             _merge(values, {section: {name: value}}, "override")
         _check_ranges(values)

@@ -117,7 +117,7 @@ def _seeds(doc: dict, origin: str) -> list[int]:
         raise SweepError(f"{origin}: [realisations] must be a table with seeds = N or a list")
     unknown = set(table) - {"seeds"}
     if unknown:
-        raise SweepError(f"{origin}: unknown key realisations.{min(unknown)}; "
+        raise SweepError(f"{origin}: unknown key {'realisations.' + min(unknown)!r}; "
                          "allowed: realisations.seeds")
     seeds = table.get("seeds", 1)
     if isinstance(seeds, bool) or not isinstance(seeds, (int, list)):

@@ -29,6 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from .errors import SolverError
 from .network import Network, Topology
 
 
@@ -174,7 +175,7 @@ class VapourSolver:
         )
         rhs = np.zeros(n)
         rhs[n_air:] = self.bl_rhs
-        psi = spla.splu(matrix, permc_spec="MMD_AT_PLUS_A").solve(rhs)
+        psi = _Factor(matrix, "superlu").solve(rhs)
         psi_pores = np.zeros(ny * nx)
         psi_pores[air.ravel()] = psi[:n_air]
         return psi_pores.reshape(ny, nx), psi[n_air:]
@@ -206,17 +207,40 @@ class _Factor:
     """
 
     def __init__(self, matrix: sp.csc_matrix, backend: str = "auto"):
-        if backend == "cholmod" or (backend == "auto" and cholmod_available()):
-            from sksparse.cholmod import cholesky
+        if not np.all(np.isfinite(matrix.data)):
+            raise VapourFailure("the vapour conductance matrix holds non-finite values "
+                                f"({_radius_hint(matrix)})")
+        failures: tuple = (RuntimeError, ArithmeticError)  # SuperLU: "exactly singular"
+        try:
+            if backend == "cholmod" or (backend == "auto" and cholmod_available()):
+                from sksparse.cholmod import CholmodError, cholesky
 
-            self._f = cholesky(matrix, mode="simplicial")
-            self.name = "cholmod"
-        else:
-            self._f = spla.splu(matrix, permc_spec="MMD_AT_PLUS_A")
-            self.name = "superlu"
+                failures += (CholmodError,)  # e.g. not positive definite
+                self.name = "cholmod"
+                self._f = cholesky(matrix, mode="simplicial")
+            else:
+                self.name = "superlu"
+                self._f = spla.splu(matrix, permc_spec="MMD_AT_PLUS_A")
+        except failures as exc:
+            raise VapourFailure(f"the vapour system cannot be factorised ({self.name}: "
+                                f"{' '.join(str(exc).split())}; {_radius_hint(matrix)})") \
+                from None
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         return self._f(rhs) if self.name == "cholmod" else self._f.solve(rhs)
+
+
+class VapourFailure(SolverError):
+    """The vapour system of a pattern cannot be solved (singular or not positive definite:
+    conductances far apart, e.g. after deformation moved throat radii by many orders)."""
+
+
+def _radius_hint(matrix) -> str:
+    data = np.abs(matrix.data[np.isfinite(matrix.data) & (matrix.data != 0)])
+    if data.size == 0:
+        return "no finite conductance"
+    return (f"conductances span {data.min():.3g} .. {data.max():.3g}: throat radii out of "
+            f"scale, e.g. moved by the mechanics")
 
 
 def make_vapour(network: Network, prefactor: float, liquid, r_v, r_h, solver: str = "incremental",

@@ -120,6 +120,23 @@ def _validate_positive_float(name: str, value, upper: float | None = None) -> fl
     return number
 
 
+def _max_norm(u: np.ndarray) -> float:
+    """max |u| over particles ((..., 2) m); exact even where |u|^2 overflows."""
+    u = u.reshape(-1, 2)
+    if u.size == 0:
+        return 0.0
+    with np.errstate(over="ignore", invalid="ignore"):
+        value = float(np.sqrt(np.max(u[:, 0] * u[:, 0] + u[:, 1] * u[:, 1])))
+        if not np.isfinite(value):  # |u|^2 overflowed (or u is not finite)
+            value = float(np.max(np.hypot(u[:, 0], u[:, 1])))
+    return value
+
+
+def finite_state(*arrays) -> bool:
+    """Every value of every array finite: a state that can be called converged."""
+    return all(bool(np.all(np.isfinite(a))) for a in arrays)
+
+
 def _frozen(array: np.ndarray) -> np.ndarray:
     array.setflags(write=False)
     return array
@@ -218,13 +235,17 @@ class _ChainSolverBase:
         state = self.state
         u = state.displacement.reshape(-1, 2)
         open_contacts = sum(int(np.count_nonzero(h <= 0.0)) for h in self._overlap)
-        max_u = float(np.sqrt(np.max(u[:, 0] * u[:, 0] + u[:, 1] * u[:, 1]))) / self.lattice.R
+        max_u = _max_norm(u) / self.lattice.R
         worst = max(float(r.max(initial=0.0)) for r in self._chain_residual)
+        residual = worst / self.lattice.initial_contact_force
+        # a non-finite state is never converged
+        converged = converged and np.isfinite(max_u) and np.isfinite(residual) and \
+            finite_state(state.displacement, state.overlap_horizontal, state.overlap_vertical)
         return MechanicsResult(
             displacement=state.displacement, overlap_horizontal=state.overlap_horizontal,
             overlap_vertical=state.overlap_vertical, open_contacts=open_contacts,
             max_displacement_over_R=max_u, fallbacks=int(fallbacks), converged=bool(converged),
-            residual=worst / self.lattice.initial_contact_force, iterations=int(iterations),
+            residual=residual, iterations=int(iterations),
             min_tangent_eigenvalue_over_K=float("nan"), stable=True)
 
 
@@ -552,8 +573,13 @@ class Newton2DSolver:
                 inertia = tangent_inertia(tangent)
                 stable = inertia == (0, 0)
         open_contacts = int(np.count_nonzero(geometry.overlap <= 0.0))
-        max_u = float(np.sqrt(np.max(np.einsum("...i,...i->...", displacement,
-                                               displacement)))) / lat.R
+        with np.errstate(over="ignore", invalid="ignore"):
+            max_u = float(np.sqrt(np.max(np.einsum("...i,...i->...", displacement,
+                                                   displacement)))) / lat.R
+        if not np.isfinite(max_u):
+            max_u = _max_norm(displacement) / lat.R
+        converged = converged and np.isfinite(max_u) and \
+            finite_state(displacement, overlap_h, overlap_v)
         return MechanicsResult(
             displacement=displacement.copy(), overlap_horizontal=overlap_h.copy(),
             overlap_vertical=overlap_v.copy(), open_contacts=open_contacts,
