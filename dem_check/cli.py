@@ -9,13 +9,17 @@ Every error a user can cause (a missing or unreadable file, a bad snapshot index
 existing output without --overwrite, YADE missing, a YADE run that crashed or timed out)
 prints one line ``error: ...`` on stderr and exits 2; no traceback. A DEM packing that
 buckles is a result, not an error: the file is written with ``/dem`` attr status =
-"buckled", a ``warning:`` line says so, and the exit code is 0.
+"buckled", a ``warning:`` line says so, and the exit code is 0. Writing the result can
+fail (a full disk): one line, exit 1, nothing under the final name. Ctrl-C or SIGTERM
+stops the YADE worker (its whole process group), removes its temporary folder and exits
+130 or 143 with one line; no result is written.
 """
 
 from __future__ import annotations
 
 import argparse
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -155,13 +159,41 @@ def _study(args) -> int:
     return 0
 
 
+class Terminated(BaseException):
+    """SIGTERM, raised in the main thread so that everything unwinds: the YADE worker is
+    stopped (its process group), its temporary folder removed, no temporary file left."""
+
+
+_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def _on_signal(signum, frame):
+    for sig in _SIGNALS:  # one is enough: a second one must not break the cleanup
+        signal.signal(sig, signal.SIG_IGN)
+    raise KeyboardInterrupt() if signum == signal.SIGINT else Terminated()
+
+
 def main(argv: list[str] | None = None) -> int:
+    from netmodel.errors import NetmodelError
+
     args = _parser().parse_args(argv)
+    previous = {sig: signal.signal(sig, _on_signal) for sig in _SIGNALS}
     try:
         return _run(args) if args.command == "run" else _study(args)
     except (InputError, DemError) as exc:
         sys.stderr.write(f"error: {' '.join(str(exc).split())}\n")
         return _EXIT_INPUT
+    except NetmodelError as exc:  # writing the result failed (a full disk, say): exit 1
+        sys.stderr.write(f"error: {' '.join(str(exc).split())}\n")
+        return exc.exit_code
     except KeyboardInterrupt:
-        sys.stderr.write("error: interrupted; no result written\n")
+        sys.stderr.write("error: interrupted (SIGINT); the YADE worker was stopped, no "
+                         "result written\n")
         return 130
+    except Terminated:
+        sys.stderr.write("error: terminated (SIGTERM); the YADE worker was stopped, no "
+                         "result written\n")
+        return 143
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)

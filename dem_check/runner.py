@@ -17,6 +17,7 @@ are shifted back; displacements are computed from the shifted coordinates.
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import tempfile
 import time
@@ -300,6 +301,45 @@ def _result(problem: DemProblem, out: dict, total_time: float, precision: str) -
         checkpoints=_checkpoints(problem, out))
 
 
+#: seconds a worker gets to exit after SIGTERM before it is killed
+STOP_GRACE_S = 5.0
+
+
+def _stop_worker(proc: subprocess.Popen) -> None:
+    """End the worker and everything it started (its own process group): SIGTERM, then
+    SIGKILL after :data:`STOP_GRACE_S`; reap it."""
+    for sig, wait in ((signal.SIGTERM, STOP_GRACE_S), (signal.SIGKILL, None)):
+        try:
+            os.killpg(proc.pid, sig)
+        except (ProcessLookupError, PermissionError):
+            pass
+        try:
+            proc.wait(timeout=wait)
+            return
+        except subprocess.TimeoutExpired:
+            continue
+
+
+def _run_worker(cmd, cwd, env, timeout_s) -> subprocess.CompletedProcess:
+    """Run the YADE worker in its own session (process group) with a hard timeout.
+
+    On the timeout, or on anything that interrupts this process (KeyboardInterrupt, the
+    CLI's SIGTERM handler, SystemExit), the worker's group is stopped and reaped before
+    the exception goes on, so no worker outlives the call and its temporary folder can be
+    removed.
+    """
+    proc = subprocess.Popen(cmd, cwd=cwd, env=env, stdin=subprocess.DEVNULL,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            errors="replace", start_new_session=True)
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except BaseException:
+        _stop_worker(proc)
+        proc.communicate()  # close the pipes
+        raise
+    return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
+
 def run_dem(problem: DemProblem, tolerance: float = 1e-12, timeout_s: float = 120.0,
             max_steps: int = 1_000_000, precision: str = "double",
             settings: DemSettings | None = None, interpreter: str = DEFAULT_INTERPRETER,
@@ -345,9 +385,7 @@ def run_dem(problem: DemProblem, tolerance: float = 1e-12, timeout_s: float = 12
         cmd = [interpreter, str(WORKER), in_path, out_path, precision]
         t0 = time.monotonic()
         try:
-            proc = subprocess.run(cmd, cwd=tmp, env=_worker_env(settings.threads),
-                                  stdin=subprocess.DEVNULL, capture_output=True, text=True,
-                                  errors="replace", timeout=timeout_s)
+            proc = _run_worker(cmd, tmp, _worker_env(settings.threads), timeout_s)
         except subprocess.TimeoutExpired:
             raise DemTimeout(f"YADE worker killed after the {timeout_s:g} s timeout "
                              f"({problem.n_bodies} spheres, tolerance {tolerance:g})") from None

@@ -1,6 +1,8 @@
 """Command line: ``python -m netmodel run | sweep | scene | keys | export``.
 
-Every error a user can cause prints one line ``error: ...`` on stderr and exits 2.
+Every error a user can cause prints one line ``error: ...`` on stderr and exits 2; a run
+or write that fails (a solver failure, a full disk, no memory) prints one such line and
+exits 1.
 Ctrl-C or SIGTERM stops a run right after its current event and writes what it has, with
 ``complete = false`` (exit 130 or 143); a signal while a result is being written lets the
 write finish.

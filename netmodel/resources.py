@@ -2,8 +2,10 @@
 
 ``python -m netmodel run`` refuses a scene whose estimate exceeds the machine's memory
 (or ``--max-memory``) with one line that gives the estimate. The estimate is an upper
-bound measured on this code (peak resident memory of whole runs, Python 3.11, numpy 2,
-CHOLMOD): within about 1.5x above the measured peak for 10^4 .. 4 x 10^5 pores.
+bound measured on this code (peak resident memory, Python 3.11, numpy 2, CHOLMOD):
+1.3-1.4x the peak of whole 100 x 100 and 200 x 200 runs; its terms were fitted to model
+builds and all-air factorisations of 10^4 .. 3.6 x 10^5 pores and of boundary layers up to
+6000 cells wide.
 
 Its terms (bytes), for n = nx * ny pores:
 

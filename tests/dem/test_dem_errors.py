@@ -1,6 +1,10 @@
 """Every way a DEM run can fail surfaces as one clear exception of dem_check.errors."""
 
+import os
+import signal
 import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
@@ -162,3 +166,70 @@ def test_checkpoint_is_what_a_run_stopped_there_returns():
         assert alone.steps == c.steps and alone.residual == c.residual
         assert np.array_equal(alone.displacement, c.displacement)
         assert c.stepping_time <= tight.wall_time
+
+
+# ------------------------------------------------------------------- signals
+def _children(pid: int) -> list[tuple[int, list[str]]]:
+    """(pid, argv) of the live processes whose parent is ``pid``."""
+    out = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+            with open(f"/proc/{entry}/cmdline", "rb") as fh:
+                argv = [a.decode(errors="replace") for a in fh.read().split(b"\0") if a]
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            out.append((int(entry), argv))
+    return out
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+@needs_yade
+@pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_stops_the_yade_worker_and_removes_its_folder(tmp_path, sig, code):
+    """dem_check run on a tolerance it never reaches (the worker would step until its
+    wall cap, ~100 s): the signal, sent to dem_check alone once its worker runs, ends the
+    worker's process group, removes the temporary folder, exits 143 / 130 with one line."""
+    scene = tmp_path / "s.toml"
+    scene.write_text("[network]\nnx = 8\nny = 8\n[boundary_layer]\nrows = 4\n"
+                     "[grains]\neps0 = 0.05\n")
+    out = tmp_path / "o.h5"
+    proc = subprocess.Popen([sys.executable, "-m", "dem_check", "run", str(scene), "--out",
+                             str(out), "--tolerance", "1e-30", "--timeout", "120"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    worker = None
+    try:
+        while worker is None and proc.poll() is None:  # until the worker has started
+            found = [(p, a) for p, a in _children(proc.pid)
+                     if any(x.endswith("yade_worker.py") for x in a)]
+            worker = found[0] if found else None
+            time.sleep(0.05)  # a poll, not a measurement
+        assert worker is not None, proc.communicate()
+        pid, argv = worker
+        folder = os.path.dirname(argv[2])  # the worker's in.npz
+        assert os.path.isdir(folder)
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=60)
+        assert proc.returncode == code, err
+        lines = err.strip().splitlines()
+        assert len(lines) == 1 and lines[0].startswith("error: ") and "worker" in lines[0]
+        assert not _alive(pid), "the YADE worker outlived dem_check"
+        assert not os.path.exists(folder)
+        assert not out.exists() and sorted(os.listdir(tmp_path)) == ["s.toml"]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        if worker is not None and _alive(worker[0]):
+            os.kill(worker[0], signal.SIGKILL)
