@@ -1,6 +1,8 @@
 """Command line: ``python -m netmodel run | sweep | scene | keys | export``.
 
-Every error a user can cause prints one line ``error: ...`` on stderr and exits 2.
+Every error a user can cause prints one line ``error: ...`` on stderr and exits 2; a run
+or write that fails (a solver failure, a full disk, no memory) prints one such line and
+exits 1.
 Ctrl-C or SIGTERM stops a run right after its current event and writes what it has, with
 ``complete = false`` (exit 130 or 143); a signal while a result is being written lets the
 write finish.
@@ -69,6 +71,15 @@ class _Signals:
             raise Interrupted(signum)
 
 
+def _size(text: str) -> int:
+    from .resources import parse_size
+
+    try:
+        return parse_size(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
 def _parser() -> argparse.ArgumentParser:
     # -v / -q work before or after the command name
     common = argparse.ArgumentParser(add_help=False)
@@ -93,6 +104,9 @@ def _parser() -> argparse.ArgumentParser:
     run.add_argument("--checkpoint-every", type=float, default=None, metavar="SECONDS",
                      help="also write a resumable partial result to --out every SECONDS of "
                           "wall time, so a crash or SIGKILL loses at most that much work")
+    run.add_argument("--max-memory", type=_size, default=None, metavar="SIZE",
+                     help="refuse scenes whose memory estimate exceeds SIZE (e.g. 8GiB; "
+                          "default: the machine's memory)")
     sw = sub.add_parser("sweep", help="run an ensemble: a grid of scene keys x seeds",
                         parents=[common])
     sw.add_argument("sweep", help="sweep file (TOML: a base scene, [grid], [realisations])")
@@ -114,16 +128,14 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
-def check_output(path: str, overwrite: bool) -> Path:
-    """Validate the result path before any work is done."""
-    out = Path(path)
-    if out.is_dir():
-        raise OutputError(f"--out {path!r} is a folder; give a file name such as run.h5")
-    if not out.parent.exists() or not out.parent.is_dir():
-        raise OutputError(f"--out {path!r}: folder {str(out.parent)!r} does not exist")
-    if out.exists() and not overwrite:
-        raise OutputError(f"--out {path!r} exists; pass --overwrite to replace it")
-    return out
+def check_output(path: str, overwrite: bool, inputs=()) -> Path:
+    """Validate the result path before any work is done (see
+    :func:`netmodel.results.check_target`): never a folder, an input, a FIFO or device, or
+    a file that is not a result; an existing result only with ``overwrite``; the folder
+    must take a temporary file of that name."""
+    from .results import check_target
+
+    return check_target(path, overwrite, "--out", inputs)
 
 
 class Progress:
@@ -233,6 +245,7 @@ def _write(out: Path, result, signals: _Signals) -> None:
 
 def _run(args, signals: _Signals) -> int:
     from .drying import DryingModel, ProgressObserver
+    from .resources import check_memory, format_size
     from .scene import resolve_scene
 
     scene = resolve_scene(args.scene, args.set)
@@ -248,9 +261,11 @@ def _run(args, signals: _Signals) -> int:
             print(f"{args.out} is already complete: {summary(load(args.out))}"
                   if scene["run"]["mode"] != "mechanics" else f"{args.out} is already complete")
             return 0
-        out = Path(args.out) if previous is not None else check_output(args.out, False)
-    else:
-        out = check_output(args.out, args.overwrite)
+    inputs = (args.scene, scene["run"]["pressure_file"] or None)
+    # an interrupted result of this scene is continued in place (replaced when written)
+    out = check_output(args.out, args.overwrite or previous is not None, inputs=inputs)
+    need = check_memory(scene, args.max_memory)  # before anything is built
+    log.debug("memory estimate %s", format_size(need))
     if scene["run"]["mode"] == "mechanics":
         return _run_mechanics(scene, out, signals)
     progress = Progress()
@@ -275,6 +290,9 @@ def _run(args, signals: _Signals) -> int:
         sys.stderr.write(f"error: {exc}; partial result written to {out} (complete = false, "
                          f"{result.events} events)\n")
         return 1
+    except MemoryError:  # the estimate was passed (--max-memory) or others took memory
+        progress.close()
+        raise
     except Exception:  # a bug: keep the work, then show the traceback
         progress.close()
         _write(out, model.result(), signals)
@@ -297,8 +315,17 @@ def _run_mechanics(scene, out, signals: _Signals) -> int:
     from .mechanics_run import run_mechanics
     from .mechanics_run import summary as mechanics_summary
 
+    from .coupling import MechanicsFailure
+
     signals.deferred = True  # one solve: let it finish, then write it
-    result = run_mechanics(scene)
+    try:
+        result = run_mechanics(scene)
+    except MechanicsFailure as exc:  # a solver failure: exit 1, its result kept
+        if exc.result is None:
+            raise MechanicsFailure(f"{exc}; nothing was written") from None
+        _write(out, exc.result, signals)
+        sys.stderr.write(f"error: {exc}; result written to {out} (complete = false)\n")
+        return 1
     _write(out, result, signals)
     if signals.received is not None:
         sys.stderr.write(f"interrupted: the finished result was written to {out}\n")
@@ -307,6 +334,12 @@ def _run_mechanics(scene, out, signals: _Signals) -> int:
     flags = result.mechanics_flags
     if not (flags["converged"] and flags["stable"]):
         log.warning(mechanics_summary(result))
+    from .coupling import LARGE_DISPLACEMENT
+
+    if flags["max_displacement_over_R"] > LARGE_DISPLACEMENT:
+        log.warning(f"a particle moved {flags['max_displacement_over_R']:.3g} R, more than "
+                    f"{LARGE_DISPLACEMENT} R: outside the small-displacement lattice the "
+                    f"mechanics assumes")
     return 0
 
 
@@ -402,9 +435,13 @@ def main(argv: list[str] | None = None) -> int:
             if args.command == "sweep":
                 return _sweep(args, signals)
             return _run(args, signals)
-        except NetmodelError as exc:
+        except NetmodelError as exc:  # bad input: 2; a write or run failure: 1
             sys.stderr.write(f"error: {exc}\n")
-            return 2
+            return exc.exit_code
+        except MemoryError:
+            sys.stderr.write("error: out of memory; allowed: a smaller scene (see the memory "
+                             "estimate of python -m netmodel -vv run, and --max-memory)\n")
+            return 1
         except Interrupted as exc:
             sys.stderr.write("interrupted before the run started; nothing was written\n")
             return SIGNAL_EXIT[exc.signum]
