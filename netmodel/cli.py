@@ -312,10 +312,9 @@ def _run(args, signals: _Signals) -> int:
 
 
 def _run_mechanics(scene, out, signals: _Signals) -> int:
+    from .coupling import LARGE_DISPLACEMENT, MechanicsFailure
     from .mechanics_run import run_mechanics
     from .mechanics_run import summary as mechanics_summary
-
-    from .coupling import MechanicsFailure
 
     signals.deferred = True  # one solve: let it finish, then write it
     try:
@@ -334,8 +333,6 @@ def _run_mechanics(scene, out, signals: _Signals) -> int:
     flags = result.mechanics_flags
     if not (flags["converged"] and flags["stable"]):
         log.warning(mechanics_summary(result))
-    from .coupling import LARGE_DISPLACEMENT
-
     if flags["max_displacement_over_R"] > LARGE_DISPLACEMENT:
         log.warning(f"a particle moved {flags['max_displacement_over_R']:.3g} R, more than "
                     f"{LARGE_DISPLACEMENT} R: outside the small-displacement lattice the "

@@ -71,9 +71,12 @@ def test_the_estimate_bounds_a_measured_run():
     from netmodel.resources import estimate_memory
     from netmodel.scene import resolve_scene
 
-    code = ("import resource, netmodel; netmodel.run(None, network__nx=100, "
+    # VmHWM, the peak of this process's own memory (ru_maxrss would include the peak of
+    # the pytest process it was forked from)
+    code = ("import netmodel; netmodel.run(None, network__nx=100, "
             "network__ny=100, boundary_layer__rows=100); "
-            "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024)")
+            "print([int(l.split()[1]) * 1024 for l in open('/proc/self/status') "
+            "if l.startswith('VmHWM:')][0])")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stderr
