@@ -15,6 +15,7 @@ import numpy as np
 from .errors import NetmodelError
 from .medium import Medium
 from .mechanics import Lattice, make_solver, tangent_min_eigenvalue_over_K, update_throat_radii
+from .mechanics.newton2d import potential_energy
 
 
 class MechanicsFailure(NetmodelError):
@@ -36,6 +37,7 @@ def solver_from_scene(scene: dict, lattice: Lattice):
     elif model == "newton_2d":
         options["tolerance"] = mech["tolerance"]
         options["max_iterations"] = mech["max_iterations"]
+        options["branches"] = mech["branches"]
     return make_solver(model, lattice, **options)
 
 
@@ -64,11 +66,16 @@ class MechanicsCoupling:
         self.overlap_horizontal, self.overlap_vertical = h.copy(), v.copy()
         self.displacement = np.zeros(self.lattice.particle_shape)
         self.pressure = np.zeros(self.lattice.pore_shape)  #: Pa, the loads of that state
-        lam0 = np.nan
+        lam0 = energy0 = np.nan
         if self.model_name == "newton_2d":
             lam0 = tangent_min_eigenvalue_over_K(self.lattice)  # the pre-stressed state
-        self.rows: list[tuple] = [(0, 0.0, 0, 0, True, 0.0, lam0)]
+            energy0 = potential_energy(self.lattice, self.displacement,
+                                       np.zeros(self.lattice.particle_shape))
+        # per row: open contacts, max |u|/R, fallbacks, clipped throats, converged, residual,
+        # min eigenvalue / K, branches found, potential energy (J)
+        self.rows: list[tuple] = [(0, 0.0, 0, 0, True, 0.0, lam0, 0, energy0)]
         self.unstable_events = 0
+        self.non_unique_events = 0
         self.unconverged_events = 0
         self.large_displacement_events = 0
 
@@ -84,7 +91,7 @@ class MechanicsCoupling:
                 and np.all(np.isfinite(res.overlap_vertical))):
             kept = self.rows[-1]
             self.rows.append((kept[0], kept[1], res.fallbacks, 0, False, float("nan"),
-                              res.min_tangent_eigenvalue_over_K))
+                              res.min_tangent_eigenvalue_over_K, 0, kept[8]))
             self.unconverged_events += 1
             raise MechanicsFailure(
                 f"mechanics.model = {self.model_name!r} produced non-finite displacements "
@@ -97,7 +104,7 @@ class MechanicsCoupling:
             self.unstable_events += int(not res.stable)
             kept = self.rows[-1]  # open contacts and max |u|/R of the state kept
             self.rows.append((kept[0], kept[1], res.fallbacks, 0, False, res.residual,
-                              res.min_tangent_eigenvalue_over_K))
+                              res.min_tangent_eigenvalue_over_K, 0, kept[8]))
             return
         self.large_displacement_events += int(res.max_displacement_over_R > LARGE_DISPLACEMENT)
         clipped = update_throat_radii(
@@ -114,9 +121,10 @@ class MechanicsCoupling:
         self.displacement = res.displacement
         self.pressure = pressure
         self.unstable_events += int(not res.stable)
+        self.non_unique_events += int(res.branches >= 2)
         self.rows.append((res.open_contacts, res.max_displacement_over_R, res.fallbacks,
                           clipped, bool(res.converged), res.residual,
-                          res.min_tangent_eigenvalue_over_K))
+                          res.min_tangent_eigenvalue_over_K, res.branches, res.energy))
 
     def fields(self) -> dict[str, np.ndarray]:
         """Current mechanics fields, named as in the result file (``/mechanics/...``).
@@ -136,10 +144,13 @@ class MechanicsCoupling:
 
     def flags(self) -> dict[str, float | int]:
         """Run-level counts of events where the mechanics says it is not to be trusted."""
-        return {"unconverged_events": self.unconverged_events,
-                "unstable_events": self.unstable_events,
-                "large_displacement_events": self.large_displacement_events,
-                "large_displacement_over_R": self.LARGE_DISPLACEMENT}
+        out = {"unconverged_events": self.unconverged_events,
+               "unstable_events": self.unstable_events,
+               "large_displacement_events": self.large_displacement_events,
+               "large_displacement_over_R": self.LARGE_DISPLACEMENT}
+        if self.model_name == "newton_2d":
+            out["non_unique_events"] = self.non_unique_events
+        return out
 
     def warnings(self) -> list[str]:
         """One line per validity concern of the run so far (for the CLI's stderr)."""
@@ -150,6 +161,11 @@ class MechanicsCoupling:
                 f"not converge (their grains kept the last converged state), "
                 f"{self.unstable_events} had a tangent that is not positive definite (see "
                 f"/series/mechanics_converged and /series/min_tangent_eigenvalue_over_K)")
+        if self.non_unique_events:
+            out.append(
+                f"mechanics.model = 'newton_2d': after {self.non_unique_events} events the "
+                f"equilibrium was not unique (two or more stable equilibria found; the "
+                f"lowest-energy one was kept; see /series/mechanics_branches)")
         if self.large_displacement_events:
             out.append(
                 f"{self.large_displacement_events} events moved a particle more than "
@@ -177,4 +193,6 @@ class MechanicsCoupling:
         }
         if self.model_name == "newton_2d":
             out["min_tangent_eigenvalue_over_K"] = np.array(cols[6], dtype=float)
+            out["mechanics_branches"] = np.array(cols[7], dtype=np.int64)
+            out["mechanics_energy"] = np.array(cols[8], dtype=float)
         return out

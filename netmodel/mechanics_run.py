@@ -72,7 +72,9 @@ def run_mechanics(scene: dict, pressure: np.ndarray | None = None) -> Result:
         open_contacts=int(res.open_contacts),
         max_displacement_over_R=float(res.max_displacement_over_R),
         fallbacks=int(res.fallbacks), clipped_throats=int(update.clipped),
-        min_tangent_eigenvalue_over_K=float(res.min_tangent_eigenvalue_over_K))
+        min_tangent_eigenvalue_over_K=float(res.min_tangent_eigenvalue_over_K),
+        energy=float(res.energy), branches=int(res.branches),
+        other_branch_energy=float(res.other_branch_energy))
     return Result(
         scene=Scene(scene), run_mode="mechanics", complete=True, stop_reason="solved",
         network=Record(throat_radius_initial_vertical=r_v0, throat_radius_initial_horizontal=r_h0,
@@ -89,6 +91,9 @@ def summary(result: Result) -> str:
     a = result.mechanics_flags
     state = "converged" if a["converged"] else "NOT converged"
     stable = "" if a["stable"] else ", tangent NOT positive definite (unstable)"
+    if int(a.get("branches", 0)) >= 2:
+        stable += (f", NOT unique: {int(a['branches'])} stable equilibria found, kept the "
+                   f"lowest energy ({a['energy']:.6g} J; next {a['other_branch_energy']:.6g} J)")
     return (f"mechanics {state}{stable}: max |u|/R {a['max_displacement_over_R']:.4g}, "
             f"open contacts {a['open_contacts']}, residual {a['residual']:.3g}, "
             f"wall {result.timing['wall_time_s']:.2f} s")

@@ -114,6 +114,14 @@ KEYS: tuple[Key, ...] = (
     Key("mechanics", "max_iterations", "int", 50, "-", ">= 1",
         "'newton_2d' only: Newton iterations per event before it reports non-convergence",
         lambda v: v >= 1),
+    Key("mechanics", "branches", "str", "lowest", "-", "lowest, continue",
+        "'newton_2d' only, where contacts open and the equilibrium need not be unique: "
+        "'lowest' = after a solve whose set of open contacts changed, search other stable "
+        "equilibria (perturbations along the 3 softest tangent modes, each descended in "
+        "energy) and keep the one of lowest potential energy (elastic Hertz energy minus "
+        "the work of the pressure loads); 'continue' = keep the branch Newton reaches from "
+        "the previous event's state (quasi-static continuation), no search",
+        choices=("lowest", "continue")),
     Key("mechanics", "min_throat_radius", "float", 1e-9, "m", "> 0",
         "throat radii are clipped at this floor (clips are counted per event)", _positive),
     Key("vapour", "solver", "str", "incremental", "-", "incremental, direct",

@@ -160,6 +160,14 @@ FIELDS: tuple[Field, ...] = (
     Field("/series/min_tangent_eigenvalue_over_K", "(n+1,)", "float", "-",
           "smallest eigenvalue of the 2-D tangent / K(h0); row 0 is the pre-stressed state; "
           "< 0 means the lattice is unstable", N2),
+    Field("/series/mechanics_branches", "(n+1,)", "int", "-",
+          "stable equilibria the branch search (`mechanics.branches = \"lowest\"`) found "
+          "after that event, the kept one included: >= 2 means the equilibrium is not unique "
+          "(the lowest-energy one is kept); 0: no search ran (open contacts unchanged, none "
+          "open, not converged, or `\"continue\"`)", N2, optional=True),
+    Field("/series/mechanics_energy", "(n+1,)", "float", "J",
+          "potential energy of the grains' state after each event: elastic Hertz energy minus "
+          "the work of the pressure loads; row 0 the pre-stressed state", N2, optional=True),
     Field("/mechanics/displacement", "(ny+1, nx+1, 2)", "float", "m",
           "particle displacement, x to the right, y down; particle (I, J) at [J, I, :]",
           DEF + M),
@@ -181,6 +189,9 @@ FIELDS: tuple[Field, ...] = (
           "lattice the model assumes", DEF),
     Field("/mechanics@large_displacement_over_R", "", "float", "-",
           "the validity limit of the small-displacement lattice, 0.5", DEF),
+    Field("/mechanics@non_unique_events", "", "int", "-",
+          "events after which the branch search found two or more stable equilibria",
+          N2, optional=True),
     Field("/snapshots/<k>/mechanics/displacement", "(ny+1, nx+1, 2)", "float", "m",
           "`/mechanics/displacement` at the snapshot", DEF, optional=True),
     Field("/snapshots/<k>/mechanics/overlap_horizontal", "(ny+1, nx)", "float", "m",
@@ -209,6 +220,15 @@ FIELDS: tuple[Field, ...] = (
           "throats raised to `mechanics.min_throat_radius`", M),
     Field("/mechanics@min_tangent_eigenvalue_over_K", "", "float", "-",
           "`newton_2d`: smallest tangent eigenvalue / K(h0); NaN for the chain models", M),
+    Field("/mechanics@energy", "", "float", "J",
+          "`newton_2d`: potential energy of the state (elastic Hertz energy minus the work of "
+          "the pressure loads); NaN for the chain models", M, optional=True),
+    Field("/mechanics@branches", "", "int", "-",
+          "`newton_2d`: stable equilibria the branch search found (>= 2: not unique, the "
+          "lowest-energy one is returned; 0: no search ran)", M, optional=True),
+    Field("/mechanics@other_branch_energy", "", "float", "J",
+          "`newton_2d`: lowest energy of the other stable equilibria found (NaN if none)",
+          M, optional=True),
 )
 
 FIELD_INDEX: dict[str, Field] = {f.path: f for f in FIELDS}

@@ -18,7 +18,8 @@ Models and options (anything else raises ValueError naming the option):
 "paper"         substeps (int >= 1, default 1), linear_range (0 < x <= 1, 0.25)
 "chain_exact"   tolerance (default 1e-14), max_iterations (default 60)
 "newton_2d"     tolerance (default 1e-10, residual / f(h0)), max_iterations (50),
-                stability ("eigenvalue" default, or "inertia")
+                stability ("eigenvalue" default, or "inertia"), branches ("lowest"
+                default: search other equilibria where contacts open, or "continue")
 ==============  ==============================================================
 """
 
@@ -70,7 +71,7 @@ MODELS = {
 _OPTIONS = {
     "paper": ("substeps", "linear_range"),
     "chain_exact": ("tolerance", "max_iterations"),
-    "newton_2d": ("tolerance", "max_iterations", "stability"),
+    "newton_2d": ("tolerance", "max_iterations", "stability", "branches"),
 }
 
 

@@ -35,7 +35,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import ArpackNoConvergence, eigsh, splu
 
-from .hertz import hertz_force, hertz_stiffness
+from .hertz import hertz_energy, hertz_force, hertz_stiffness
 from .lattice import Lattice
 
 __all__ = [
@@ -47,6 +47,8 @@ __all__ = [
     "force_residual",
     "tangent_matrix",
     "min_eigenvalue",
+    "softest_modes",
+    "potential_energy",
     "tangent_inertia",
     "spd_factor",
     "tangent_min_eigenvalue_over_K",
@@ -240,6 +242,55 @@ def min_eigenvalue(matrix, method: str = "auto", tolerance: float = 1e-10) -> fl
     except ArpackNoConvergence as exc:  # pragma: no cover - reported, never hidden
         raise RuntimeError(f"smallest tangent eigenvalue did not converge: {exc}") from exc
     return float(value[0])
+
+
+def softest_modes(matrix, count: int = 3, tolerance: float = 1e-10
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """The ``count`` algebraically smallest eigenpairs of a symmetric matrix.
+
+    Returns (values (k,), vectors (n, k), columns of unit 2-norm), values ascending, in the
+    matrix's units; k = min(count, n). Dense ``eigh`` up to ``DENSE_EIGEN_LIMIT`` rows,
+    else shift-invert Lanczos below the Gershgorin bound (as :func:`min_eigenvalue`).
+    Raises RuntimeError if Lanczos does not converge.
+    """
+    size = matrix.shape[0]
+    k = min(int(count), size)
+    if k <= 0:
+        return np.zeros(0), np.zeros((size, 0))
+    if size <= DENSE_EIGEN_LIMIT or k >= size - 1:
+        dense = matrix.toarray() if sp.issparse(matrix) else np.asarray(matrix)
+        values, vectors = np.linalg.eigh(dense)
+        return values[:k], vectors[:, :k]
+    matrix = sp.csc_matrix(matrix)
+    lower = _gershgorin_lower_bound(matrix)
+    magnitude = float(np.max(np.abs(matrix.diagonal())))
+    sigma = lower - 1e-3 * magnitude
+    try:
+        values, vectors = eigsh(matrix, k=k, sigma=sigma, which="LA", tol=tolerance,
+                                ncv=min(size - 1, max(40, 2 * k + 1)), maxiter=5000)
+    except ArpackNoConvergence as exc:  # pragma: no cover - reported, never hidden
+        raise RuntimeError(f"softest tangent modes did not converge: {exc}") from exc
+    order = np.argsort(values)
+    return values[order], vectors[:, order]
+
+
+def potential_energy(lattice: Lattice, displacement: np.ndarray, pressure_force: np.ndarray,
+                     geometry: ContactGeometry | None = None) -> float:
+    """Potential energy Pi(u) = sum_c W(h_c) - F . u (J) of the 2-D lattice.
+
+    W: Hertz elastic energy of each contact (0 where open); F: the dead pressure loads
+    (N, (ny+1, nx+1, 2), from :meth:`Lattice.pressure_forces`) working through the
+    displacement u (m). Stationary points of Pi are the equilibria (its gradient is minus
+    :func:`force_residual` on the free DOFs; wall DOFs have u = 0 and do no work); a stable
+    one is a local minimum. Of two equilibria under the same load, the one with the lower
+    Pi is the more stable branch.
+    """
+    if geometry is None:
+        geometry = contact_geometry(lattice, displacement)
+    stored = float(hertz_energy(geometry.overlap, lattice.R, lattice.E).sum())
+    work = float(np.sum(np.asarray(pressure_force, dtype=float)
+                        * np.asarray(displacement, dtype=float)))
+    return stored - work
 
 
 def _symmetric_ldl(matrix):

@@ -32,7 +32,8 @@ from .chains import (chain_displacement, chain_force_residual, solve_chains_exac
 from .hertz import hertz_energy, hertz_stiffness
 from .lattice import Lattice
 from .newton2d import (contact_geometry, contact_topology, force_residual, min_eigenvalue,
-                       spd_factor, split_overlaps, tangent_inertia, tangent_matrix)
+                       softest_modes, spd_factor, split_overlaps, tangent_inertia,
+                       tangent_matrix)
 
 __all__ = [
     "MechanicsState",
@@ -87,6 +88,15 @@ class MechanicsResult:
     stable: newton_2d: the 2-D tangent is positive definite; the chain models are
     always True because their kinematics contain no buckling mode (use
     ``tangent_min_eigenvalue_over_K`` for the 2-D stability of the lattice).
+    energy: newton_2d: potential energy Pi = sum W(h) - F . u of the returned state (J;
+    :func:`netmodel.mechanics.newton2d.potential_energy`); NaN for the chain models.
+    branches: newton_2d with ``branches="lowest"``: distinct stable equilibria the branch
+    search found under this load, the returned one included (>= 2: the equilibrium is not
+    unique); 0 when no search ran (no open contact, not converged, the open contacts
+    unchanged since the last solve, or ``branches="continue"``).
+    other_branch_energy: the lowest energy (J) among the other stable equilibria found
+    (NaN if none). branch_switched: the returned state is a lower-energy branch than the
+    one Newton's method reached from its warm start.
     """
 
     displacement: np.ndarray
@@ -100,6 +110,10 @@ class MechanicsResult:
     iterations: int
     min_tangent_eigenvalue_over_K: float
     stable: bool
+    energy: float = float("nan")
+    branches: int = 0
+    other_branch_energy: float = float("nan")
+    branch_switched: bool = False
 
 
 def _validate_positive_int(name: str, value, minimum: int = 1) -> int:
@@ -375,6 +389,39 @@ _ENERGY_SHIFTS = (1e-6, 1e-4, 1e-3, 1e-2, 1e-1, 1.0, 10.0)
 _SINGULAR_SHIFTS = (1e-10, 1e-7, 1e-4, 1e-1)
 _SMALLEST_STEP = 2.0 ** -20
 
+BRANCH_CHOICES = ("lowest", "continue")
+#: softest tangent modes along which the branch search perturbs a solution
+BRANCH_MODES = 3
+#: perturbation amplitudes along each mode, in units of max(max |u|, h0). A neighbouring
+#: branch reached by moving a floating segment (a chain detached at one end) across its gap
+#: lies about max |u| away: the two stable branches of the 12 x 12, eps0 = 0.001 stability
+#: case are 1.1 max |u| apart, and only the amplitude 2 trials reach the second one
+BRANCH_AMPLITUDES = (0.5, 1.0, 2.0)
+#: two converged solves are one branch when they differ by at most this many h0 (max norm):
+#: solves of one equilibrium to the residual tolerance tol (1e-10 f(h0)) differ by about
+#: tol f(h0) / (lambda_min K0) = tol h0 / (1.5 lambda_min / K0), below 1e-5 h0 for
+#: lambda_min >= 1e-5 K0, while a branch with another set of open contacts is O(h0) away
+BRANCH_DISTINCT_H0 = 1e-4
+#: energy-descent iterations per branch trial (the trials above took 6-105)
+BRANCH_MAX_ITERATIONS = 200
+#: a branch whose particles moved more than this many R is not taken: it is off the fixed
+#: lattice and contact list the model assumes (netmodel.coupling.LARGE_DISPLACEMENT)
+BRANCH_MAX_DISPLACEMENT_OVER_R = 0.5
+#: Levenberg-Marquardt shift range of the energy descent, in units of K(h0)
+_LM_SHIFT_MIN, _LM_SHIFT_MAX = 1e-6, 1e6
+#: step fractions tried along one descent direction before the shift is raised
+_LM_STEPS = (1.0, 0.5, 0.25)
+
+
+@dataclass(frozen=True, eq=False)
+class _Branch:
+    u: np.ndarray            # full flat displacement (m)
+    residual: np.ndarray     # free-DOF residual (N)
+    geometry: object
+    energy: float            # J
+    magnitude: float         # J, scale of the energy's rounding
+    stable: bool
+
 
 class Newton2DSolver:
     """Full 2-D Hertz equilibrium (rotating normals, geometric stiffness), Newton's method.
@@ -414,12 +461,31 @@ class Newton2DSolver:
     force balance but is not a physical equilibrium of a frictionless packing.
     Overlaps are the 2-D ones, h = 2a - |X_q - X_p|; only lattice neighbours
     are contacts, so a collapsed state (|u| ~ R) is outside the model.
+
+    Non-unique equilibria (branches="lowest", the default). Where contacts are open a
+    chain segment can float (force-free along its chain) and rest against either end:
+    two or more stable equilibria under one load, with different sets of open contacts
+    and different energies. Newton's method returns whichever its start leads to. After a
+    converged solve with open contacts whose set of open contacts differs from that of the
+    warm start, the solver searches for other branches: it perturbs the solution along each
+    of the BRANCH_MODES softest tangent modes, by +-BRANCH_AMPLITUDES x max(max |u|, h0),
+    and descends the energy from each start (Newton with a Levenberg-Marquardt shift,
+    accepting only steps that lower Pi, so each trial ends at a local minimum). Distinct
+    stable minima (more than BRANCH_DISTINCT_H0 h0 apart, within
+    BRANCH_MAX_DISPLACEMENT_OVER_R R) are the branches; the one with the lowest Pi is
+    returned (the first one reached on a tie) and ``branches``, ``other_branch_energy``
+    and ``branch_switched`` say what was found. A converged unstable stationary point with
+    open contacts (e.g. a symmetric state at a pitchfork) is replaced by the lowest stable
+    branch found, if any. The search cannot prove that no other branch exists.
+    branches="continue" keeps the branch Newton reached (the quasi-static continuation
+    along the sequence of loads) and runs no search.
     """
 
     model = "newton_2d"
 
     def __init__(self, lattice: Lattice, *, tolerance: float = 1e-10,
-                 max_iterations: int = 50, stability: str = "eigenvalue") -> None:
+                 max_iterations: int = 50, stability: str = "eigenvalue",
+                 branches: str = "lowest") -> None:
         if not isinstance(lattice, Lattice):
             raise ValueError(f"lattice must be a netmodel.mechanics.Lattice, got {type(lattice)!r}")
         self.lattice = lattice
@@ -429,9 +495,14 @@ class Newton2DSolver:
             raise ValueError(f"mechanics option stability must be one of {STABILITY_CHECKS}, "
                              f"got {stability!r}")
         self.stability = stability
+        if branches not in BRANCH_CHOICES:
+            raise ValueError(f"mechanics option branches must be one of {BRANCH_CHOICES}, "
+                             f"got {branches!r}")
+        self.branches = branches
         self.state = MechanicsState.prestressed(lattice)
         self._topology = contact_topology(lattice)
         self._warm_start = self.state.displacement.copy()
+        self._warm_open = np.zeros(self._topology.first.size, dtype=bool)
 
     # ---- pieces -------------------------------------------------------------
     def _evaluate(self, u_flat, pressure_force_free):
@@ -479,6 +550,103 @@ class Newton2DSolver:
             return None
         du = lu.solve(residual)
         return du if np.all(np.isfinite(du)) else None
+
+    def _minimise_energy(self, u, pressure_force_free, max_iterations):
+        """Descend Pi from full flat displacement u (m) to a local minimum.
+
+        Newton steps on K_t + mu K(h0) I with a Levenberg-Marquardt shift mu >= 0 (0 when
+        K_t is positive definite, raised tenfold when the step, halved twice, does not
+        lower Pi enough (Armijo, with a rounding slack), lowered tenfold on every accepted
+        step). Returns (branch or None if it did not reach the tolerance,
+        iterations).
+        """
+        lat = self.lattice
+        free = self._topology.free_dofs
+        k0 = lat.initial_contact_stiffness
+        force_scale = lat.initial_contact_force
+        identity = sp.identity(free.size, format="csc")
+        r, geometry, energy, magnitude = self._evaluate(u, pressure_force_free)
+        mu = 0.0
+        for iteration in range(max_iterations + 1):
+            if r.size == 0 or float(np.max(np.abs(r))) / force_scale <= self.tolerance:
+                return _Branch(u, r, geometry, energy, magnitude, False), iteration
+            if iteration == max_iterations:
+                break
+            tangent = tangent_matrix(lat, u.reshape(lat.particle_shape), geometry)
+            lu = spd_factor(tangent) if mu == 0.0 else None
+            if lu is None and mu == 0.0:
+                mu = _LM_SHIFT_MIN
+            while lu is None:
+                if mu > _LM_SHIFT_MAX:
+                    return None, iteration
+                lu = spd_factor((tangent + mu * k0 * identity).tocsc())
+                if lu is None:
+                    mu *= 10.0
+            du = lu.solve(r)
+            slack = 64.0 * np.finfo(float).eps * magnitude
+            accepted = False
+            for step in _LM_STEPS if np.all(np.isfinite(du)) else ():
+                trial = u.copy()
+                trial[free] += step * du
+                r_t, g_t, energy_t, magnitude_t = self._evaluate(trial, pressure_force_free)
+                if (np.isfinite(energy_t)
+                        and energy_t <= energy - 1e-4 * step * float(np.dot(r, du)) + slack):
+                    accepted = True
+                    break
+            if accepted:
+                u, r, geometry, energy, magnitude = trial, r_t, g_t, energy_t, magnitude_t
+                mu = 0.0 if mu <= _LM_SHIFT_MIN else mu / 10.0
+            else:
+                mu = max(10.0 * mu, _LM_SHIFT_MIN)
+                if mu > _LM_SHIFT_MAX:
+                    return None, iteration
+        return None, max_iterations
+
+    def _search_branches(self, start: _Branch, pressure_force_free):
+        """Other stable equilibria near ``start`` (see the class docstring).
+
+        Returns (chosen branch, stable energies found (J), ascending, switched).
+        """
+        lat = self.lattice
+        free = self._topology.free_dofs
+        tangent = tangent_matrix(lat, start.u.reshape(lat.particle_shape), start.geometry)
+        try:
+            _, vectors = softest_modes(tangent, BRANCH_MODES)
+        except RuntimeError:
+            return start, ([start.energy] if start.stable else []), False
+        scale = max(float(np.max(np.abs(start.u))), lat.h0)
+        found = [start]
+        for mode in vectors.T:
+            mode = mode / np.max(np.abs(mode))
+            for sign in (1.0, -1.0):
+                for amplitude in BRANCH_AMPLITUDES:
+                    trial = start.u.copy()
+                    trial[free] += sign * amplitude * scale * mode
+                    branch, _ = self._minimise_energy(trial, pressure_force_free,
+                                                      BRANCH_MAX_ITERATIONS)
+                    if branch is None:
+                        continue
+                    u = branch.u.reshape(-1, 2)
+                    if (float(np.sqrt(np.max(np.einsum("ij,ij->i", u, u)))) / lat.R
+                            > BRANCH_MAX_DISPLACEMENT_OVER_R):
+                        continue
+                    if any(float(np.max(np.abs(branch.u - b.u))) <= BRANCH_DISTINCT_H0 * lat.h0
+                           for b in found):
+                        continue
+                    t = tangent_matrix(lat, branch.u.reshape(lat.particle_shape),
+                                       branch.geometry)
+                    if spd_factor(t) is None:
+                        continue
+                    found.append(_Branch(branch.u, branch.residual, branch.geometry,
+                                         branch.energy, branch.magnitude, True))
+        stable = [b for b in found if b.stable]
+        if not stable:
+            return start, [], False
+        best = min(stable, key=lambda b: b.energy)   # min keeps the first on a tie
+        slack = 64.0 * np.finfo(float).eps * max(b.magnitude for b in found)
+        if start.stable and not best.energy < start.energy - slack:
+            best = start
+        return best, sorted(b.energy for b in stable), best is not start
 
     # ---- driver ---------------------------------------------------------------
     def solve(self, pressure) -> MechanicsResult:
@@ -529,9 +697,43 @@ class Newton2DSolver:
             residual = float(np.max(np.abs(r))) / force_scale
             converged = residual <= self.tolerance
 
+        n_branches, other_energy, switched = 0, float("nan"), False
+        open_now = geometry.overlap <= 0.0
+        if not converged and self.branches == "lowest" and np.any(open_now):
+            # Newton's globalisation failed where contacts open (several branches compete):
+            # descend the energy from the same start instead; a local minimum inside the
+            # model's validity is an equilibrium like any other
+            start = self._warm_start.reshape(-1).copy()
+            rescued, steps = self._minimise_energy(start, pressure_force_free,
+                                                   BRANCH_MAX_ITERATIONS)
+            if rescued is not None:
+                moved = rescued.u.reshape(-1, 2)
+                if (float(np.sqrt(np.max(np.einsum("ij,ij->i", moved, moved)))) / lat.R
+                        <= BRANCH_MAX_DISPLACEMENT_OVER_R):
+                    u, r, geometry = rescued.u, rescued.residual, rescued.geometry
+                    energy, magnitude = rescued.energy, rescued.magnitude
+                    iterations += steps
+                    residual = float(np.max(np.abs(r))) / force_scale if r.size else 0.0
+                    converged = True
+                    open_now = geometry.overlap <= 0.0
+        if (converged and self.branches == "lowest" and np.any(open_now)
+                and not np.array_equal(open_now, self._warm_open)):
+            start = _Branch(u, r, geometry, energy, magnitude,
+                            spd_factor(tangent_matrix(lat, u.reshape(lat.particle_shape),
+                                                      geometry)) is not None)
+            chosen, energies, switched = self._search_branches(start, pressure_force_free)
+            n_branches = len(energies)
+            u, r, geometry, energy = chosen.u, chosen.residual, chosen.geometry, chosen.energy
+            residual = float(np.max(np.abs(r))) / force_scale if r.size else 0.0
+            others = list(energies)
+            if chosen.stable and chosen.energy in others:
+                others.remove(chosen.energy)
+            other_energy = min(others) if others else float("nan")
+
         displacement = u.reshape(lat.particle_shape)
         if converged:
             self._warm_start = displacement.copy()
+            self._warm_open = geometry.overlap <= 0.0
         overlap_h, overlap_v = split_overlaps(lat, geometry.overlap)
         self.state = MechanicsState(displacement=displacement.copy(),
                                     overlap_horizontal=overlap_h.copy(),
@@ -559,4 +761,6 @@ class Newton2DSolver:
             overlap_vertical=overlap_v.copy(), open_contacts=open_contacts,
             max_displacement_over_R=max_u, fallbacks=0, converged=bool(converged),
             residual=residual, iterations=iterations,
-            min_tangent_eigenvalue_over_K=eigenvalue, stable=bool(stable))
+            min_tangent_eigenvalue_over_K=eigenvalue, stable=bool(stable),
+            energy=float(energy), branches=n_branches, other_branch_energy=other_energy,
+            branch_switched=bool(switched))

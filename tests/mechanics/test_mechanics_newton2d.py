@@ -187,3 +187,103 @@ def test_overlaps_at_zero_displacement_are_exactly_h0():
     plain = lat.lattice_spacing - np.linalg.norm(x[topo.second] - x[topo.first], axis=1)
     # the plain formula itself carries eps * |x| ~ 4e-21 m of rounding here
     np.testing.assert_allclose(g.overlap, plain, rtol=0, atol=1e-20)
+
+
+# ---- non-unique equilibria: the branch search -------------------------------------------
+def independent_energy(lattice, displacement, pressure):
+    """Potential energy (J) contact by contact in plain Python: sum (2/5) c h^{5/2} over the
+    lattice neighbour pairs (h = 2a - |X_q - X_p| > 0) minus the work F . u of the loads."""
+    c = C_HERTZ_FACTOR * np.sqrt(lattice.R / 2) * lattice.E
+    x = lattice.initial_positions + displacement
+    stored = 0.0
+    for J in range(lattice.ny + 1):
+        for I in range(lattice.nx + 1):
+            for q in ((J, I + 1), (J + 1, I)):
+                if q[0] <= lattice.ny and q[1] <= lattice.nx:
+                    h = 2 * lattice.a - np.hypot(*(x[q] - x[J, I]))
+                    stored += 0.4 * c * h ** 2.5 if h > 0 else 0.0
+    return stored - float(np.sum(lattice.pressure_forces(pressure) * displacement))
+
+
+def mirror_y(displacement):
+    """The displacement field reflected about the lattice's horizontal mid-line."""
+    out = displacement[::-1].copy()
+    out[..., 1] *= -1.0
+    return out
+
+
+def free_force(lattice, displacement, pressure):
+    """Largest independent net force on a free DOF / f(h0)."""
+    net = independent_net_force(lattice, displacement, pressure)
+    return np.max(np.abs(net[lattice.free_dof_mask])) / lattice.initial_contact_force
+
+
+def centre_pore_pressure(n=3):
+    """One liquid pore at the centre of an n x n medium (n odd), the rest air: a load with
+    the lattice's mirror symmetries."""
+    pressure = np.zeros((n, n))
+    pressure[n // 2, n // 2] = P_LIQUID
+    return pressure
+
+
+def test_symmetric_pitchfork_takes_a_stable_branch_and_reports_its_mirror_twin():
+    """3 x 3 pores, eps0 = 0.001, one liquid pore at the centre: it pulls its four corner
+    particles together with ~30 f(h0), their contacts to the walls open, and the four turn
+    like a pinwheel one way or the other. Newton from the pre-stressed state stops on an
+    unstable stationary point (the tangent is indefinite). The branch search must return a
+    stable equilibrium of lower energy; by the load's mirror symmetry the reflected state is
+    an equilibrium too, distinct, with the same energy, so the search must report >= 2
+    branches with the other branch's energy equal to the kept one's."""
+    lat = make_lattice(3, 0.001)
+    pressure = centre_pore_pressure()
+    newton = make_solver("newton_2d", lat, branches="continue").solve(pressure)
+    assert newton.converged and not newton.stable and newton.branches == 0
+    chosen = make_solver("newton_2d", lat).solve(pressure)
+    assert chosen.converged and chosen.stable and chosen.min_tangent_eigenvalue_over_K > 0
+    assert chosen.branch_switched
+    # residual and energy from the independent contact-by-contact code: the solver's
+    # tolerance 1e-10 f(h0); energies to rounding (1e-12 relative: sums of ~40 terms)
+    u = chosen.displacement
+    assert free_force(lat, u, pressure) <= 1e-10
+    energy = independent_energy(lat, u, pressure)
+    assert chosen.energy == pytest.approx(energy, rel=1e-12, abs=0)
+    assert energy < independent_energy(lat, newton.displacement, pressure)
+    twin = mirror_y(u)
+    assert free_force(lat, twin, pressure) <= 1e-9     # tolerance + rounding of the mirror
+    assert independent_energy(lat, twin, pressure) == pytest.approx(energy, rel=1e-12, abs=0)
+    assert np.max(np.abs(twin - u)) > 0.5 * np.max(np.abs(u))      # a different state
+    assert chosen.branches >= 2
+    assert chosen.other_branch_energy == pytest.approx(energy, rel=1e-12, abs=0)
+
+
+def test_branch_choice_follows_the_load_asymmetry():
+    """Break the mirror symmetry with a small pressure in the pore above the centre: the two
+    twin branches now differ in energy and the search keeps the lower one. Reflecting the
+    load must reflect the choice (a choice by order of discovery would not follow it): the
+    two answers are mirror images to 1e-6 of max |u| (each solve is converged to 1e-10
+    f(h0) with lambda_min > 0.1 K0, so they differ by ~1e-10 h0 / 0.15 ~ 1e-10 max |u|)."""
+    lat = make_lattice(3, 0.001)
+    pressure = centre_pore_pressure()
+    pressure[0, 1] = 1e-3 * P_LIQUID
+    first = make_solver("newton_2d", lat).solve(pressure)
+    second = make_solver("newton_2d", lat).solve(pressure[::-1].copy())
+    for result in (first, second):
+        assert result.converged and result.stable and result.branches >= 2
+        assert result.min_tangent_eigenvalue_over_K > 0.1
+        # the other twin is now strictly higher: by more than rounding (1e-12 relative)
+        assert result.other_branch_energy > result.energy + 1e-12 * abs(result.energy)
+    scale = np.max(np.abs(first.displacement))
+    assert np.max(np.abs(mirror_y(first.displacement) - second.displacement)) <= 1e-6 * scale
+
+
+def test_continue_keeps_the_branch_newton_reaches():
+    """branches='continue' runs no search: the answer is Newton's, and reports none."""
+    lat = make_lattice(3, 0.001)
+    pressure = centre_pore_pressure()
+    plain = make_solver("newton_2d", lat, branches="continue").solve(pressure)
+    assert plain.branches == 0 and not plain.branch_switched
+    assert np.isnan(plain.other_branch_energy)
+    assert plain.energy == pytest.approx(independent_energy(lat, plain.displacement, pressure),
+                                         rel=1e-12, abs=0)
+    with pytest.raises(ValueError, match="branches must be one of"):
+        make_solver("newton_2d", lat, branches="all")
