@@ -85,13 +85,20 @@ class SolverRun:
     fallbacks: int
     max_displacement_over_R: float
     min_tangent_eigenvalue_over_K: float
+    energy: float = float("nan")
+    branches: int = 0
+    other_branch_energy: float = float("nan")
+    branch_switched: bool = False
 
     def attrs(self) -> dict:
         out = dict(model=self.model, wall_time_s=self.wall_time_s, repeats=self.repeats,
                    converged=self.converged, stable=self.stable, residual=self.residual,
                    open_contacts=self.open_contacts, fallbacks=self.fallbacks,
                    max_displacement_over_R=self.max_displacement_over_R,
-                   min_tangent_eigenvalue_over_K=self.min_tangent_eigenvalue_over_K)
+                   min_tangent_eigenvalue_over_K=self.min_tangent_eigenvalue_over_K,
+                   energy=self.energy, branches=self.branches,
+                   other_branch_energy=self.other_branch_energy,
+                   branch_switched=self.branch_switched)
         out.update({f"option_{k}": v for k, v in self.options.items()})
         return out
 
@@ -116,7 +123,10 @@ def run_solver(lattice, pressure: np.ndarray, name: str, min_time_s: float = 0.2
         repeats=len(times), converged=bool(res.converged), stable=bool(res.stable),
         residual=float(res.residual), open_contacts=int(res.open_contacts),
         fallbacks=int(res.fallbacks), max_displacement_over_R=float(res.max_displacement_over_R),
-        min_tangent_eigenvalue_over_K=float(res.min_tangent_eigenvalue_over_K))
+        min_tangent_eigenvalue_over_K=float(res.min_tangent_eigenvalue_over_K),
+        energy=float(res.energy), branches=int(res.branches),
+        other_branch_energy=float(res.other_branch_energy),
+        branch_switched=bool(res.branch_switched))
 
 
 def run_solvers(lattice, pressure, names=SOLVER_NAMES, **timing) -> dict[str, SolverRun]:
@@ -179,7 +189,12 @@ class DemEquilibrium:
                     n_contacts=sum(r.n_contacts for r in runs),
                     n_extra_contacts=sum(len(r.extra_contacts) for r in runs),
                     n_missing_contacts=sum(len(r.missing_contacts) for r in runs),
-                    yade_version=runs[0].yade_version, precision=runs[0].precision)
+                    yade_version=runs[0].yade_version, precision=runs[0].precision,
+                    buckling_criterion=next((r.buckling_criterion for r in runs
+                                             if r.buckling_criterion), ""),
+                    perturbation_growth=float(np.nanmax([r.perturbation_growth for r in runs]))
+                    if any(np.isfinite(r.perturbation_growth) for r in runs) else float("nan"),
+                    ramp_stages=max(r.ramp_stages for r in runs))
 
 
 def run_attrs(run: DemResult, tolerance: float) -> dict:
@@ -189,7 +204,9 @@ def run_attrs(run: DemResult, tolerance: float) -> dict:
                 wall_time_s=run.wall_time, total_time_s=run.total_time,
                 setup_time_s=run.setup_time, dt=run.dt, max_disp_over_R=run.max_disp_over_R,
                 n_contacts=run.n_contacts, n_extra_contacts=len(run.extra_contacts),
-                n_missing_contacts=len(run.missing_contacts), n_bodies=run.problem.n_bodies)
+                n_missing_contacts=len(run.missing_contacts), n_bodies=run.problem.n_bodies,
+                buckling_criterion=run.buckling_criterion,
+                perturbation_growth=run.perturbation_growth, ramp_stages=run.ramp_stages)
 
 
 def dem_equilibrium(medium: Medium, forces: np.ndarray, kind: str, tolerance: float = 1e-12,
@@ -287,6 +304,57 @@ def dem_scales(ref: DemEquilibrium, medium: Medium) -> dict:
                                                                         dem_h.ravel()])))))
 
 
+def dem_in_model(ref: DemEquilibrium, medium: Medium, forces: np.ndarray) -> dict:
+    """The converged lattice DEM state seen through netmodel's 2-D lattice equations.
+
+    energy: potential energy Pi = sum W(h) - F . u at the DEM displacement (J,
+    :func:`netmodel.mechanics.newton2d.potential_energy`), comparable with newton_2d's;
+    model_residual: netmodel's force residual there / f(h0) (small: the DEM state is an
+    equilibrium of the model); model_min_eigenvalue_over_K: smallest eigenvalue of the
+    model's tangent there / K(h0) (> 0: a stable equilibrium of the model). Empty unless
+    the lattice DEM converged.
+    """
+    if ref.kind != "lattice" or not ref.converged:
+        return {}
+    from netmodel.mechanics.newton2d import (force_residual, min_eigenvalue, potential_energy,
+                                             tangent_matrix)
+    lattice = medium.lattice()
+    u = ref.displacement
+    r = force_residual(lattice, u, forces)[lattice.free_dof_mask]
+    return dict(energy=potential_energy(lattice, u, forces),
+                model_residual=float(np.max(np.abs(r), initial=0.0))
+                / lattice.initial_contact_force,
+                model_min_eigenvalue_over_K=min_eigenvalue(tangent_matrix(lattice, u))
+                / lattice.initial_contact_stiffness)
+
+
+def kinematic_check(run_displacement, chain_exact_displacement, ref: DemEquilibrium,
+                    medium: Medium) -> dict:
+    """A chain-model state against the lattice DEM, in the norm of the kinematic bound.
+
+    dem_check.theory: to first order in the load, with every contact closed, the lattice
+    equilibrium is u_L = u_c + delta with ||delta||_2 <= a_max ||u_c||_2 (u_c the exact
+    chain equilibrium, a_max = rho t_max / (d_1 - rho t_max) the worst modal amplification
+    of the transverse stiffness the chains omit). A chain-model state u_s = u_c + tau (tau
+    its own linearisation or path error, measured against chain_exact) is then within
+    ||tau|| + a_max ||u_c|| of u_L. Returns lattice_displacement_l2 =
+    ||u_s - u_L||_2 / ||u_c||_2 and lattice_kinematic_bound = a_max + ||tau||_2 / ||u_c||_2
+    (dimensionless); NaN where the DEM did not converge, u_c = 0, or the pre-stressed lattice
+    is unstable (then a_max is no bound).
+    """
+    nan = dict(lattice_displacement_l2=float("nan"), lattice_kinematic_bound=float("nan"))
+    if ref.kind != "lattice" or not ref.converged:
+        return nan
+    norm_c = float(np.linalg.norm(chain_exact_displacement))
+    a_max = theory.kinematic_amplification_max(medium.nx, medium.ny, medium.eps0)
+    if not (norm_c > 0 and np.isfinite(a_max) and a_max > 0):
+        return nan
+    u = np.asarray(run_displacement)
+    return dict(lattice_displacement_l2=float(np.linalg.norm(u - ref.displacement)) / norm_c,
+                lattice_kinematic_bound=a_max + float(np.linalg.norm(
+                    u - chain_exact_displacement)) / norm_c)
+
+
 def eq7_on_dem(ref: DemEquilibrium, medium: Medium) -> dict:
     """Eq. 7 applied to the DEM overlaps against the DEM's exact r_geo change (m).
 
@@ -343,7 +411,10 @@ def yade_tolerance_curve(ref: DemEquilibrium, newton: SolverRun | None = None) -
     run = ref.runs["lattice"]
     final = run.displacement
     scale = float(np.max(np.linalg.norm(final, axis=-1)))
-    fixed = run.total_time - run.wall_time
+    # fixed cost of a run: everything but the stepping to convergence (and the stability
+    # kick after it, which a run stopped at a checkpoint's tolerance would also make)
+    fixed = run.total_time - run.wall_time - (run.perturbation_time
+                                              if np.isfinite(run.perturbation_time) else 0.0)
     rows = []
     for c in run.checkpoints:
         d = np.linalg.norm(c.displacement - final, axis=-1)
@@ -385,6 +456,8 @@ class Case:
     scales: dict = field(default_factory=dict)
     stored: dict | None = None
     wall_time_s: float = 0.0
+    dem_model: dict = field(default_factory=dict)
+    kinematic: dict = field(default_factory=dict)
 
 
 def stability_info(medium: Medium) -> dict:
@@ -436,6 +509,18 @@ def run_case(name: str, medium: Medium, load: Load, kinds=("lattice", "chains"),
         curve = yade_tolerance_curve(dem["lattice"], runs.get("newton_2d"))
     eq7 = {k: eq7_on_dem(d, medium) for k, d in dem.items() if d.converged}
     scales = {k: dem_scales(d, medium) for k, d in dem.items()}
+    dem_model = {k: dem_in_model(d, medium, forces) for k, d in dem.items()}
+    kinematic = {}
+    if "lattice" in dem and "chain_exact" in runs:
+        u_c = runs["chain_exact"].displacement
+        for s, r in runs.items():
+            if r.model != "newton_2d":
+                kinematic[s] = kinematic_check(r.displacement, u_c, dem["lattice"], medium)
+        if (stored is not None and "displacement" in stored
+                and stored.get("model") in ("paper", "chain_exact")):
+            kinematic["stored"] = kinematic_check(stored["displacement"], u_c, dem["lattice"],
+                                                  medium)
     return Case(name=name, medium=medium, load=load, forces=forces, dem=dem, solvers=runs,
                 errors=errors, stability=stability_info(medium), yade_curve=curve,
-                eq7_dem=eq7, scales=scales, stored=stored, wall_time_s=time.monotonic() - t0)
+                eq7_dem=eq7, scales=scales, stored=stored, wall_time_s=time.monotonic() - t0,
+                dem_model=dem_model, kinematic=kinematic)

@@ -31,6 +31,13 @@ target folder and renamed when complete.
     /dem/throat_radius_change_vertical   (ny, nx) m    r_geo(h_DEM) - r_geo(h0)
     /dem/throat_radius_change_horizontal (ny, nx-1) m
     /dem                  attrs kind, status ("converged" | "buckled" | "not_converged"),
+                          buckling_criterion (for buckled: "converged_off_lattice" |
+                          "runaway" | "perturbation_grew", else ""), perturbation_growth
+                          (how far the packing moved after the stability kick, in kicks),
+                          ramp_stages (load increments), energy (J, netmodel's potential
+                          energy at the DEM state), model_residual (netmodel's force residual
+                          there / f(h0)), model_min_eigenvalue_over_K (netmodel's tangent
+                          there), the last three for a converged lattice only,
                           message, tolerance (requested), residual, residual_hertz, steps,
                           wall_time_s (stepping), total_time_s (subprocesses), max_disp_over_R,
                           n_contacts, n_extra_contacts, n_missing_contacts, yade_version,
@@ -41,11 +48,16 @@ target folder and renamed when complete.
     /dem/runs/<run>       attrs of each YADE run (<run> = lattice | chain_x | chain_y):
                           status, message, tolerance (used), residual, residual_hertz, steps,
                           wall_time_s, total_time_s, setup_time_s, dt, max_disp_over_R,
-                          n_contacts, n_extra_contacts, n_missing_contacts, n_bodies
+                          n_contacts, n_extra_contacts, n_missing_contacts, n_bodies,
+                          buckling_criterion, perturbation_growth, ramp_stages
     /netmodel/<solver>/displacement, overlap_horizontal, overlap_vertical   (as /dem)
     /netmodel/<solver>    attrs model, option_<name>, wall_time_s (median solve), repeats,
                           converged, stable, residual, open_contacts, fallbacks,
-                          max_displacement_over_R, min_tangent_eigenvalue_over_K, and the
+                          max_displacement_over_R, min_tangent_eigenvalue_over_K, energy,
+                          branches, other_branch_energy, branch_switched (newton_2d's branch
+                          search; NaN / 0 for the chain models), for the chain models and
+                          a chain-model stored state lattice_displacement_l2 and
+                          lattice_kinematic_bound (compare.kinematic_check), and the
                           errors <kind>_<error> against /dem, <error> one of
                           displacement_max, displacement_rms, overlap_max, overlap_rms,
                           aperture_eq7_max, aperture_eq7_rms, aperture_exact_max,
@@ -138,6 +150,7 @@ def _write_dem(g: h5py.Group, dem: DemEquilibrium, case: Case) -> None:
     _attrs(g, dem.attrs())
     _attrs(g, case.scales.get(dem.kind, {}))
     _attrs(g, {f"eq7_{k}": v for k, v in case.eq7_dem.get(dem.kind, {}).items()})
+    _attrs(g, case.dem_model.get(dem.kind, {}))
     runs = g.create_group("runs")
     for name, run in dem.runs.items():
         _attrs(runs.create_group(name), run_attrs(run, dem.tolerances[name]))
@@ -162,6 +175,7 @@ def write_case(g: h5py.Group, case: Case, dem_groups: dict) -> None:
         _attrs(s, run.attrs())
         for kind, errs in case.errors[name].items():
             _attrs(s, {f"{kind}_{k}": errs[k] for k in ERROR_NAMES})
+        _attrs(s, case.kinematic.get(name, {}))
     if case.stored is not None and "stored" in case.errors:
         s = net.create_group("stored")
         for k in ("displacement", "overlap_horizontal", "overlap_vertical"):
@@ -170,6 +184,7 @@ def write_case(g: h5py.Group, case: Case, dem_groups: dict) -> None:
         s.attrs["model"] = str(case.stored.get("model", ""))
         for kind, errs in case.errors["stored"].items():
             _attrs(s, {f"{kind}_{k}": errs[k] for k in ERROR_NAMES})
+        _attrs(s, case.kinematic.get("stored", {}))
     c = case.yade_curve
     if c is not None:
         y = g.create_group("yade_tolerance")

@@ -51,8 +51,33 @@ class DemSettings:
         density: sphere density (kg/m^3). Only rescales time: with O.dt tied to
             PWaveTimeStep() the number of steps does not depend on it.
         dt_factor: O.dt = dt_factor * utils.PWaveTimeStep().
-        buckle_threshold: "left the lattice" when any particle moved farther than this
-            many radii from its initial position.
+        buckle_threshold: the full-load equilibrium "left the lattice" (status buckled,
+            criterion ``converged_off_lattice``) when a particle sits farther than this many
+            radii from its initial position: the validity limit of the small-displacement
+            lattice (netmodel's LARGE_DISPLACEMENT, 0.5).
+        ramp_stages: the load is applied in this many equal increments, each brought to
+            ``stage_tolerance`` before the next (quasi-static); 1 = all at once (the dynamic
+            overshoot of a sudden load can then carry a stable packing past the threshold).
+        stage_tolerance: residual at which an intermediate load stage counts as settled:
+            at 1e-2 of the mean contact force the packing is near its equilibrium for that
+            load, so the next stage starts from rest and any overshoot is that of one
+            increment (1 / ramp_stages of the load), not of the whole load.
+        runaway_threshold: stop as buckled (criterion ``runaway``) once a particle moved
+            farther than this many radii while stepping: at 2 R it has left its site by a
+            whole diameter and no lattice equilibrium is that far.
+        perturbation: after convergence every free DOF is kicked by up to this many h0
+            (uniform random, fixed seed) and the packing re-equilibrated. 1e-3 h0 changes
+            contact forces by ~0.15 %, linear about the equilibrium, yet 1e6 x above the
+            ~1e-10 h0 that a converged state is known to (residual 1e-12 f / lambda K).
+            0 = no test.
+        perturbation_tolerance: residual to which the kicked packing is re-equilibrated:
+            enough to tell "came back" from "moved away" (at 1e-9 of the mean contact force it
+            sits within ~1e-9 h0 / (1.5 lambda / K) of its equilibrium, below 1e-5 kicks for
+            lambda >= 1e-4 K), at a fraction of the steps to 1e-12.
+        perturbation_growth_limit: the kick "grew" when the packing ended farther than this
+            many kicks from where it was: a stable equilibrium comes back to within the
+            convergence noise (growth ~1e-6), an unstable one moves to another equilibrium
+            O(h0) or more away (growth >= 1e3); 10 separates the two.
         chunk_steps: steps between two convergence checks.
         threads: OMP_NUM_THREADS of the worker (1 is fastest for these small scenes).
     """
@@ -61,6 +86,12 @@ class DemSettings:
     density: float = DEFAULT_DENSITY
     dt_factor: float = 0.5
     buckle_threshold: float = 0.5
+    ramp_stages: int = 10
+    stage_tolerance: float = 1e-2
+    runaway_threshold: float = 2.0
+    perturbation: float = 1e-3
+    perturbation_tolerance: float = 1e-9
+    perturbation_growth_limit: float = 10.0
     chunk_steps: int = 100
     threads: int = 1
 
@@ -73,6 +104,21 @@ class DemSettings:
             raise ValueError(f"dt_factor {self.dt_factor} must be in (0, 1]")
         if not self.buckle_threshold > 0:
             raise ValueError(f"buckle_threshold {self.buckle_threshold} must be > 0 (radii)")
+        if not (int(self.ramp_stages) == self.ramp_stages and self.ramp_stages >= 1):
+            raise ValueError(f"ramp_stages {self.ramp_stages} must be an integer >= 1")
+        if not 0 < self.stage_tolerance < 1:
+            raise ValueError(f"stage_tolerance {self.stage_tolerance} must be in (0, 1)")
+        if not self.runaway_threshold >= self.buckle_threshold:
+            raise ValueError(f"runaway_threshold {self.runaway_threshold} must be >= "
+                             f"buckle_threshold {self.buckle_threshold} (radii)")
+        if not 0 <= self.perturbation < 1:
+            raise ValueError(f"perturbation {self.perturbation} must be in [0, 1) (h0)")
+        if not 0 < self.perturbation_tolerance < 1:
+            raise ValueError(f"perturbation_tolerance {self.perturbation_tolerance} must be in "
+                             f"(0, 1)")
+        if not self.perturbation_growth_limit > 1:
+            raise ValueError(f"perturbation_growth_limit {self.perturbation_growth_limit} "
+                             f"must be > 1")
         if not (int(self.chunk_steps) == self.chunk_steps and self.chunk_steps >= 1):
             raise ValueError(f"chunk_steps {self.chunk_steps} must be an integer >= 1")
         if not (int(self.threads) == self.threads and self.threads >= 1):
@@ -86,6 +132,15 @@ class DemResult:
     Attributes:
         status: converged | not_converged | buckled.
         message: one line from the worker.
+        buckling_criterion: for buckled: which test decided, ``converged_off_lattice``
+            (the full-load equilibrium is more than buckle_threshold R off the lattice),
+            ``runaway`` (a particle passed runaway_threshold R while stepping) or
+            ``perturbation_grew`` (the equilibrium did not recover from a small kick);
+            "" otherwise (see :class:`DemSettings`).
+        perturbation_growth: how far the packing moved after the stability kick, in kicks
+            (NaN when not tested). perturbation_time: s of stepping after the kick (not in
+            wall_time, which ends at convergence; NaN when the state changed or untested).
+            ramp_stages: load increments used.
         displacement: (ny+1, nx+1, 2) displacement from the initial state (m).
         overlap_horizontal: (ny+1, nx) overlaps of (I,J)-(I+1,J) (m); NaN for y-chains.
         overlap_vertical: (ny, nx+1) overlaps of (I,J)-(I,J+1) (m); NaN for x-chains.
@@ -126,6 +181,10 @@ class DemResult:
     precision: str
     problem: DemProblem = field(repr=False)
     setup_time: float = float("nan")
+    buckling_criterion: str = ""
+    perturbation_growth: float = float("nan")
+    perturbation_time: float = float("nan")
+    ramp_stages: int = 1
     checkpoints: list = field(default_factory=list, repr=False)
 
 
@@ -236,6 +295,11 @@ def _worker_input(problem: DemProblem, tolerance: float, max_steps: int, wall_ca
                 young=problem.young, blocked=blocked, forces=to_yade_axes(problem.forces),
                 pairs=problem.pairs.astype(np.int64), tolerance=tolerance,
                 max_steps=max_steps, wall_cap_s=wall_cap_s, buckle_threshold=s.buckle_threshold,
+                ramp_stages=int(s.ramp_stages), stage_tolerance=float(s.stage_tolerance),
+                runaway_threshold=float(s.runaway_threshold),
+                perturbation_m=float(s.perturbation) * float(problem.h0),
+                perturbation_growth_limit=float(s.perturbation_growth_limit),
+                perturbation_tolerance=float(s.perturbation_tolerance),
                 damping=s.damping, density=s.density, chunk_steps=s.chunk_steps,
                 dt_factor=s.dt_factor)
 
@@ -297,7 +361,11 @@ def _result(problem: DemProblem, out: dict, total_time: float, precision: str) -
         missing_contacts=np.asarray(out["missing_contacts"]), history=np.asarray(out["history"]),
         yade_version=_as_str(out["yade_version"]), precision=precision, problem=problem,
         setup_time=float(out.get("setup_time", float("nan"))),
-        checkpoints=_checkpoints(problem, out))
+        checkpoints=_checkpoints(problem, out),
+        buckling_criterion=_as_str(out.get("buckling_criterion", "")),
+        perturbation_growth=float(out.get("perturbation_growth", float("nan"))),
+        perturbation_time=float(out.get("perturbation_time", float("nan"))),
+        ramp_stages=int(out.get("ramp_stages", 1)))
 
 
 def run_dem(problem: DemProblem, tolerance: float = 1e-12, timeout_s: float = 120.0,
@@ -372,7 +440,7 @@ def run_dem(problem: DemProblem, tolerance: float = 1e-12, timeout_s: float = 12
     if not check or status == "converged":
         return result
     if status == "buckled":
-        raise DemBuckled(f"DEM packing buckled (left the lattice): max |u|/R = "
+        raise DemBuckled(f"DEM packing buckled ({result.buckling_criterion}): max |u|/R = "
                          f"{result.max_disp_over_R:.3g} after {result.steps} steps", result)
     if _as_str(out["reason"]) == "wall_cap":
         raise DemTimeout(f"YADE did not converge within the {timeout_s:g} s timeout: {message}",

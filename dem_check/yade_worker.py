@@ -13,12 +13,17 @@ Input (IN.npz, YADE axes, SI units): ``positions`` (n, 3) m, ``radius`` m, ``you
 ``pairs`` (m, 2) int (the contacts the scene is meant to have), and the run settings
 ``tolerance``, ``max_steps``, ``wall_cap_s``, ``buckle_threshold`` (in units of R),
 ``damping``, ``density`` (kg/m^3), ``chunk_steps``, ``dt_factor``, and optionally
-``record_tolerances`` (k,): residual levels at which to keep a checkpoint.
+``record_tolerances`` (k,): residual levels at which to keep a checkpoint, and the
+quasi-static ramp and stability test (see :func:`run`): ``ramp_stages``,
+``stage_tolerance``, ``runaway_threshold`` (R), ``perturbation_m`` (m, 0 = no test),
+``perturbation_growth_limit``.
 
 Output (OUT.npz, always written unless the process is killed): ``status`` one of
 converged | not_converged | buckled | crashed | yade_missing, ``reason`` (for
-not_converged: step_cap | wall_cap), ``message``, final ``positions`` (n, 3) m, ``residual``,
-``steps``, ``wall_time`` s, ``history`` (k, 3) [step, residual, max|u|/R], the contact-set
+not_converged: step_cap | wall_cap), ``message``, ``buckling_criterion`` (which test called
+it buckled, "" if none), ``perturbation_growth``, ``ramp_stages``, final ``positions`` (n, 3)
+m, ``residual``, ``steps``, ``wall_time`` s, ``history`` (k, 3) [step, residual, max|u|/R],
+the contact-set
 check ``extra_contacts`` / ``missing_contacts`` (k, 2) body ids, and YADE's version.
 Checkpoints: for every entry of ``record_tolerances`` that the residual reached, the state
 at the first convergence check where residual <= that tolerance, i.e. exactly what a run
@@ -152,8 +157,48 @@ def contact_set_check(pos, pairs_expected, pairs_real, R):
     return (np.array(extra, dtype=int).reshape(-1, 2), np.array(missing, dtype=int).reshape(-1, 2))
 
 
+def _set_loads(O, ids, forces, fraction, Vector3):
+    """Permanent loads = fraction * forces (N) on every body with a non-zero load."""
+    for i, f in zip(ids, forces):
+        if np.any(f != 0):
+            O.forces.setPermF(i, Vector3(float(fraction * f[0]), float(fraction * f[1]),
+                                         float(fraction * f[2])))
+
+
+def _perturb(O, ids, free, amplitude, seed, Vector3):
+    """Move every free DOF by a uniform random offset in [-amplitude, amplitude] (m) and
+    zero the velocities; returns nothing (the state is changed in place)."""
+    rng = np.random.default_rng(seed)
+    kick = rng.uniform(-amplitude, amplitude, size=(len(ids), 3)) * free
+    for i, d in zip(ids, kick):
+        s = O.bodies[i].state
+        s.pos = Vector3(float(s.pos[0] + d[0]), float(s.pos[1] + d[1]), float(s.pos[2] + d[2]))
+        s.vel = Vector3(0.0, 0.0, 0.0)
+
+
 def run(prob, precision):
-    """Build the scene and step until converged, buckled or capped; return output dict."""
+    """Build the scene, ramp the load, equilibrate, test the equilibrium; return output dict.
+
+    The load is applied in ``ramp_stages`` equal increments (quasi-static: each stage is
+    brought to a residual of ``stage_tolerance`` before the next one; the last stage to
+    ``tolerance``), so a dynamic overshoot of a load applied at once cannot carry the
+    packing off its equilibrium. Buckling is decided from where the packing ends, and the
+    criterion that decided is returned as ``buckling_criterion``:
+
+    - ``converged_off_lattice``: the full-load equilibrium has a particle more than
+      ``buckle_threshold`` R from its start;
+    - ``runaway``: while stepping a particle moved more than ``runaway_threshold`` R (no
+      lattice equilibrium is that far; the packing is collapsing);
+    - ``perturbation_grew``: the full-load equilibrium is unstable: every free DOF displaced
+      by up to ``perturbation_m`` (m), the packing did not come back (it moved by more than
+      ``perturbation_growth_limit`` times the kick) and did not settle on the lattice.
+      A perturbation that grew but settled on another equilibrium on the lattice returns
+      that equilibrium (status converged, ``perturbation_growth`` says how far it moved).
+
+    ``""``: not buckled. ``perturbation_growth`` = max |x_after - x_before| / kick (NaN
+    when not tested). A stable equilibrium that came back is returned as it was before the
+    kick, so a run's checkpoints stay exactly what a run stopped at that tolerance returns.
+    """
     t_start = time.monotonic()
     try:
         yade, utils, w, Vector3 = import_yade(precision)
@@ -167,12 +212,18 @@ def run(prob, precision):
     ids = build_scene(O, utils, w, Vector3, prob)
     R = float(prob["radius"])
     pos0 = read_positions(O, ids)
-    ext = np.asarray(prob["forces"], dtype=float)
+    ext_full = np.asarray(prob["forces"], dtype=float)
     free = ~np.asarray(prob["blocked"], dtype=bool)
     tol = float(prob["tolerance"])
     max_steps = int(prob["max_steps"])
     wall_cap = float(prob["wall_cap_s"])
     buckle = float(prob["buckle_threshold"])
+    runaway = float(prob.get("runaway_threshold", np.inf))
+    stages = max(1, int(prob.get("ramp_stages", 1)))
+    stage_tol = max(float(prob.get("stage_tolerance", tol)), tol)
+    kick = float(prob.get("perturbation_m", 0.0))
+    kick_tol = float(prob.get("perturbation_tolerance", tol))
+    growth_limit = float(prob.get("perturbation_growth_limit", 10.0))
     chunk = max(1, int(prob["chunk_steps"]))
     record = sorted((float(t) for t in np.atleast_1d(prob.get("record_tolerances", []))),
                     reverse=True)
@@ -181,67 +232,134 @@ def run(prob, precision):
 
     index = np.full(max(ids) + 1, -1, dtype=np.int64)
     index[np.array(ids)] = np.arange(len(ids))
-    container_checked = False
+    state = dict(container_checked=False, residual=float("inf"), mean_force=0.0,
+                 real_pairs=[], pos=pos0)
     history = []
     t0 = time.monotonic()
-    status, reason, message = "not_converged", "step_cap", ""
-    residual = float("inf")
-    mean_force = 0.0
-    real_pairs = []
-    while True:
-        n = min(chunk, max_steps - O.iter) if O.iter < max_steps else 0
-        # O.step() in this thread: O.run(n, True) waits for its worker thread by polling
-        # and costs a fixed ~40 ms per call (measured), more than 500 steps of a 9 x 9 scene.
-        for _ in range(n):
-            O.step()
-        pos = read_positions(O, ids)
-        if not np.all(np.isfinite(pos)):
-            status, message = "crashed", f"positions became non-finite at step {O.iter}"
+
+    def equilibrate(ext, target, keep_checkpoints):
+        """Step until residual <= target; returns (status, reason, message)."""
+        while True:
+            n = min(chunk, max_steps - O.iter) if O.iter < max_steps else 0
+            # O.step() in this thread: O.run(n, True) waits for its worker thread by polling
+            # and costs a fixed ~40 ms per call (measured), more than 500 steps of a 9 x 9
+            # scene.
+            for _ in range(n):
+                O.step()
+            pos = read_positions(O, ids)
+            state["pos"] = pos
+            if not np.all(np.isfinite(pos)):
+                return "crashed", "", f"positions became non-finite at step {O.iter}"
+            net, mean_force, real_pairs = contact_state(O, index, ext)
+            state.update(mean_force=mean_force, real_pairs=real_pairs)
+            # Force scale: the mean contact force; without contacts the largest load (or 1 N).
+            scale = mean_force if mean_force > 0 else (
+                float(np.max(np.abs(ext), initial=0.0)) or 1.0)
+            residual = float(np.max(np.abs(net[free]), initial=0.0)) / scale
+            state["residual"] = residual
+            max_u = float(np.max(np.linalg.norm(pos - pos0, axis=1), initial=0.0)) / R
+            history.append((O.iter, residual, max_u))
+            while keep_checkpoints and record and O.iter > 0 and residual <= record[0]:
+                checkpoints.append((record.pop(0), O.iter, time.monotonic() - t0, residual,
+                                    pos.copy()))
+            # The force-container self-check costs as much as the residual itself: run it
+            # at the first check and before accepting convergence.
+            if O.iter > 0 and (not state["container_checked"] or residual <= target):
+                state["container_checked"] = True
+                bad = container_mismatch(O, ids, net, free, scale)
+                if bad > CONTAINER_CHECK_RTOL:
+                    return "crashed", "", (
+                        f"YADE {out['precision_name']} force container disagrees with contact "
+                        f"+ external forces by {bad:.2e} of the mean contact force: this build "
+                        f"does not apply O.forces.setPermF loads; use precision 'double'")
+            if max_u > runaway:
+                return "buckled", "runaway", (
+                    f"the packing ran away from the lattice: max |u|/R = {max_u:.3g} > "
+                    f"{runaway:g} at step {O.iter}")
+            if residual <= target and O.iter > 0:
+                return "converged", "", f"residual {residual:.3e} <= {target:.1e}"
+            if O.iter >= max_steps:
+                return "not_converged", "step_cap", (
+                    f"step cap {max_steps} reached with residual {residual:.3e} > {target:.1e}")
+            if time.monotonic() - t0 > wall_cap:
+                return "not_converged", "wall_cap", (
+                    f"wall-time cap {wall_cap:.3g} s reached at step {O.iter} with residual "
+                    f"{residual:.3e} > {target:.1e}")
+
+    criterion, growth = "", float("nan")
+    status, reason, message = "converged", "", ""
+    final_steps = final_time = None
+    kick_steps = 0
+    for stage in range(1, stages + 1):
+        fraction = stage / stages
+        ext = fraction * ext_full
+        if stages > 1:
+            _set_loads(O, ids, ext_full, fraction, Vector3)
+        final = stage == stages
+        status, reason, message = equilibrate(ext, tol if final else stage_tol, final)
+        if status != "converged":
+            if stages > 1 and not final:
+                message = f"load stage {stage}/{stages}: {message}"
             break
-        net, mean_force, real_pairs = contact_state(O, index, ext)
-        # Force scale: the mean contact force; without contacts the largest load (or 1 N).
-        scale = mean_force if mean_force > 0 else (float(np.max(np.abs(ext), initial=0.0)) or 1.0)
-        residual = float(np.max(np.abs(net[free]), initial=0.0)) / scale
+    if status == "buckled":
+        criterion = reason
+        reason = ""
+    if status == "converged":
+        pos = state["pos"]
         max_u = float(np.max(np.linalg.norm(pos - pos0, axis=1), initial=0.0)) / R
-        history.append((O.iter, residual, max_u))
-        while record and O.iter > 0 and residual <= record[0]:
-            checkpoints.append((record.pop(0), O.iter, time.monotonic() - t0, residual,
-                                pos.copy()))
-        # The force-container self-check costs as much as the residual itself: run it at
-        # the first check and before accepting convergence.
-        if O.iter > 0 and (not container_checked or residual <= tol):
-            container_checked = True
-            bad = container_mismatch(O, ids, net, free, scale)
-            if bad > CONTAINER_CHECK_RTOL:
-                status = "crashed"
-                message = (f"YADE {out['precision_name']} force container disagrees with contact + "
-                           f"external forces by {bad:.2e} of the mean contact force: this build "
-                           f"does not apply O.forces.setPermF loads; use precision 'double'")
-                break
         if max_u > buckle:
-            status = "buckled"
-            message = (f"the packing left the lattice: max |u|/R = {max_u:.3g} > {buckle:g} "
-                       f"at step {O.iter}")
-            break
-        if residual <= tol and O.iter > 0:
-            status, message = "converged", f"residual {residual:.3e} <= {tol:.1e}"
-            break
-        if O.iter >= max_steps:
-            status, reason = "not_converged", "step_cap"
-            message = f"step cap {max_steps} reached with residual {residual:.3e} > {tol:.1e}"
-            break
-        if time.monotonic() - t0 > wall_cap:
-            status, reason = "not_converged", "wall_cap"
-            message = (f"wall-time cap {wall_cap:.3g} s reached at step {O.iter} with residual "
-                       f"{residual:.3e} > {tol:.1e}")
-            break
-    extra, missing = contact_set_check(pos, prob["pairs"], real_pairs, R)
+            status, criterion = "buckled", "converged_off_lattice"
+            message = (f"the full-load equilibrium left the lattice: max |u|/R = {max_u:.3g} > "
+                       f"{buckle:g} (residual {state['residual']:.3e})")
+        elif kick > 0:
+            settled = pos.copy()
+            kept = (state["residual"], state["mean_force"], state["real_pairs"], len(history),
+                    int(O.iter), time.monotonic() - t0)
+            _perturb(O, ids, free, kick, 20200131, Vector3)
+            st2, why2, msg2 = equilibrate(ext_full, max(tol, kick_tol), False)
+            kick_steps = int(O.iter) - kept[4]
+            moved = state["pos"]
+            growth = float(np.max(np.linalg.norm(moved - settled, axis=1), initial=0.0)) / kick
+            max_u2 = float(np.max(np.linalg.norm(moved - pos0, axis=1), initial=0.0)) / R
+            if st2 == "converged" and growth <= growth_limit:
+                # came back: return the equilibrium as it was before the kick
+                state["pos"] = settled
+                state["residual"], state["mean_force"], state["real_pairs"] = kept[:3]
+                del history[kept[3]:]
+                final_steps, final_time = kept[4], kept[5]
+            elif st2 == "converged" and max_u2 <= buckle:
+                checkpoints.clear()   # they belong to the unstable state
+                st3, why3, msg3 = equilibrate(ext_full, tol, False)   # to the full tolerance
+                if st3 == "converged":
+                    message = (f"the first full-load equilibrium was unstable: a kick of "
+                               f"{kick:.2e} m grew {growth:.3g}-fold and the packing settled "
+                               f"on another lattice equilibrium ({msg3})")
+                else:
+                    status, reason = st3, why3
+                    criterion = why3 if st3 == "buckled" else ""
+                    message = f"after the stability kick grew {growth:.3g}-fold: {msg3}"
+            elif st2 in ("converged", "buckled") or growth > growth_limit:
+                status, criterion = "buckled", "perturbation_grew"
+                message = (f"the full-load equilibrium is unstable: a kick of {kick:.2e} m grew "
+                           f"{growth:.3g}-fold; max |u|/R = {max_u2:.3g} ({msg2})")
+                checkpoints.clear()
+            else:
+                status, reason = st2, why2
+                message = f"after the stability kick: {msg2}"
+    pos = state["pos"]
+    extra, missing = contact_set_check(pos, prob["pairs"], state["real_pairs"], R)
     out.update(status=status, reason=reason if status == "not_converged" else "",
-               message=message, positions=pos, residual=residual, steps=int(O.iter),
-               wall_time=time.monotonic() - t0,
+               message=message, positions=pos, residual=state["residual"],
+               steps=int(O.iter) if final_steps is None else final_steps,
+               wall_time=time.monotonic() - t0 if final_time is None else final_time,
+               buckling_criterion=criterion, perturbation_growth=growth, ramp_stages=stages,
+               perturbation_steps=kick_steps,
+               perturbation_time=(time.monotonic() - t0 - final_time)
+               if final_time is not None else float("nan"),
                history=np.array(history, dtype=float).reshape(-1, 3),
-               mean_contact_force=mean_force, max_disp_over_R=history[-1][2] if history else 0.0,
-               n_contacts=len(real_pairs), extra_contacts=extra, missing_contacts=missing,
+               mean_contact_force=state["mean_force"],
+               max_disp_over_R=float(np.max(np.linalg.norm(pos - pos0, axis=1), initial=0.0)) / R,
+               n_contacts=len(state["real_pairs"]), extra_contacts=extra, missing_contacts=missing,
                checkpoint_tolerance=np.array([c[0] for c in checkpoints], dtype=float),
                checkpoint_steps=np.array([c[1] for c in checkpoints], dtype=np.int64),
                checkpoint_time=np.array([c[2] for c in checkpoints], dtype=float),

@@ -95,7 +95,8 @@ class MechanicsResult:
     unique); 0 when no search ran (no open contact, not converged, the open contacts
     unchanged since the last solve, or ``branches="continue"``).
     other_branch_energy: the lowest energy (J) among the other stable equilibria found
-    (NaN if none). branch_switched: the returned state is a lower-energy branch than the
+    (NaN if none). branch_energies: the energies (J) of every distinct stable equilibrium
+    found, ascending (empty when no search ran). branch_switched: the returned state is a lower-energy branch than the
     one Newton's method reached from its warm start.
     """
 
@@ -114,6 +115,7 @@ class MechanicsResult:
     branches: int = 0
     other_branch_energy: float = float("nan")
     branch_switched: bool = False
+    branch_energies: tuple = ()
 
 
 def _validate_positive_int(name: str, value, minimum: int = 1) -> int:
@@ -697,7 +699,7 @@ class Newton2DSolver:
             residual = float(np.max(np.abs(r))) / force_scale
             converged = residual <= self.tolerance
 
-        n_branches, other_energy, switched = 0, float("nan"), False
+        n_branches, other_energy, switched, energies = 0, float("nan"), False, []
         open_now = geometry.overlap <= 0.0
         if not converged and self.branches == "lowest" and np.any(open_now):
             # Newton's globalisation failed where contacts open (several branches compete):
@@ -763,4 +765,4 @@ class Newton2DSolver:
             residual=residual, iterations=iterations,
             min_tangent_eigenvalue_over_K=eigenvalue, stable=bool(stable),
             energy=float(energy), branches=n_branches, other_branch_energy=other_energy,
-            branch_switched=bool(switched))
+            branch_switched=bool(switched), branch_energies=tuple(float(e) for e in energies))
