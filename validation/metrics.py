@@ -87,7 +87,9 @@ def case_summary(res: H5Input) -> dict:
 
     Keys: complete, stop_reason, events, S_BT, t_BT, e_BT (NaN without breakthrough),
     S_min, S_monotone (S never rises), t_monotone (t~ never falls), volume_balance,
-    residual_max (max /series/mechanics_residual), open_contacts_max, fallbacks (sum),
+    residual_max (max /series/mechanics_residual), open_contacts_max, open_contact_events
+    (events >= 1 with an open contact), non_unique_events (newton_2d: events after which
+    the branch search found >= 2 stable equilibria), fallbacks (sum),
     clipped_max, max_u_over_R, unconverged (events), min_eig_row0 and min_eig_min
     (newton_2d, -), unstable_events (newton_2d rows >= 1 with eigenvalue < 0), nonfinite,
     nonfinite_where, wall_time_s (/timing, s), mechanics_solve_s (s).
@@ -114,6 +116,10 @@ def case_summary(res: H5Input) -> dict:
     out["max_u_over_R"] = series_max(res, "max_displacement_over_R")
     mech = res.attrs("mechanics") if res.has("mechanics") else {}
     out["large_displacement_events"] = int(mech.get("large_displacement_events", 0))
+    out["non_unique_events"] = int(mech.get("non_unique_events", 0))
+    out["open_contact_events"] = (int(np.count_nonzero(np.asarray(res.ds("series/open_contacts"))
+                                                       [1:] > 0))
+                                  if res.has("series/open_contacts") else 0)
     out["unconverged"] = (int(np.count_nonzero(~np.asarray(res.ds("series/mechanics_converged"),
                                                              dtype=bool)))
                           if res.has("series/mechanics_converged") else 0)

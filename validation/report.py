@@ -25,7 +25,8 @@ from .errors import InputFileError
 from .inputs import H5Input, StabilityManifest, open_input, sha256
 from .metrics import LEFT_LATTICE_OVER_R, case_summary
 
-__all__ = ["build_report", "verdict", "VOLUME_BALANCE_TOL", "ReportResult"]
+__all__ = ["build_report", "verdict", "dem_assessment", "dem_sources", "VERDICTS",
+           "VERDICT_RULES", "NEWTON_DEM_TOL", "VOLUME_BALANCE_TOL", "ReportResult"]
 
 #: :mod:`validation.figures`, imported (with pyvista) only once the inputs are known good,
 #: so that a bad input fails fast
@@ -54,13 +55,147 @@ class ReportResult:
     notes: list = field(default_factory=list)
 
 
-def verdict(case, s: dict | None) -> tuple[str, str]:
-    """(verdict, reason) of one stability case: FAILED, FLAGGED, UNFLAGGED or ok.
+#: newton_2d solves the lattice DEM's own equations (Hertz law, contact list, loads), so
+#: where both converged to one equilibrium they differ only by their residuals over the
+#: tangent stiffness: (1e-10 f(h0) + 1e-11 f) / (lambda_min K0) ~ 1e-8 h0 for lambda_min ~
+#: 0.01 K0; measured 2e-12 to 2.2e-8 of max |u_DEM| (the largest at E = 1e12 Pa, where
+#: max |u| is only 1.4e-6 R). Two equilibria with different sets of open contacts differ by
+#: O(1) (1.1 at the 12 x 12, eps0 0.001 case). max |u - u_DEM| / max |u_DEM| above this
+#: means "not the same equilibrium", with two decades of margin on either side.
+NEWTON_DEM_TOL = 1e-6
+#: a converged DEM state is an equilibrium of netmodel's lattice equations when netmodel's
+#: force residual there, / f(h0), is below this: 100 x the DEM's own tolerance (1e-12 of the
+#: mean contact force, raised to <= 7e-12 at the round-off floor; measured 1.1e-11)
+DEM_MODEL_RESIDUAL_TOL = 1e-9
+#: two energies (J) are "equal" within this relative difference: the energy of a state
+#: converged to 1e-10 f(h0) is known to ~(residual)^2 / K, and its sum of ~500 Hertz terms to
+#: ~1e-14 relative; the branches seen differ by 1.8e-4 relative
+ENERGY_RTOL = 1e-9
 
-    FAILED: did not finish, NaN/inf stored, volume balance above :data:`VOLUME_BALANCE_TOL`,
-    or S outside [0, 1] / rising. FLAGGED: the solver reported its own failure (events not
-    converged, or a tangent that is not positive definite). UNFLAGGED: particles moved more
-    than 0.5 R (off their lattice sites, where no lattice model holds) and no solver said so.
+#: verdicts, most severe first; a case shows the most severe one that applies, with the
+#: reasons of every rule that fired
+VERDICTS = ("FAILED", "DISAGREES", "DEM BUCKLED", "FLAGGED", "NON-UNIQUE", "UNFLAGGED",
+            "UNCHECKED", "ok")
+
+#: stability-case model -> the dem_check solver that is that model
+_DEM_SOLVER = {"paper": "paper_s1", "chain_exact": "chain_exact", "newton_2d": "newton_2d"}
+
+VERDICT_RULES = (
+    ("FAILED", "the case did not finish, stored NaN/inf, its volume balance exceeds "
+     f"{VOLUME_BALANCE_TOL:g}, or S leaves [0, 1] / rises."),
+    ("DISAGREES", "a converged YADE lattice equilibrium under this case's load (or, for a "
+     "case without its own DEM run, under the load of its parameter point's paper run) and "
+     "the case's model differ by more than the model can explain: newton_2d (the DEM's own "
+     f"equations) by more than max |u - u_DEM| / max |u_DEM| = {NEWTON_DEM_TOL:g} without a "
+     "second stable equilibrium to account for it; the chain models (paper, chain_exact) by "
+     "more than the first-order bound of their kinematic error, ||u - u_DEM||_2 / ||u_c||_2 > "
+     "a_max + ||u - u_c||_2 / ||u_c||_2 (u_c: exact chains; a_max = rho t_max / (d_1 - rho "
+     "t_max), the worst amplification of the transverse stiffness they omit, dem_check.theory)."),
+    ("DEM BUCKLED", "YADE's packing under that load left the lattice (from the quasi-static "
+     "ramp: the full-load equilibrium more than 0.5 R off, a particle running past 2 R, or a "
+     "small kick growing; the criterion is named): the frictionless packing has no "
+     "equilibrium the lattice model describes, whatever the model computed."),
+    ("FLAGGED", "netmodel's own flags: events not converged, a tangent that is not positive "
+     "definite, a particle moved more than 0.5 R, or open contacts (outside the "
+     "closed-contact lattice the model assumes; there the equilibrium need not be unique)."),
+    ("NON-UNIQUE", "newton_2d and a converged DEM differ by more than "
+     f"{NEWTON_DEM_TOL:g} although both are stable equilibria of the same equations (the "
+     f"DEM state's netmodel residual <= {DEM_MODEL_RESIDUAL_TOL:g} f(h0) and its tangent "
+     "positive definite): two branches, whose potential energies (elastic Hertz energy minus "
+     "the work of the loads) are reported; or newton_2d's own run found several stable "
+     "equilibria at some events (it keeps the lowest-energy one)."),
+    ("UNFLAGGED", "particles moved more than 0.5 R and no solver said so."),
+    ("UNCHECKED", "a DEM run was asked for but gave no reference (not converged, failed or "
+     "timed out)."),
+    ("ok", "none of the above."),
+)
+
+
+def _scalar(a: dict, key: str, default=float("nan")):
+    v = a.get(key, default)
+    if isinstance(v, bytes):
+        v = v.decode()
+    return v
+
+
+def dem_assessment(model: str, dem, own: bool) -> list[tuple[str, str]]:
+    """(verdict, reason) pairs the DEM file ``dem`` (an H5Input of kind dem_run) gives
+    the model ``model``: DEM BUCKLED, UNCHECKED, DISAGREES or NON-UNIQUE (empty if it
+    agrees). own: the DEM was run on this case's own load (else: its paper sibling's)."""
+    if dem is None or model not in _DEM_SOLVER:
+        return []
+    where = "" if own else " (on the paper run's load at this parameter point)"
+    a = dem.attrs("dem")
+    status = str(_scalar(a, "status", "?"))
+    if status == "buckled":
+        crit = str(_scalar(a, "buckling_criterion", "")) or "max |u| > 0.5 R while stepping"
+        return [("DEM BUCKLED", f"YADE's lattice buckled{where}: {crit}, max |u|/R = "
+                                f"{float(_scalar(a, 'max_disp_over_R')):.3g}")]
+    if status != "converged":
+        return [("UNCHECKED", f"YADE's lattice {status}{where}")]
+    name = _DEM_SOLVER[model]
+    if model != "newton_2d" and own and dem.has("netmodel/stored") and \
+            "lattice_kinematic_bound" in dem.attrs("netmodel/stored"):
+        name = "stored"
+    if not dem.has(f"netmodel/{name}"):
+        return [("UNCHECKED", f"the DEM file has no {name} solve")]
+    s = dem.attrs(f"netmodel/{name}")
+    err = float(_scalar(s, "lattice_displacement_max"))
+    if model == "newton_2d":
+        if err <= NEWTON_DEM_TOL:
+            return []
+        e_n, e_d = float(_scalar(s, "energy")), float(_scalar(a, "energy"))
+        both = (bool(_scalar(s, "converged", False)) and bool(_scalar(s, "stable", False))
+                and float(_scalar(a, "model_residual")) <= DEM_MODEL_RESIDUAL_TOL
+                and float(_scalar(a, "model_min_eigenvalue_over_K")) > 0
+                and np.isfinite(e_n) and np.isfinite(e_d))
+        text = f"newton_2d is {err:.3g} of max |u_DEM| off the converged YADE lattice{where}"
+        if not both:
+            return [("DISAGREES", text + " and no second stable equilibrium accounts for it")]
+        if abs(e_n - e_d) <= ENERGY_RTOL * max(abs(e_n), abs(e_d)):
+            rel = "equal energies"
+        else:
+            rel = "newton_2d's is the lower" if e_n < e_d else "YADE's is the lower"
+        other = float(_scalar(s, "other_branch_energy"))
+        known = (np.isfinite(other)
+                 and abs(other - e_d) <= ENERGY_RTOL * max(abs(other), abs(e_d)))
+        return [("NON-UNIQUE", text + f": two stable equilibria of the same equations, "
+                 f"energies {e_n:.6e} J (newton_2d) and {e_d:.6e} J (YADE), {rel}"
+                 + ("; YADE's is the other branch newton_2d's search found" if known else ""))]
+    l2 = float(_scalar(s, "lattice_displacement_l2"))
+    bound = float(_scalar(s, "lattice_kinematic_bound"))
+    if not (np.isfinite(l2) and np.isfinite(bound)):
+        return [("UNCHECKED", f"{name}: no first-order kinematic bound (pre-stressed lattice "
+                              f"unstable, or an old DEM file); max error {err:.3g}")]
+    if l2 > bound:
+        return [("DISAGREES", f"{name} is {l2:.3g} (2-norm, of ||u_c||) off the converged "
+                 f"YADE lattice{where}, beyond the first-order kinematic bound {bound:.3g} "
+                 f"(max error {err:.3g} of max |u_DEM|)")]
+    return []
+
+
+def dem_sources(cases) -> dict:
+    """case name -> (DEM file, own) for every case with a DEM reference: its own DEM run,
+    else the DEM run of a case of the same group and description (its parameter point)."""
+    by_point = {}
+    for c in cases:
+        if c.dem is not None:
+            by_point.setdefault((c.group, c.description), c.dem)
+    out = {}
+    for c in cases:
+        if c.dem is not None:
+            out[c.name] = (c.dem, True)
+        elif (c.group, c.description) in by_point:
+            out[c.name] = (by_point[(c.group, c.description)], False)
+    return out
+
+
+def verdict(case, s: dict | None, dem_source=None) -> tuple[str, str]:
+    """(verdict, reasons) of one stability case; the rules are :data:`VERDICT_RULES`.
+
+    dem_source: (DEM file, own) from :func:`dem_sources`; default: the case's own DEM run,
+    if any. The verdict is the most severe of :data:`VERDICTS` that applies; the reasons of
+    every rule that fired are joined with "; ".
     """
     if case.status != "finished" or s is None:
         return "FAILED", f"{case.status}: {case.error}"
@@ -75,21 +210,37 @@ def verdict(case, s: dict | None) -> tuple[str, str]:
         why.append(f"S leaves [0, 1] or t~ runs back (min S = {s['S_min']:.3g})")
     if why:
         return "FAILED", "; ".join(why)
-    flags = []
+    found: list[tuple[str, str]] = []
+    if dem_source is None and getattr(case, "dem", None) is not None:
+        dem_source = (case.dem, True)
+    if dem_source is not None:
+        found += dem_assessment(case.model, *dem_source)
+    elif getattr(case, "dem_command", "") and case.model in _DEM_SOLVER:
+        found.append(("UNCHECKED", f"DEM {case.dem_status or 'not run'}"
+                      + (f": {case.dem_error}" if case.dem_error else "")))
     if s["unconverged"]:
-        flags.append(f"{s['unconverged']} events not converged")
+        found.append(("FLAGGED", f"{s['unconverged']} events not converged"))
     if s["unstable_events"]:
-        flags.append(f"{s['unstable_events']} events with a tangent that is not positive "
-                     f"definite")
+        found.append(("FLAGGED", f"{s['unstable_events']} events with a tangent that is not "
+                                 f"positive definite"))
     if s.get("large_displacement_events"):
-        flags.append(f"{s['large_displacement_events']} events with a particle moved more than "
-                     f"0.5 R (netmodel's own flag)")
-    if flags:
-        return "FLAGGED", "; ".join(flags)
-    if np.isfinite(s["max_u_over_R"]) and s["max_u_over_R"] > LEFT_LATTICE_OVER_R:
-        return "UNFLAGGED", (f"max |u|/R = {s['max_u_over_R']:.3g} > {LEFT_LATTICE_OVER_R:g} "
-                             f"with no solver flag")
-    return "ok", ""
+        found.append(("FLAGGED", f"{s['large_displacement_events']} events with a particle "
+                                 f"moved more than 0.5 R (netmodel's own flag)"))
+    if s.get("open_contact_events"):
+        found.append(("FLAGGED", f"{s['open_contact_events']} events with open contacts (max "
+                                 f"{s['open_contacts_max']:.0f})"))
+    if s.get("non_unique_events"):
+        found.append(("NON-UNIQUE", f"after {s['non_unique_events']} events newton_2d found "
+                                    f"two or more stable equilibria (kept the lowest energy)"))
+    if (not any(v == "FLAGGED" for v, _ in found) and np.isfinite(s["max_u_over_R"])
+            and s["max_u_over_R"] > LEFT_LATTICE_OVER_R):
+        found.append(("UNFLAGGED", f"max |u|/R = {s['max_u_over_R']:.3g} > "
+                                   f"{LEFT_LATTICE_OVER_R:g} with no solver flag"))
+    if not found:
+        return "ok", ""
+    worst = min(found, key=lambda f: VERDICTS.index(f[0]))[0]
+    order = sorted(found, key=lambda f: VERDICTS.index(f[0]))
+    return worst, "; ".join(r for _, r in order)
 
 
 # ----------------------------------------------------------------------- formatting
@@ -120,9 +271,10 @@ def _table(headers: list[str], rows: list[list[str]], cls: str = "") -> str:
 # ----------------------------------------------------------------------- sections
 def _stability_rows(man: StabilityManifest):
     rows, records = [], []
+    sources = dem_sources(man.cases)
     for c in man.cases:
         s = case_summary(c.result) if c.result is not None else None
-        v, why = verdict(c, s)
+        v, why = verdict(c, s, sources.get(c.name))
         records.append((c, s, v, why))
         if s is None:
             cells = ["no"] + ["–"] * 6 + [_num(c.wall_time_s, ".2f"), "–", "–"]
@@ -132,9 +284,10 @@ def _stability_rows(man: StabilityManifest):
                      _num(s["open_contacts_max"], ".0f"), str(s["nonfinite"]),
                      _num(s["wall_time_s"], ".2f"), _flags(c.model, s),
                      _num(s["max_u_over_R"], ".3g")]
-        vcls = {"FAILED": "bad", "FLAGGED": "warn", "UNFLAGGED": "warn2"}.get(v, "ok")
+        vcls = {"FAILED": "bad", "DISAGREES": "bad", "DEM BUCKLED": "bad", "FLAGGED": "warn",
+                "NON-UNIQUE": "warn", "UNFLAGGED": "warn2", "UNCHECKED": "warn2"}.get(v, "ok")
         rows.append([f"<code>{_e(c.name)}</code>", _e(c.group), _e(c.model)] + cells
-                    + [_dem_cell(c), f'<span class="{vcls}">{_e(v)}</span>'
+                    + [_dem_cell(c, sources.get(c.name)), f'<span class="{vcls}">{_e(v)}</span>'
                        + (f"<br><small>{_e(why)}</small>" if why else "")])
     return rows, records
 
@@ -151,7 +304,10 @@ def _flags(model: str, s: dict) -> str:
     return f"not conv. {s['unconverged']}"
 
 
-def _dem_cell(c) -> str:
+def _dem_cell(c, source=None) -> str:
+    if source is not None and not source[1]:
+        a = source[0].attrs("dem")
+        return (f"<small>the paper run's ({_e(a.get('status', '?'))})</small>")
     if not c.dem_command:
         return "–"
     if c.dem is None:
@@ -159,7 +315,9 @@ def _dem_cell(c) -> str:
             f"<br><small>{_e(c.dem_error)}</small>" if c.dem_error else "")
     a = c.dem.attrs("dem")
     st = str(a.get("status", "?"))
-    parts = [f"{_e(st)}, max ‖u‖/R {_num(a.get('max_disp_over_R'), '.3g')}"]
+    crit = str(_scalar(a, "buckling_criterion", ""))
+    parts = [f"{_e(st)}{f' ({_e(crit)})' if crit else ''}, max ‖u‖/R "
+             f"{_num(a.get('max_disp_over_R'), '.3g')}"]
     snap = c.dem.attrs("/")
     inp = c.dem.attrs("input/pressure") if c.dem.has("input/pressure") else {}
     kind = inp.get("snapshot_kind", "")
@@ -251,9 +409,12 @@ def _summary(comps, records, runs) -> str:
             f"volume-balance error among them {max(vb) if vb else float('nan'):.1e}); "
             f"FAILED: {len(by.get('FAILED', []))}"
             + (f" ({', '.join(by['FAILED'])})" if by.get("FAILED") else "")
-            + f"; FLAGGED by their solver: {len(by.get('FLAGGED', []))}; particles off the "
-              f"lattice with no flag (UNFLAGGED): {len(by.get('UNFLAGGED', []))}"
-            + (f" ({', '.join(by['UNFLAGGED'])})" if by.get("UNFLAGGED") else "") + ".")
+            + "; " + "; ".join(f"{v}: {len(by[v])}"
+                               + (f" ({', '.join(by[v])})" if v in ("DISAGREES", "DEM BUCKLED",
+                                                                   "NON-UNIQUE", "UNFLAGGED")
+                                  else "")
+                               for v in VERDICTS[1:] if by.get(v))
+            + " (verdict rules: see the stability study).")
     if runs:
         bt = [(r.label(), float(r.res.attrs("breakthrough").get("saturation", np.nan)))
               for r in sorted(runs, key=F.RunInfo.sort_key) if r.res.has("breakthrough")]
@@ -583,6 +744,10 @@ def _stability_html(man, rows, records) -> str:
                    "solver reported it:</p><ul>" + "".join(
                        f"<li><code>{_e(c.name)}</code>: {_e(why)}</li>" for c, why in unfl)
                    + "</ul>")
+    txt.append("<p><b>Verdicts</b> (a case shows the most severe that applies, with the "
+               "reasons of every rule that fired):</p><ul>"
+               + "".join(f"<li><b>{_e(v)}</b>: {_e(rule)}</li>" for v, rule in VERDICT_RULES)
+               + "</ul>")
     txt.append(_table(heads, rows, "stab"))
     txt.append("<details><summary>Commands of every case</summary><pre>"
                + "\n".join(_e(c.command) for c, *_ in records) + "</pre></details>")

@@ -153,12 +153,44 @@ def _eps_n(c):
 
 def test_newton_2d_flags_the_unstable_lattice(manifest):
     """16 x 16 at eps0 = 0.05 is past the stability limit (spec §4: -0.07 already at 12 x 12):
-    the pre-stressed eigenvalue (row 0) is negative and every event is flagged unstable."""
+    the pre-stressed eigenvalue (row 0) is negative and every event is flagged unstable. The
+    verdict says so; where the DEM ran, its buckling is the more severe verdict."""
     c = manifest["stab_16x16_eps0_0.05_newton_2d"]
     s = case_summary(c.result)
     assert s["min_eig_row0"] < 0
     assert s["unstable_events"] == s["events"] > 0
-    assert verdict(c, s)[0] == "FLAGGED"
+    v, why = verdict(c, s)
+    assert v == ("DEM BUCKLED" if c.dem is not None else "FLAGGED")
+    assert "tangent that is not positive definite" in why
+
+
+def test_verdicts_use_the_dem(manifest, quick):
+    """Every case whose DEM reference (its own run, or its parameter point's paper run)
+    buckled is DEM BUCKLED or worse, never ok; a converged DEM newton_2d is more than
+    NEWTON_DEM_TOL off is never ok; and the page prints the rules."""
+    from validation.report import NEWTON_DEM_TOL, VERDICTS, dem_sources
+    cases = list(manifest.values())
+    sources = dem_sources(cases)
+    checked = 0
+    for c in cases:
+        if c.name not in sources or c.model == "rigid":
+            continue
+        dem, _ = sources[c.name]
+        v, why = verdict(c, case_summary(c.result), sources[c.name])
+        a = dem.attrs("dem")
+        if a["status"] == "buckled":
+            assert VERDICTS.index(v) <= VERDICTS.index("DEM BUCKLED"), (c.name, v, why)
+            assert a["buckling_criterion"] in why
+            checked += 1
+        elif a["status"] == "converged" and c.model == "newton_2d":
+            err = dem.attrs("netmodel/newton_2d")["lattice_displacement_max"]
+            if err > NEWTON_DEM_TOL:
+                assert v != "ok", (c.name, why)
+            checked += 1
+    if HAVE_YADE:
+        assert checked >= 2
+    text = (quick["out"] / "index.html").read_text(encoding="utf-8")
+    assert "<b>DISAGREES</b>" in text and "<b>DEM BUCKLED</b>" in text
 
 
 def test_newton_2d_stable_lattice_matches_spec(manifest):
