@@ -413,6 +413,10 @@ BRANCH_MAX_DISPLACEMENT_OVER_R = 0.5
 _LM_SHIFT_MIN, _LM_SHIFT_MAX = 1e-6, 1e6
 #: step fractions tried along one descent direction before the shift is raised
 _LM_STEPS = (1.0, 0.5, 0.25)
+#: an energy descent whose particles moved more than this many R is abandoned: twice the
+#: validity limit, so it cannot end on a state the search would take (a collapsing lattice,
+#: e.g. E = 1e6 Pa, would otherwise spend its whole iteration budget going nowhere)
+_LM_ABANDON_OVER_R = 2.0 * BRANCH_MAX_DISPLACEMENT_OVER_R
 
 
 @dataclass(frozen=True, eq=False)
@@ -559,8 +563,8 @@ class Newton2DSolver:
         Newton steps on K_t + mu K(h0) I with a Levenberg-Marquardt shift mu >= 0 (0 when
         K_t is positive definite, raised tenfold when the step, halved twice, does not
         lower Pi enough (Armijo, with a rounding slack), lowered tenfold on every accepted
-        step). Returns (branch or None if it did not reach the tolerance,
-        iterations).
+        step). Returns (branch, or None if it did not reach the tolerance or moved a particle
+        more than _LM_ABANDON_OVER_R R, iterations).
         """
         lat = self.lattice
         free = self._topology.free_dofs
@@ -598,6 +602,10 @@ class Newton2DSolver:
             if accepted:
                 u, r, geometry, energy, magnitude = trial, r_t, g_t, energy_t, magnitude_t
                 mu = 0.0 if mu <= _LM_SHIFT_MIN else mu / 10.0
+                moved = u.reshape(-1, 2)
+                if (float(np.sqrt(np.max(np.einsum("ij,ij->i", moved, moved)))) / lat.R
+                        > _LM_ABANDON_OVER_R):
+                    return None, iteration + 1
             else:
                 mu = max(10.0 * mu, _LM_SHIFT_MIN)
                 if mu > _LM_SHIFT_MAX:
