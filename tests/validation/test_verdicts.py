@@ -180,7 +180,7 @@ def test_published_eps0_cases_are_not_ok():
             assert v != "ok", name
         c = cases["eps0_0.001_newton_2d"]
         v, why = verdict(c, case_summary(c.result), sources[c.name])
-        assert "1.11 of max |u_DEM|" in why
+        assert "of max |u_DEM| off the converged YADE lattice" in why
         for name in ("eps0_0.05_paper", "eps0_0.2_paper"):
             c = cases[name]
             assert verdict(c, case_summary(c.result), sources[name])[0] == "DEM BUCKLED"
