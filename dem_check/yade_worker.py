@@ -281,7 +281,9 @@ def run(prob, precision):
             if O.iter >= max_steps:
                 return "not_converged", "step_cap", (
                     f"step cap {max_steps} reached with residual {residual:.3e} > {target:.1e}")
-            if time.monotonic() - t0 > wall_cap:
+            # the cap counts from the worker's start: YADE's import and the scene set-up
+            # (1-2 s, more on a loaded machine) come out of the same hard timeout
+            if time.monotonic() - t_start > wall_cap:
                 return "not_converged", "wall_cap", (
                     f"wall-time cap {wall_cap:.3g} s reached at step {O.iter} with residual "
                     f"{residual:.3e} > {target:.1e}")
