@@ -482,7 +482,10 @@ class Newton2DSolver:
     returned (the first one reached on a tie) and ``branches``, ``other_branch_energy``
     and ``branch_switched`` say what was found. A converged unstable stationary point with
     open contacts (e.g. a symmetric state at a pitchfork) is replaced by the lowest stable
-    branch found, if any. The search cannot prove that no other branch exists.
+    branch found, if any. A solve that does not converge while contacts are open is retried
+    once by the same energy descent from its start; a local minimum within
+    BRANCH_MAX_DISPLACEMENT_OVER_R R is then the answer (and the search follows). The search
+    cannot prove that no other branch exists.
     branches="continue" keeps the branch Newton reached (the quasi-static continuation
     along the sequence of loads) and runs no search.
     """
