@@ -94,43 +94,29 @@ def main(argv=None) -> int:
                     help="the eps0 values at which newton_2d is tried (below them it spends "
                          "minutes per run on unstable tangents and open contacts)")
     ap.add_argument("--out", default="reports/budget")
+    ap.add_argument("--summarise-only", action="store_true",
+                    help="rebuild budget.md and budget.png from an existing budget.csv")
     args = ap.parse_args(argv)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    for overrides in (CHAIN_REFERENCE, NEWTON, *VARIANTS.values()):  # imports, caches: untimed
-        run(6, 0.1, 0.05, 0, overrides)
-    rows = []
-    for n in args.sizes:
-        for lam in args.lambdas:
-            for eps0 in args.eps0:
-                for seed in range(args.seeds):
-                    ref_name, ref = "chain_exact + exact aperture", run(n, lam, eps0, seed,
-                                                                       CHAIN_REFERENCE)
-                    chain_ref = ref
-                    if n == args.newton_size and eps0 in args.newton_eps0:
-                        newton = run(n, lam, eps0, seed, NEWTON)
-                        if newton["converged"]:
-                            ref_name, ref = "newton_2d", newton
-                        else:  # report it against the chain reference, flagged
-                            rows.append({"n": n, "lambda": lam, "eps0": eps0, "seed": seed,
-                                         "variant": "newton_2d (unconverged/unstable)",
-                                         "reference": "chain_exact + exact aperture",
-                                         **compare(chain_ref, newton)})
-                    variants = dict(VARIANTS)
-                    if ref_name == "newton_2d":
-                        variants["chain_exact + exact aperture"] = None
-                    for name, overrides in variants.items():
-                        var = chain_ref if overrides is None else run(n, lam, eps0, seed,
-                                                                      overrides)
-                        rows.append({"n": n, "lambda": lam, "eps0": eps0, "seed": seed,
-                                     "variant": name, "reference": ref_name,
-                                     **compare(ref, var)})
-                    print(f"n {n} lambda {lam} eps0 {eps0} seed {seed}: reference {ref_name}, "
-                          f"{ref['wall_s']:.1f} s", flush=True)
-    with open(out / "budget.csv", "w", newline="") as fh:
-        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    if not args.summarise_only:  # imports and caches, untimed
+        for overrides in (CHAIN_REFERENCE, NEWTON, *VARIANTS.values()):
+            run(6, 0.1, 0.05, 0, overrides)
+    csv_path = out / "budget.csv"
+    if args.summarise_only:
+        with open(csv_path, newline="") as fh:
+            rows = [{k: (v if k in ("variant", "reference") else float(v)) for k, v in r.items()}
+                    for r in csv.DictReader(fh)]
+    else:
+        rows = []
+        # seeds outermost: an interrupted run still covers every point with the seeds done
+        for seed in range(args.seeds):
+            for n in args.sizes:
+                for lam in args.lambdas:
+                    for eps0 in args.eps0:
+                        case = point(args, n, lam, eps0, seed)
+                        write_rows(csv_path, case, append=bool(rows))
+                        rows += case
     table = summarise(rows)
     (out / "budget.md").write_text(table)
     print(table)
@@ -138,21 +124,57 @@ def main(argv=None) -> int:
     return 0
 
 
+def point(args, n: int, lam: float, eps0: float, seed: int) -> list[dict]:
+    """Every variant of one (n, lambda, eps0, seed) against its reference."""
+    rows = []
+    ref_name, ref = "chain_exact + exact aperture", run(n, lam, eps0, seed, CHAIN_REFERENCE)
+    chain_ref = ref
+    base = {"n": n, "lambda": lam, "eps0": eps0, "seed": seed}
+    if n == args.newton_size and eps0 in args.newton_eps0:
+        newton = run(n, lam, eps0, seed, NEWTON)
+        if newton["converged"]:
+            ref_name, ref = "newton_2d", newton
+        else:  # reported against the chain reference, flagged
+            rows.append({**base, "variant": "newton_2d (unconverged/unstable)",
+                         "reference": "chain_exact + exact aperture",
+                         **compare(chain_ref, newton)})
+    variants = dict(VARIANTS)
+    if ref_name == "newton_2d":
+        variants["chain_exact + exact aperture"] = None
+    for name, overrides in variants.items():
+        var = chain_ref if overrides is None else run(n, lam, eps0, seed, overrides)
+        rows.append({**base, "variant": name, "reference": ref_name, **compare(ref, var)})
+    print(f"n {n} lambda {lam} eps0 {eps0} seed {seed}: reference {ref_name}, "
+          f"{ref['wall_s']:.1f} s", flush=True)
+    return rows
+
+
+def write_rows(path: Path, rows: list[dict], append: bool) -> None:
+    with open(path, "a" if append else "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        if not append:
+            writer.writeheader()
+        writer.writerows(rows)
+
+
 def summarise(rows: list[dict]) -> str:
-    """Per variant (over every point and seed): mean and max of each error, the median
-    time ratio and the mean flagged share."""
+    """Per variant and eps0 (over sizes, lambdas and seeds): mean and max of each error,
+    the median time ratio and the mean flagged share."""
     names = list(dict.fromkeys(r["variant"] for r in rows))
-    lines = ["| variant | runs | mean \\|dS_BT\\| (max) | mean \\|dt~_BT\\| (max) | "
+    lines = ["| variant | eps0 | runs | mean \\|dS_BT\\| (max) | mean \\|dt~_BT\\| (max) | "
              "mean \\|de~_BT\\| (max) | invasion positions that differ | wall time / "
-             "reference (median) | flagged events |", "|---|---|---|---|---|---|---|---|"]
-    for name in names:
-        sel = [r for r in rows if r["variant"] == name]
+             "reference (median) | flagged events |", "|---|---|---|---|---|---|---|---|---|"]
+    groups = [(name, eps0) for eps0 in sorted({r["eps0"] for r in rows}) for name in names]
+    for name, eps0 in groups:
+        sel = [r for r in rows if r["variant"] == name and r["eps0"] == eps0]
+        if not sel:
+            continue
 
         def stat(key):
             v = np.array([r[key] for r in sel], dtype=float)
             return f"{np.nanmean(v):.3g} ({np.nanmax(v):.3g})"
 
-        lines.append(f"| {name} | {len(sel)} | {stat('dS_BT')} | {stat('dt_BT')} | "
+        lines.append(f"| {name} | {eps0:g} | {len(sel)} | {stat('dS_BT')} | {stat('dt_BT')} | "
                      f"{stat('de_BT')} | {np.mean([r['sequence_differs'] for r in sel]):.1%} | "
                      f"{np.median([r['time_ratio'] for r in sel]):.2f} | "
                      f"{np.mean([r['flagged'] for r in sel]):.1%} |")
@@ -160,28 +182,39 @@ def summarise(rows: list[dict]) -> str:
 
 
 def plot(rows: list[dict], path: Path) -> None:
+    """Mean |dS_BT| against the median time ratio, one panel per eps0 (the regimes differ:
+    the share of flagged events is in each panel's title)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     names = list(dict.fromkeys(r["variant"] for r in rows))
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
-    for k, name in enumerate(names):
-        sel = [r for r in rows if r["variant"] == name]
-        ratio = np.median([r["time_ratio"] for r in sel])
-        for ax, key, label in ((axes[0], "dS_BT", "mean |dS_BT|"),
-                               (axes[1], "sequence_differs", "invasion positions that differ")):
-            value = np.nanmean([r[key] for r in sel])
-            ax.scatter(ratio, max(value, 1e-6), marker="os^vD<>px*h"[k % 11], s=50, label=name)
-            ax.set_xscale("log")
-            ax.set_yscale("log")
-            ax.set_xlabel("wall time / reference (median over runs)")
-            ax.set_ylabel(label + " against the reference")
-            ax.grid(True, which="both", alpha=0.3)
-    axes[1].legend(fontsize=7, loc="best")
+    eps = sorted({r["eps0"] for r in rows})
+    fig, axes = plt.subplots(1, len(eps), figsize=(4.2 * len(eps) + 2.5, 4.2),
+                             constrained_layout=True, squeeze=False)
+    for ax, e in zip(axes[0], eps):
+        flagged = np.mean([r["flagged"] for r in rows if r["eps0"] == e
+                           and r["variant"] == "paper (substeps 1)"] or [np.nan])
+        for k, name in enumerate(names):
+            sel = [r for r in rows if r["variant"] == name and r["eps0"] == e]
+            if not sel:
+                continue
+            ratio = np.median([r["time_ratio"] for r in sel])
+            value = np.nanmean([r["dS_BT"] for r in sel])
+            ax.scatter(ratio, max(value, 1e-6), marker="os^vD<>px*h"[k % 11], s=55,
+                       label=name, color=f"C{k % 10}")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall time / reference (median over runs)")
+        ax.set_ylabel(r"mean $|\Delta S_{BT}|$ against the reference")
+        ax.set_title(rf"$\varepsilon_0$ = {e:g} (paper: {flagged:.0%} of events flagged)",
+                     fontsize=10)
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
     fig.suptitle("Drying outputs: error against run time of each mechanics approximation "
-                 "(values < 1e-6 drawn at 1e-6)", fontsize=10)
+                 "(30 x 30 and 50 x 50, lambda 0.01 and 0.1; values < 1e-6 drawn at 1e-6)",
+                 fontsize=10)
     fig.savefig(path, dpi=120)
     plt.close(fig)
 
