@@ -39,6 +39,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from netmodel.results import comparable_items
+
 SCENE = ["--set", "network.nx=60", "--set", "network.ny=60", "--set", "boundary_layer.rows=60",
          "--set", "stop.at=saturation", "--set", "stop.saturation=0.05"]
 CHECKPOINT = ["--checkpoint-every", "0.5"]
@@ -49,22 +51,7 @@ def netmodel(*args) -> list[str]:
     return [sys.executable, "-m", "netmodel", *args]
 
 
-def items(path: Path) -> dict[str, tuple]:
-    """Every dataset and attribute except /timing, as (dtype, shape, bytes)."""
-    out = {}
-    with h5py.File(path) as h5:
-        for k, v in h5.attrs.items():
-            out["/@" + k] = np.asarray(v)
-
-        def visit(name, obj):
-            if hasattr(obj, "shape"):
-                out["/" + name] = np.asarray(obj[()])
-            for k, v in obj.attrs.items():
-                out[f"/{name}@{k}"] = np.asarray(v)
-
-        h5.visititems(visit)
-    return {k: (v.dtype.str, v.shape, v.tobytes()) for k, v in out.items()
-            if not k.startswith("/timing")}
+items = comparable_items
 
 
 def consistent(path: Path) -> bool:

@@ -263,3 +263,24 @@ def load(path: str | Path) -> Result:
 def read_series(path: str | Path) -> dict[str, np.ndarray]:
     """All ``/series`` arrays of a result file."""
     return dict(load(path).series)
+
+
+def comparable_items(path: str | Path) -> dict[str, tuple]:
+    """Every dataset and attribute of a result file except ``/timing``, as (dtype, shape,
+    raw bytes): two files hold the same result bit for bit when these are equal (how
+    determinism and ``run --resume`` are checked)."""
+    out = {}
+    with h5py.File(path, "r") as h5:
+        for k, v in h5.attrs.items():
+            out["/@" + k] = np.asarray(v)
+
+        def visit(name, obj):
+            if hasattr(obj, "shape"):
+                out["/" + name] = np.asarray(obj[()])
+            for k, v in obj.attrs.items():
+                out[f"/{name}@{k}"] = np.asarray(v)
+
+        h5.visititems(visit)
+    return {k: (v.dtype.str, v.shape, v.tobytes()) for k, v in out.items()
+            if not k.startswith("/timing")}
+

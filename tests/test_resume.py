@@ -13,7 +13,7 @@ import pytest
 from conftest import run_cli, small_scene
 
 from netmodel.drying import DryingModel
-from netmodel.results import load, write_result
+from netmodel.results import comparable_items, load, write_result
 
 SMALL = ["--set", "network.nx=20", "--set", "network.ny=20", "--set", "boundary_layer.rows=10"]
 
@@ -32,22 +32,7 @@ class StopAfter:
             model.request_stop("interrupted")
 
 
-def file_items(path):
-    """Every dataset and attribute of a result file except /timing, as raw bytes."""
-    out = {}
-    with h5py.File(path) as h5:
-        for k, v in h5.attrs.items():
-            out["/@" + k] = np.asarray(v)
-
-        def visit(name, obj):
-            if hasattr(obj, "shape"):
-                out["/" + name] = np.asarray(obj[()])
-            for k, v in obj.attrs.items():
-                out[f"/{name}@{k}"] = np.asarray(v)
-
-        h5.visititems(visit)
-    return {k: (v.dtype.str, v.shape, v.tobytes()) for k, v in out.items()
-            if not k.startswith("/timing")}
+file_items = comparable_items
 
 
 def assert_same_files(a, b):
