@@ -12,19 +12,13 @@ import pytest
 
 from netmodel.scene import KEYS, keys_table, resolve_scene, scene_to_toml
 
-from conftest import run_cli
+from conftest import SMALL_ARGS, assert_error_line, run_cli
 
-SMALL = ["--set", "network.nx=10", "--set", "network.ny=10", "--set", "boundary_layer.rows=5"]
+SMALL = SMALL_ARGS
 
 
 def assert_one_error_line(proc, *fragments):
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("error: ")
-    assert "Traceback" not in proc.stderr
-    for f in fragments:
-        assert f in lines[0], (f, lines[0])
+    assert_error_line(proc, 2, *fragments)
 
 
 @pytest.mark.parametrize("args, fragments", [

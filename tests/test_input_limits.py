@@ -12,19 +12,9 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import run_cli
+from conftest import SMALL_ARGS, assert_error_line, run_cli
 
-SMALL = ["--set", "network.nx=10", "--set", "network.ny=10", "--set", "boundary_layer.rows=5"]
-
-
-def assert_error_line(proc, code, *fragments):
-    assert proc.returncode == code, (proc.returncode, proc.stderr)
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1, proc.stderr
-    assert lines[0].startswith("error: ") and "Traceback" not in proc.stderr
-    for f in fragments:
-        assert f in lines[0], (f, lines[0])
-    return lines[0]
+SMALL = SMALL_ARGS
 
 
 # --------------------------------------------------------------- sizes, memory

@@ -10,7 +10,7 @@ import time
 import h5py
 import numpy as np
 import pytest
-from conftest import run_cli, small_scene
+from conftest import assert_error_line, run_cli, small_scene
 
 from netmodel.drying import DryingModel
 from netmodel.results import comparable_items, load, write_result
@@ -144,37 +144,31 @@ def test_checkpoint_then_sigkill_then_resume_is_bitwise_the_full_run(tmp_path):
     assert len(leftovers) <= 1  # SIGKILL during a checkpoint write may leave its temp file
 
 
-def _one_error(proc, *fragments):
-    assert proc.returncode == 2, proc.stderr
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and lines[0].startswith("error: "), proc.stderr
-    for f in fragments:
-        assert f in lines[0], (f, lines[0])
-
-
 def test_resume_refuses_what_it_cannot_continue(tmp_path):
     scene_args = ["run", *SMALL]
     out = tmp_path / "r.h5"
     model = DryingModel(small_scene(rows=10), observers=[StopAfter(30)])
     write_result(out, model.run())
     # another scene
-    _one_error(run_cli(*scene_args, "--set", "disorder.seed=3", "--out", str(out), "--resume"),
-               "another scene", "disorder.seed")
+    assert_error_line(run_cli(*scene_args, "--set", "disorder.seed=3", "--out", str(out),
+                              "--resume"), 2, "another scene", "disorder.seed")
     # another version
     with h5py.File(out, "a") as h5:
         h5.attrs["netmodel_version"] = "0.0.1"
-    _one_error(run_cli(*scene_args, "--out", str(out), "--resume"), "0.0.1", "version")
+    assert_error_line(run_cli(*scene_args, "--out", str(out), "--resume"), 2, "0.0.1",
+                      "version")
     # no saved state
     write_result(out, model.result())
     with h5py.File(out, "a") as h5:
         del h5["resume"]
-    _one_error(run_cli(*scene_args, "--out", str(out), "--resume"), "no resume state")
+    assert_error_line(run_cli(*scene_args, "--out", str(out), "--resume"), 2,
+                      "no resume state")
     # not a result file at all
     (tmp_path / "x.h5").write_text("no hdf5")
     assert run_cli(*scene_args, "--out", str(tmp_path / "x.h5"), "--resume").returncode == 2
     # bad period
-    _one_error(run_cli(*scene_args, "--out", str(tmp_path / "n.h5"), "--checkpoint-every",
-                       "0"), "--checkpoint-every")
+    assert_error_line(run_cli(*scene_args, "--out", str(tmp_path / "n.h5"),
+                              "--checkpoint-every", "0"), 2, "--checkpoint-every")
 
 
 def test_resume_of_a_failed_run_is_refused(tmp_path, monkeypatch):
@@ -197,7 +191,7 @@ def test_resume_of_a_failed_run_is_refused(tmp_path, monkeypatch):
     args = ["run", "--out", str(out), *SMALL, "--set", "mechanics.model=paper"]
     assert cli.main(args) == 1
     assert load(out).stop_reason == "failed" and load(out).resume_state is None
-    _one_error(run_cli(*args, "--resume"), "failed")
+    assert_error_line(run_cli(*args, "--resume"), 2, "failed")
 
 
 def test_resume_of_complete_or_missing_files(tmp_path):
