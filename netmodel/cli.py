@@ -175,41 +175,39 @@ def summary(result) -> str:
             f"wall {result.timing['wall_time_s']:.1f} s")
 
 
-def check_resume(path: str, scene: dict):
-    """The result ``run --resume`` continues: None to start afresh (no file), the loaded
-    :class:`~netmodel.result.Result` of an interrupted run, or ``"complete"``.
+def check_resume(out: Path, scene: dict):
+    """The result ``run --resume`` continues: None to start afresh (no file), else the
+    loaded :class:`~netmodel.result.Result` (complete: nothing left to do).
 
-    Raises :class:`ResumeError` for a file of another scene or version, a failed run, or
-    one without saved state; :class:`InputFileError` for a file that is not a result."""
+    ``out`` has passed :func:`check_output`. Raises :class:`ResumeError` for a file of
+    another scene or version, a failed run, or one without saved state;
+    :class:`InputFileError` for a file that is not a readable result."""
     from .errors import ResumeError
     from .result import Result
     from .results import read_fields
     from .scene import resolve_scene_text, same_scene, scene_differences, scene_to_toml
 
-    out = Path(path)
     if not out.exists():
         log.info("--resume: %s does not exist; the run starts from the beginning", out)
         return None
-    if out.is_dir():
-        raise OutputError(f"--out {path!r} is a folder; give a file name such as run.h5")
     fields = read_fields(out)
     stored = str(fields.get("/@netmodel_version", ""))
     if stored != __version__:
-        raise ResumeError(f"--resume {path!r}: written by netmodel {stored!r}, this is "
+        raise ResumeError(f"--resume {str(out)!r}: written by netmodel {stored!r}, this is "
                           f"{__version__!r}; allowed: a result of this version")
     if not same_scene(str(fields["/@scene"]), scene_to_toml(scene)):
         differ = scene_differences(resolve_scene_text(str(fields["/@scene"])), scene)
-        raise ResumeError(f"--resume {path!r}: the file holds another scene (differs in "
+        raise ResumeError(f"--resume {str(out)!r}: the file holds another scene (differs in "
                           f"{', '.join(repr(k) for k in differ[:4])}); allowed: the scene and "
                           f"--set options the run was started with")
     result = Result.from_fields(fields)
     if result.complete:
-        return "complete"
+        return result
     if result.stop_reason == "failed":
-        raise ResumeError(f"--resume {path!r}: the run failed at event {result.events}; "
+        raise ResumeError(f"--resume {str(out)!r}: the run failed at event {result.events}; "
                           f"resuming would repeat the failure")
     if result.resume_state is None:
-        raise ResumeError(f"--resume {path!r}: the file holds no resume state "
+        raise ResumeError(f"--resume {str(out)!r}: the file holds no resume state "
                           f"(no /resume/state); allowed: a result interrupted by a signal "
                           f"or written by --checkpoint-every")
     return result
@@ -221,7 +219,6 @@ class Checkpoints:
     def __init__(self, out: Path, every: float):
         self.out, self.every = out, every
         self.last = time.monotonic()
-        self.written = 0
 
     def on_advance(self, model, saturation_before, time_before_nd):
         pass
@@ -231,7 +228,6 @@ class Checkpoints:
             from .results import write_result
 
             write_result(self.out, model.result())
-            self.written += 1
             self.last = time.monotonic()
 
 
@@ -252,18 +248,14 @@ def _run(args, signals: _Signals) -> int:
     every = args.checkpoint_every
     if every is not None and not (every > 0 and every < float("inf")):
         raise OutputError(f"--checkpoint-every {every}; allowed: a number of seconds > 0")
-    previous = None
-    if args.resume:
-        previous = check_resume(args.out, scene)
-        if isinstance(previous, str):  # nothing left to do
-            from .results import load
-
-            print(f"{args.out} is already complete: {summary(load(args.out))}"
-                  if scene["run"]["mode"] != "mechanics" else f"{args.out} is already complete")
-            return 0
-    inputs = (args.scene, scene["run"]["pressure_file"] or None)
     # an interrupted result of this scene is continued in place (replaced when written)
-    out = check_output(args.out, args.overwrite or previous is not None, inputs=inputs)
+    out = check_output(args.out, args.overwrite or args.resume,
+                       inputs=(args.scene, scene["run"]["pressure_file"] or None))
+    previous = check_resume(out, scene) if args.resume else None
+    if previous is not None and previous.complete:  # nothing left to do
+        print(f"{out} is already complete: {summary(previous)}"
+              if previous.run_mode == "drying" else f"{out} is already complete")
+        return 0
     need = check_memory(scene, args.max_memory)  # before anything is built
     log.debug("memory estimate %s", format_size(need))
     if scene["run"]["mode"] == "mechanics":
