@@ -162,15 +162,18 @@ class MechanicsCoupling:
 
     def checkpoint(self) -> dict[str, np.ndarray]:
         """The coupling's evolving state (the solver's included), for a resumed run."""
-        out = {f"solver.{k}": v for k, v in self.solver.checkpoint().items()}
+        from .result import nest
+
+        out = nest("solver", self.solver.checkpoint())
         out.update({name: np.array(value) for name, value in self.fields().items()})
         out["rows"] = np.array(self.rows, dtype=float)
         out["counters"] = np.array([getattr(self, n) for n in self._COUNTERS], dtype=np.int64)
         return out
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
-        self.solver.restore({k[len("solver."):]: v for k, v in state.items()
-                             if k.startswith("solver.")})
+        from .result import part
+
+        self.solver.restore(part("solver", state))
         self.displacement = np.array(state["displacement"])
         self.overlap_horizontal = np.array(state["overlap_horizontal"])
         self.overlap_vertical = np.array(state["overlap_vertical"])

@@ -610,22 +610,20 @@ class DryingModel:
         saturations, and the vapour solver's and the coupling's own state. With the
         result's series, snapshots, radii and pattern it is the whole :class:`RunState`
         (see :meth:`restore`)."""
-        s, face = self.state, self.interface
-        k = face.count
+        from .result import nest
+
+        s = self.state
         out = {"deficit": s.deficit.copy(), "n_pores": s.n_pores.copy(),
                "alive": s.alive.copy(), "time": np.float64(s.time),
                "evaporated": np.float64(s.evaporated),
                "curvature_guess": s.curvature_guess.copy(), "cluster_box": self._box.copy(),
-               "interface_throat": face.throat[:k].copy(),
-               "interface_liquid_pore": face.liquid_pore[:k].copy(),
-               "interface_air_pore": face.air_pore[:k].copy(),
-               "interface_bl_column": face.bl_column[:k].copy(),
                "snapshot_pending": np.array(self.observers[0].pending, dtype=float),
                "seconds": np.array([s.vapour_seconds, s.mechanics_seconds,
-                                    s.earlier_wall_s + self._wall()])}
-        out.update({f"vapour.{k}": v for k, v in self.vapour.checkpoint().items()})
+                                    s.earlier_wall_s + self._wall()]),
+               **nest("interface", self.interface.checkpoint()),
+               **nest("vapour", self.vapour.checkpoint())}
         if self.coupling is not None:
-            out.update({f"coupling.{k}": v for k, v in self.coupling.checkpoint().items()})
+            out.update(nest("coupling", self.coupling.checkpoint()))
         return out
 
     def restore(self, result: "Result", state: dict[str, np.ndarray]) -> None:
@@ -649,19 +647,14 @@ class DryingModel:
         s.vapour_seconds, s.mechanics_seconds, s.earlier_wall_s = \
             (float(v) for v in state["seconds"])
         self.observers[0].pending = state["snapshot_pending"].tolist()
+        from .result import part
+
         self.sync()
         self._box = np.array(state["cluster_box"])
-        face = self.interface
-        face.slot[:] = -1
-        face.count = 0
-        for t, lp, ap, bl in zip(*(state[f"interface_{n}"].tolist() for n in
-                                   ("throat", "liquid_pore", "air_pore", "bl_column"))):
-            face._add(t, lp, ap, bl)
-        self.vapour.restore({k[len("vapour."):]: v for k, v in state.items()
-                             if k.startswith("vapour.")})
+        self.interface.restore(part("interface", state))
+        self.vapour.restore(part("vapour", state))
         if self.coupling is not None:
-            self.coupling.restore({k[len("coupling."):]: v for k, v in state.items()
-                                   if k.startswith("coupling.")})
+            self.coupling.restore(part("coupling", state))
 
     def _wall(self) -> float:
         """Wall time of this segment of the run so far, s."""

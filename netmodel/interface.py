@@ -71,6 +71,20 @@ class Interface:
             else:
                 self._add(t, o, pore, -1)
 
+    _ARRAYS = ("throat", "liquid_pore", "air_pore", "bl_column")
+
+    def checkpoint(self) -> dict[str, np.ndarray]:
+        """The menisci in their kept order (the order fixes the summation order of the
+        per-cluster rates, so a resumed run needs it to stay bitwise equal)."""
+        return {name: getattr(self, name)[:self.count].copy() for name in self._ARRAYS}
+
+    def restore(self, state: dict[str, np.ndarray]) -> None:
+        """Set the menisci to those of :meth:`checkpoint`, in the same order."""
+        self.slot[:] = -1
+        self.count = 0
+        for t, lp, ap, bl in zip(*(state[name].tolist() for name in self._ARRAYS)):
+            self._add(t, lp, ap, bl)
+
     def menisci(self, radius: np.ndarray) -> Menisci:
         """The current menisci (copies), with radii from the per-throat ``radius`` (m)."""
         k = self.count

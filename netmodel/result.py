@@ -30,6 +30,18 @@ def unpack_state(data: np.ndarray) -> dict[str, np.ndarray]:
         return {name: archive[name] for name in archive.files}
 
 
+def nest(prefix: str, state: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A part's named arrays under ``prefix.`` in a larger state (see :func:`part`)."""
+    return {f"{prefix}.{name}": value for name, value in state.items()}
+
+
+def part(prefix: str, state: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The arrays :func:`nest` put under ``prefix.``, with their own names."""
+    start = len(prefix) + 1
+    return {name[start:]: value for name, value in state.items()
+            if name.startswith(prefix + ".")}
+
+
 class Record(dict):
     """A dict of named fields that also reads them as attributes (``r.time_nd``)."""
 
