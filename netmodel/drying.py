@@ -46,6 +46,7 @@ from .errors import NetmodelError
 from .interface import Interface
 from .meniscus import cluster_curvature, cluster_max_radius
 from .network import Network, Topology, initial_throat_radii
+from .blas import single_threaded_blas
 from .vapour import Menisci, find_menisci, make_vapour, meniscus_rates
 
 if TYPE_CHECKING:
@@ -676,24 +677,8 @@ class DryingModel:
             s.pending = EventRecord(0.0, self.saturation(), float("nan"), -1,
                                     int(s.alive.sum()))
         try:
-            while True:
-                pattern = self.pattern()
-                q = self.rates(*pattern)                                # (i)
-                record = s.rows[-1] if resumed else self._commit(q)
-                resumed = False
-                reason = self._stop_reason(record)
-                if reason is not None:
-                    s.stop_reason = reason
-                    break
-                step = self.advance(pattern, q)                         # (ii)
-                self.invade(step.cluster, step.pore)                    # (iii)
-                s.pending = EventRecord(s.time / self.t0, self.saturation(), float("nan"),
-                                        step.pore, int(s.alive.sum()))
-                if self.coupling is not None:
-                    try:
-                        self.deform(self.pressures())                   # (iv), (v)
-                    except NetmodelError as exc:
-                        s.failure = str(exc)
+            with single_threaded_blas():
+                self._loop(resumed)
         except BaseException:  # a failure (or a bug): the state may be mid-event
             s.stop_reason = "failed"
             raise
@@ -702,6 +687,28 @@ class DryingModel:
         if s.failure is not None:
             raise NetmodelError(s.failure)
         return self.result()
+
+    def _loop(self, resumed: bool) -> None:
+        """Stages (i)-(v) until a stop reason (see :meth:`run`)."""
+        s = self.state
+        while True:
+            pattern = self.pattern()
+            q = self.rates(*pattern)                                # (i)
+            record = s.rows[-1] if resumed else self._commit(q)
+            resumed = False
+            reason = self._stop_reason(record)
+            if reason is not None:
+                s.stop_reason = reason
+                break
+            step = self.advance(pattern, q)                         # (ii)
+            self.invade(step.cluster, step.pore)                    # (iii)
+            s.pending = EventRecord(s.time / self.t0, self.saturation(), float("nan"),
+                                    step.pore, int(s.alive.sum()))
+            if self.coupling is not None:
+                try:
+                    self.deform(self.pressures())                   # (iv), (v)
+                except NetmodelError as exc:
+                    s.failure = str(exc)
 
     def result(self) -> "Result":
         """The run's result: the state after its last recorded event.

@@ -282,6 +282,7 @@ class IncrementalVapour:
                  max_update: int = MAX_UPDATE, backend: str = "auto",
                  radius_tolerance: float = 0.0):
         self.network = net = network
+        self._pattern = None  #: the fixed sparsity pattern of A (built on first use)
         self.prefactor = prefactor
         self.refactor_every = refactor_every
         self.radius_tolerance = radius_tolerance
@@ -319,8 +320,9 @@ class IncrementalVapour:
     def _node_air(self, liquid_flat: np.ndarray) -> np.ndarray:
         return np.concatenate([~liquid_flat, np.ones(self.network.nx, dtype=bool)])
 
-    def _contributions(self, throats, air, radius):
-        """Matrix entries of ``throats`` for occupancy ``air`` (per node) and radii (m).
+    def _contributions(self, throats, air, radius, liquid_node: int = -1):
+        """Matrix entries of ``throats`` for occupancy ``air`` (per node) and radii (m),
+        with ``liquid_node`` (if >= 0) taken as liquid whatever ``air`` says.
 
         Returns (rows, cols, values): air-air links g (l = 2a) on both diagonals and
         -g off them; a meniscus adds 2g (l = a) to its air side's diagonal.
@@ -328,6 +330,9 @@ class IncrementalVapour:
         u, w = self.t_u[throats], self.t_w[throats]
         g = self.prefactor * np.pi * radius[throats] ** 2 / (2.0 * self.network.a)
         au, aw = air[u], air[w]
+        if liquid_node >= 0:
+            au &= u != liquid_node
+            aw &= w != liquid_node
         both = au & aw
         gb = g[both]
         menisci_u, menisci_w = au & ~aw, ~au & aw
@@ -347,14 +352,7 @@ class IncrementalVapour:
         compact = np.full(self.n, -1, dtype=np.int64)
         air_nodes = np.flatnonzero(air)
         compact[air_nodes] = np.arange(air_nodes.size)
-        rows, cols, vals = self._contributions(np.arange(len(self.t_u)), air, radius)
-        keep = (compact[rows] >= 0) & (compact[cols] >= 0)  # menisci sit on air diagonals
-        matrix = sp.csc_matrix(
-            (np.concatenate([vals[keep], self._bl[2]]),
-             (compact[np.concatenate([rows[keep], self._bl[0]])],
-              compact[np.concatenate([cols[keep], self._bl[1]])])),
-            shape=(air_nodes.size, air_nodes.size))
-        self.factor = _Factor(matrix, self.backend)
+        self.factor = _Factor(self._air_matrix(air, radius, compact), self.backend)
         self.backend_name = self.factor.name
         self.factorisations += 1
         self._compact, self._air_nodes = compact, air_nodes
@@ -374,11 +372,43 @@ class IncrementalVapour:
         self.position = np.full(self.n, -1, dtype=np.int64)
         self._changes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         if not hasattr(self, "columns"):  #: W, column k for the k-th unknown of S; stored by
-            # rows, so that W at the front nodes (a gather of rows) reads contiguous memory
+            # rows, so that W at the front nodes (a gather of rows) reads contiguous memory.
+            # Columns past the update set are kept zero, so a new column only writes its
+            # non-zeros (clearing one strided column cost more than the solve that fills it)
             self.columns = np.zeros((self.n, self.max_update))
             self._d = np.zeros((self.max_update, self.max_update))
+        else:
+            self.columns[:, :self._columns_used] = 0.0
+        self._columns_used = 0
         #: D = A - A0 on S x S (position order), accumulated from each change
         self._d[:] = 0.0
+
+    def _air_matrix(self, air: np.ndarray, radius: np.ndarray,
+                    compact: np.ndarray) -> sp.csc_matrix:
+        """A on the air unknowns (``compact`` numbers them) for radii ``radius`` (m): the
+        entries of :meth:`_contributions` for every throat plus the condensed BL block,
+        summed in a sparsity pattern of the whole lattice that is sorted once, so that each
+        factorisation costs one weighted bincount instead of a COO -> CSC conversion.
+        A is symmetric, so its CSR arrays are its CSC arrays."""
+        n, u, w = self.n, self.t_u, self.t_w
+        if self._pattern is None:
+            bl_r, bl_c, _ = self._bl
+            keys = np.concatenate([u * n + w, w * n + u, u * n + u, w * n + w, bl_r * n + bl_c])
+            unique, inverse = np.unique(keys, return_inverse=True)
+            self._pattern = (inverse, unique // n, unique % n)
+        inverse, entry_row, entry_col = self._pattern
+        g = self.prefactor * np.pi * radius ** 2 / (2.0 * self.network.a)
+        au, aw = air[u], air[w]
+        link = np.where(au & aw, g, 0.0)
+        values = np.concatenate([-link, -link, link + np.where(au & ~aw, 2.0 * g, 0.0),
+                                 link + np.where(aw & ~au, 2.0 * g, 0.0), self._bl[2]])
+        data = np.bincount(inverse, values, minlength=len(entry_row))
+        keep = air[entry_row] & air[entry_col]  # a liquid row of A0 is not factorised
+        n_air = int(np.count_nonzero(air))
+        indptr = np.zeros(n_air + 1, dtype=np.int64)
+        np.cumsum(np.bincount(compact[entry_row[keep]], minlength=n_air), out=indptr[1:])
+        return sp.csc_matrix((data[keep], compact[entry_col[keep]], indptr),
+                             shape=(n_air, n_air))
 
     # --------------------------------------------------------------- changes
     def _touch(self, nodes) -> None:
@@ -389,7 +419,7 @@ class IncrementalVapour:
             k = len(self.update_nodes)
             self.position[node] = k
             self.update_nodes.append(int(node))
-            self.columns[:, k] = 0.0
+            self._columns_used = k + 1
             if self.base_air[node]:
                 e = np.zeros(self._air_nodes.size)
                 e[self._compact[node]] = 1.0
@@ -424,17 +454,16 @@ class IncrementalVapour:
         self._pending.extend([pore, *others.tolist()])
         # the pore's throats with the pore liquid (before) and air (after), and its liquid
         # row (liquid_diagonal * identity) gone
-        before = self.air.copy()
-        before[pore] = False
-        self._record_change(throats, before, self.radius,
+        self._record_change(throats, self.radius, pore,
                             (np.array([pore]), np.array([pore]), np.array([-self.liquid_diagonal])))
 
-    def _record_change(self, throats, air_before, radius_before, extra=None) -> None:
+    def _record_change(self, throats, radius_before, liquid_before: int = -1,
+                       extra=None) -> None:
         """Queue the change of A on ``throats`` (their entries now minus their entries for
-        ``air_before`` and ``radius_before``), plus ``extra`` (rows, cols, values), to be
-        added to D at the next evaluation (see :meth:`psi`)."""
+        ``radius_before`` with node ``liquid_before`` still liquid), plus ``extra`` (rows,
+        cols, values), to be added to D at the next evaluation (see :meth:`psi`)."""
         r1, c1, v1 = self._contributions(throats, self.air, self.radius)
-        r0, c0, v0 = self._contributions(throats, air_before, radius_before)
+        r0, c0, v0 = self._contributions(throats, self.air, radius_before, liquid_before)
         parts = [(r1, c1, v1), (r0, c0, -v0)] + ([extra] if extra is not None else [])
         self._changes.append(tuple(np.concatenate(x) for x in zip(*parts)))
 
@@ -464,7 +493,7 @@ class IncrementalVapour:
             self._stale = True
             return
         self._pending.extend(ends.tolist())
-        self._record_change(changed, self.air, previous)
+        self._record_change(changed, previous)
 
     def conductance_radius(self, menisci: Menisci) -> np.ndarray:
         """The radii (m) the vapour solve uses for the menisci's conductances (with a
