@@ -1,9 +1,14 @@
-"""Command line: ``python -m dem_check run | study``.
+"""Command line: ``python -m dem_check run | study | apertures``.
 
     python -m dem_check run SCENE_OR_RESULT --out FILE.h5 [--snapshot K]
         [--kind lattice|chains] [--load finger|random|pressure_file] [--seed N]
         [--tolerance TOL] [--timeout S] [--overwrite]
     python -m dem_check study --out FILE.h5 [--quick] [--timeout S] [--overwrite]
+    python -m dem_check apertures --data DIR_OR_FILE [...] --out DIR
+
+``apertures`` runs no DEM: it measures the throat apertures of stored DEM lattice states
+from their particle positions and compares netmodel's Eq. 7 and solvers with them
+(:mod:`dem_check.apertures`).
 
 Every error a user can cause (a missing or unreadable file, a bad snapshot index, an
 existing output without --overwrite, YADE missing, a YADE run that crashed or timed out)
@@ -91,6 +96,13 @@ def _parser() -> argparse.ArgumentParser:
     study.add_argument("--timeout", type=_positive_float("--timeout"), default=300.0,
                        metavar="S", help="wall-time limit of each YADE run in s (default 300)")
     study.add_argument("--overwrite", action="store_true", help="replace an existing --out")
+    ap = sub.add_parser("apertures", help="throat apertures of stored DEM states, measured "
+                                          "from positions, against netmodel's Eq. 7")
+    ap.add_argument("--data", required=True, nargs="+", metavar="DIR_OR_FILE",
+                    help="dem_check run/study files, or folders searched for *.h5")
+    ap.add_argument("--out", required=True, metavar="DIR",
+                    help="output folder (apertures.csv, summary.csv, apertures.md, "
+                         "apertures.png; created if missing, files replaced)")
     return p
 
 
@@ -159,6 +171,26 @@ def _study(args) -> int:
     return 0
 
 
+def _apertures(args, argv) -> int:
+    import shlex
+
+    from .apertures import run_apertures
+
+    t0 = time.monotonic()
+    command = "python -m dem_check " + " ".join(shlex.quote(a) for a in argv)
+    res = run_apertures(args.data, args.out, command=command)
+    for n in res["notes"]:
+        sys.stderr.write(f"warning: {n}\n")
+    summaries = res["summaries"]
+    valid = [s for s in summaries if s["valid"]]
+    if valid:
+        worst = max(s["eq7_dem_max"] for s in valid)
+        print(f"{len(valid)}/{len(summaries)} valid DEM states: Eq. 7 on DEM overlaps within "
+              f"{worst:.3g} of max |dr_DEM| (worst state)")
+    print(f"wrote {args.out} ({len(summaries)} states) in {time.monotonic() - t0:.1f} s")
+    return 0
+
+
 class Terminated(BaseException):
     """SIGTERM, raised in the main thread so that everything unwinds: the YADE worker is
     stopped (its process group), its temporary folder removed, no temporary file left."""
@@ -176,9 +208,12 @@ def _on_signal(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     from netmodel.errors import NetmodelError
 
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = _parser().parse_args(argv)
     previous = {sig: signal.signal(sig, _on_signal) for sig in _SIGNALS}
     try:
+        if args.command == "apertures":
+            return _apertures(args, argv)
         return _run(args) if args.command == "run" else _study(args)
     except (InputError, DemError) as exc:
         sys.stderr.write(f"error: {' '.join(str(exc).split())}\n")
