@@ -8,7 +8,9 @@ Modules: :mod:`~dem_check.packing` (DEM problems as arrays), :mod:`~dem_check.ru
 (run YADE), :mod:`~dem_check.scenes` (media and loads from netmodel scenes and results),
 :mod:`~dem_check.compare` (netmodel solvers against DEM), :mod:`~dem_check.theory`
 (closed-form references), :mod:`~dem_check.study` (stability map, error against time),
-:mod:`~dem_check.results` (HDF5 layout), :mod:`~dem_check.cli` (``python -m dem_check``).
+:mod:`~dem_check.results` (HDF5 layout), :mod:`~dem_check.window` (largest sphere
+through a throat's window from positions), :mod:`~dem_check.apertures` (DEM-measured
+apertures against Eq. 7), :mod:`~dem_check.cli` (``python -m dem_check``).
 See ``dem_check/README.md``.
 """
 
