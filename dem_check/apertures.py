@@ -141,7 +141,7 @@ def _files(paths) -> list[Path]:
     return out
 
 
-def read_states(paths, log=None) -> tuple[list[DemState], list[str]]:
+def read_states(paths) -> tuple[list[DemState], list[str]]:
     """The DEM lattice states in the given files and folders (folders: every ``*.h5`` below).
 
     Files that are not dem_check run/study files are skipped; chain DEM states (no lattice
@@ -175,8 +175,6 @@ def read_states(paths, log=None) -> tuple[list[DemState], list[str]]:
                         continue
                     states.append(_state(g, "dem_lattice", f"{path.stem}/{case}", str(path),
                                          str(g.attrs.get("scene", "")) or None))
-            if log and states and states[-1].source == str(path):
-                log(f"read {path}")
     if not states:
         raise InputError(f"--data: no dem_check lattice state in "
                          f"{', '.join(map(str, paths))} (looked at {len(files)} .h5 files)")
@@ -191,7 +189,8 @@ class StateComparison:
     kind: "vertical" | "horizontal"; i, j: throat indices (spec §1); overlap: the DEM
     contact overlap h (m) the throat crosses, centre distance; dr_dem: DEM window radius
     change (m); radius_dem: the DEM window radius (m); predicted: predictor -> dr (m), NaN
-    where the input has no netmodel solution; scale: max |dr_dem| (m).
+    where the input has no netmodel solution (and dr_dem NaN for a degenerate window,
+    see :func:`dem_check.window.throat_window_radii`); scale: max |dr_dem| (m).
     """
 
     state: DemState
@@ -280,7 +279,7 @@ def compare_state(state: DemState) -> StateComparison:
         state=state, kind=np.array(["vertical"] * nv + ["horizontal"] * nh),
         i=np.concatenate([iv, ih]), j=np.concatenate([jv, jh]), overlap=h,
         radius_dem=_throats(r_v, r_h), dr_dem=dr_dem, predicted=predicted,
-        scale=float(np.max(np.abs(dr_dem))))
+        scale=float(np.nanmax(np.abs(dr_dem))) if np.isfinite(dr_dem).any() else float("nan"))
 
 
 def taylor_ratios(c: StateComparison) -> tuple[float, float]:
@@ -293,7 +292,7 @@ def taylor_ratios(c: StateComparison) -> tuple[float, float]:
     lower, upper = theory.eq7_remainder_bounds(h0, c.overlap, m.a)
     err = c.dr_dem - c.predicted["eq7_dem"]
     # where the DEM window's rounding is below 1e-3 of the remainder
-    moving = lower > 1e3 * rounding_floor(m.a)
+    moving = (lower > 1e3 * rounding_floor(m.a)) & np.isfinite(err)
     if not moving.any():
         return float("nan"), float("nan")
     return (float(np.max(err[moving] / upper[moving])),
@@ -345,8 +344,9 @@ def _fmt(v) -> str:
 
 
 def _write_csv(path: Path, rows: list[dict]) -> None:
-    from netmodel.results import atomic_text
     import io
+
+    from netmodel.results import atomic_text
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
     w.writeheader()
@@ -479,14 +479,14 @@ def write_outputs(out: Path, comparisons: list[StateComparison], command: str) -
     return dict(paths=paths, summaries=summaries)
 
 
-def run_apertures(data, out, command: str = "", log=None) -> dict:
+def run_apertures(data, out, command: str = "") -> dict:
     """Read the DEM states under ``data`` (files or folders), compare, write into ``out``."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise InputError(f"--out {str(out)!r} exists and is not a folder")
     if not out.parent.is_dir():
         raise InputError(f"--out {str(out)!r}: parent folder {str(out.parent)!r} does not exist")
-    states, notes = read_states(data, log=log)
+    states, notes = read_states(data)
     comparisons = [compare_state(s) for s in states]
     res = write_outputs(out, comparisons, command)
     res["notes"] = notes

@@ -183,6 +183,11 @@ def _apertures(args, argv) -> int:
         sys.stderr.write(f"warning: {n}\n")
     summaries = res["summaries"]
     valid = [s for s in summaries if s["valid"]]
+    invalid = [s["state"] for s in summaries if not s["valid"]]
+    if invalid:
+        sys.stderr.write(f"warning: {len(invalid)} state(s) outside the model (DEM not "
+                         f"converged on the lattice or max |u| > 0.5 R), flagged invalid: "
+                         f"{', '.join(invalid)}\n")
     if valid:
         worst = max(s["eq7_dem_max"] for s in valid)
         print(f"{len(valid)}/{len(summaries)} valid DEM states: Eq. 7 on DEM overlaps within "

@@ -60,8 +60,9 @@ def test_pure_transverse_shift(shift_over_a):
     s = largest_passing_sphere(window_ring([0, 0], [L, t], 2 * A), A)
     assert abs(s.radius - closed_rect(np.hypot(L, t))) <= ROUND
     q = np.sqrt(A ** 2 + L ** 2 / 4)
-    assert s.radius - closed_rect(L) == pytest.approx(t * t / (8 * q), rel=2 * shift_over_a ** 2
-                                                      + 1e-6)
+    # relative: the next term is -t^2 / (16 q^2) < shift^2 / 16; plus rounding (ROUND)
+    assert s.radius - closed_rect(L) == pytest.approx(t * t / (8 * q), rel=shift_over_a ** 2,
+                                                      abs=2 * ROUND)
     assert s.radius - closed_rect(L) > 1e3 * ROUND
     np.testing.assert_allclose(s.centre, [L / 2, t / 2, A], atol=ROUND)
 
@@ -181,6 +182,17 @@ def test_window_ring_order():
     np.testing.assert_array_equal(ring, [[1, 2, 0], [3, 4, 0], [3, 4, 5], [1, 2, 5]])
     # every consecutive pair is a ring edge: the four edges are the bond, the image
     # offsets and the image bond
-    for k, l in itertools.pairwise(list(range(4)) + [0]):
-        assert np.linalg.norm(ring[l] - ring[k]) in (pytest.approx(np.hypot(2, 2)),
-                                                     pytest.approx(5.0))
+    for k, l in itertools.pairwise(list(range(4)) + [0]):   # coordinates ~1: rounding 1e-15
+        assert np.linalg.norm(ring[l] - ring[k]) in (pytest.approx(np.hypot(2, 2), abs=1e-12),
+                                                     pytest.approx(5.0, abs=1e-12))
+
+
+def test_degenerate_window_is_nan_in_the_lattice_map():
+    # Two neighbours on one point (only a packing far off the lattice does this): the ring
+    # has no area; the lattice map reports NaN for that throat, the others are unaffected.
+    nx, ny, s = 2, 1, 2 * A * 0.98
+    u = np.zeros((ny + 1, nx + 1, 2))
+    u[0, 1, 0] = -s          # particle (1, 0) onto particle (0, 0)
+    rv, rh = throat_window_radii(u, s, A, 2 * A)
+    assert np.isnan(rv[0, 0])
+    assert abs(rh[0, 0] - closed_rect(np.hypot(s, s))) <= ROUND  # (1,0)-(1,1) now diagonal
