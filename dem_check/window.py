@@ -231,7 +231,8 @@ def throat_window_radii(displacement, spacing: float, radius: float, period: flo
     first particle's lattice site, p1 = u1 and p2 = s e + u2, so the radii keep the
     precision of the displacements (absolute coordinates ~ n s would cost eps n s).
     Returns (vertical (ny, nx), horizontal (ny, nx-1)) radii of the largest passing
-    spheres (m).
+    spheres (m); NaN where a ring is degenerate (its two particles at one point, so the
+    window has no area), which only a packing far off the lattice can produce.
     """
     u = np.asarray(displacement, dtype=float)
     if u.ndim != 3 or u.shape[2] != 2:
@@ -241,11 +242,16 @@ def throat_window_radii(displacement, spacing: float, radius: float, period: flo
     ey = np.array([0.0, float(spacing)])
     vertical = np.empty((ny, nx))
     horizontal = np.empty((ny, max(nx - 1, 0)))
+
+    def radius_of(p1, p2):
+        try:
+            return largest_passing_sphere(window_ring(p1, p2, period), radius).radius
+        except ValueError:  # coincident or collinear ring
+            return float("nan")
+
     for j in range(ny):
         for i in range(nx):
-            vertical[j, i] = largest_passing_sphere(
-                window_ring(u[j, i], ex + u[j, i + 1], period), radius).radius
+            vertical[j, i] = radius_of(u[j, i], ex + u[j, i + 1])
         for i in range(nx - 1):
-            horizontal[j, i] = largest_passing_sphere(
-                window_ring(u[j, i + 1], ey + u[j + 1, i + 1], period), radius).radius
+            horizontal[j, i] = radius_of(u[j, i + 1], ey + u[j + 1, i + 1])
     return vertical, horizontal
