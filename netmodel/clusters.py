@@ -86,3 +86,47 @@ def invasion_throats(owner, radius, key, n_ids: int) -> tuple[np.ndarray, np.nda
     best_key = np.full(n_ids, np.iinfo(np.int64).max, dtype=np.int64)
     best_key[ids] = key[best[ids]]
     return best, best_key
+
+
+def pinned_thresholds(owner, radius, key, liquid_pore, n_pores, alive, pore_volume: float,
+                      pore_throat, pore_other, liquid_flat, throat_radius) -> np.ndarray:
+    """Invasion deficits (m^3) per cluster id without redistribution (``drying.redistribution
+    = false``, classic invasion-percolation drying); inf for dead ids.
+
+    owner, radius, key, liquid_pore: cluster id, radius (m), tie-break key and liquid pore of
+    every meniscus; n_pores, alive: per cluster id; pore_throat, pore_other: the topology's
+    (n_pores, 4) throats of each pore and the pore behind each (< 0: boundary layer or wall);
+    liquid_flat: occupancy; throat_radius: radius (m) of every throat.
+
+    A cluster reaches its critical curvature C* = 2 / r_max; then the pore P behind its
+    invasion throat (the largest, as in :func:`invasion_throats`) empties by evaporation
+    while C stays pinned at C*, so every other meniscus keeps its volume. The pore is empty
+    when the deficit has grown by V_p beyond what the menisci of the remaining cluster hold
+    at C*: V_c = V_p + sum over the cluster's menisci outside P of dV(C*; r) + sum over P's
+    throats to liquid pores (the new menisci) of dV(C*; r). After the event the deficit is
+    V_c - V_p, the remaining cluster is still at C*. Capped at n_c V_p like V*_c; a
+    single-pore cluster dries in place: V_c = V_p.
+    """
+    n_ids = len(n_pores)
+    out = np.full(n_ids, np.inf)
+    if len(owner) == 0:
+        return np.where(alive & (n_pores == 1), pore_volume, out)
+    best, _ = invasion_throats(owner, radius, key, n_ids)
+    has = best >= 0
+    rmax = np.where(has, radius[np.maximum(best, 0)], 1.0)
+    c_star = 2.0 / rmax
+    pore = np.where(has, liquid_pore[np.maximum(best, 0)], -1)
+    kept = liquid_pore != pore[owner]
+    held = np.bincount(owner, np.where(kept, meniscus_volume(c_star[owner], radius), 0.0),
+                       minlength=n_ids)
+    ids = np.flatnonzero(has)
+    throats, behind = pore_throat[pore[ids]], pore_other[pore[ids]]
+    new = (throats >= 0) & (behind >= 0)
+    new[new] = liquid_flat[behind[new]]
+    r_new = np.where(new, throat_radius[np.maximum(throats, 0)], 1.0)
+    added = np.where(new, meniscus_volume(c_star[ids][:, None], r_new), 0.0).sum(axis=1)
+    total = np.zeros(n_ids)
+    total[ids] = held[ids] + added + pore_volume
+    total = np.minimum(total, n_pores * pore_volume)
+    total = np.where(n_pores == 1, pore_volume, total)
+    return np.where(alive & (has | (n_pores == 1)), total, out)

@@ -41,7 +41,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from scipy import ndimage
 
-from .clusters import critical_deficits, invasion_throats, split_deficit
+from .clusters import critical_deficits, invasion_throats, pinned_thresholds, split_deficit
 from .errors import NetmodelError
 from .interface import Interface
 from .meniscus import cluster_curvature, cluster_max_radius
@@ -305,6 +305,13 @@ class DryingModel:
         self.coupling = build_coupling(scene) if isinstance(coupling, str) and coupling == "auto" \
             else coupling
         self.observers = [SnapshotRecorder(scene["output"]["snapshots"]), *observers]
+        #: ``mechanics.coupling = "quasi_static"``: moves the grains to the equilibrium at
+        #: the next invasion before stage (ii) (:mod:`netmodel.quasistatic`); None otherwise
+        self.quasi_static = None
+        if self.coupling is not None and scene["mechanics"]["coupling"] == "quasi_static":
+            from .quasistatic import QuasiStatic
+
+            self.quasi_static = QuasiStatic()
 
         # dimensionless scales (§3.2): e0 in m/s, t0 in s
         phi_sat = 1.0
@@ -390,6 +397,23 @@ class DryingModel:
         s = self.state
         return critical_deficits(owner, m.radius, s.n_pores, s.alive, self.network.pore_volume)
 
+    def invasion_thresholds(self, m: Menisci, owner: np.ndarray,
+                            radius: np.ndarray | None = None) -> np.ndarray:
+        """Deficit (m^3) per cluster id at which its next invasion happens.
+
+        ``drying.redistribution = true`` (the paper): V*_c, the invasion is instantaneous
+        and the pore's liquid then refills the cluster. ``false``: the curvature stays
+        pinned at C* while the pore empties (:func:`netmodel.clusters.pinned_thresholds`).
+        ``radius``: per-throat radii (m), default the current ones; ``m.radius`` must be
+        ``radius[m.throat]``.
+        """
+        if self.scene["drying"]["redistribution"]:
+            return self.critical_deficits(m, owner)
+        s, topo = self.state, self.topology
+        return pinned_thresholds(owner, m.radius, m.key, m.liquid_pore, s.n_pores, s.alive,
+                                 self.network.pore_volume, topo.pore_throat, topo.pore_other,
+                                 s.liquid.ravel(), self._radius if radius is None else radius)
+
     def saturation(self) -> float:
         """Liquid volume over total pore volume (-)."""
         s = self.state
@@ -422,7 +446,7 @@ class DryingModel:
         """
         s = self.state
         m, owner = pattern
-        vstar = self.critical_deficits(m, owner)
+        vstar = self.invasion_thresholds(m, owner)
         critical = s.alive & (s.deficit >= vstar * (1.0 - CRITICAL_RTOL))
         dt, burst = 0.0, bool(critical.any())
         if not burst:
@@ -685,6 +709,8 @@ class DryingModel:
                 if reason is not None:
                     s.stop_reason = reason
                     break
+                if self.quasi_static is not None:  # grains follow the suction to the event
+                    pattern = self.quasi_static.settle(self, pattern, q)
                 step = self.advance(pattern, q)                         # (ii)
                 self.invade(step.cluster, step.pore)                    # (iii)
                 s.pending = EventRecord(s.time / self.t0, self.saturation(), float("nan"),

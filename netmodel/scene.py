@@ -93,6 +93,15 @@ KEYS: tuple[Key, ...] = (
         "saturated vapour density rho_v_sat", _scale),
     Key("fluid", "liquid_density", "float", 1000.0, "kg/m^3", SCALE,
         "liquid density rho_l", _scale),
+    Key("drying", "redistribution", "bool", True, "-", "true, false",
+        "after a pore empties: true = its liquid stays in the cluster and refills the "
+        "other menisci, dV_c -> dV_c - V_p (the paper: 'redistributing the liquid volume "
+        "associated with an invaded pore to all other interfacial pores in the same "
+        "cluster, which decreases the cluster's curvature'); false = classic "
+        "invasion-percolation drying: the cluster's curvature stays pinned at its critical "
+        "value C* = 2 / r_max while the pore empties by evaporation, so the pore is empty "
+        "(the event) when dV_c reaches V_p plus the volume of the cluster's menisci at C* "
+        "after the invasion, and the cluster leaves the event still at C*"),
     Key("grains", "radius", "float", 1e-6, "m", SCALE,
         "particle radius R (used by mechanics)", _scale),
     Key("grains", "young_modulus", "float", 1e8, "Pa", SCALE,
@@ -110,6 +119,15 @@ KEYS: tuple[Key, ...] = (
         "deformable scenes; 'chain_exact' = exact Hertz equilibrium of every chain; "
         "'newton_2d' = full 2-D Hertz equilibrium with real contact directions",
         choices=("rigid", "paper", "chain_exact", "newton_2d")),
+    Key("mechanics", "coupling", "str", "after_event", "-", "after_event, quasi_static",
+        "which deformation decides the next invasion: 'after_event' = the grains move once "
+        "per event, under the pressures just after it (the paper's step v: 'the updated "
+        "pore network is then used to determine the critical invasion pressure and "
+        "location at the next time step'); 'quasi_static' = the grains follow the rising "
+        "suction between events, and a cluster invades when its largest throat reaches "
+        "C = 2 / r(C) with r(C) the radius in mechanical equilibrium at that curvature "
+        "(fixed point on C, mechanics re-solved per trial; 'paper' and 'chain_exact' only)",
+        choices=("after_event", "quasi_static")),
     Key("mechanics", "substeps", "int", 1, "-", ">= 1 and <= 1024",
         "'paper' only: split each event's load increment into this many Taylor steps",
         lambda v: 1 <= v <= 1024),
@@ -313,6 +331,14 @@ def _check_ranges(scene: dict[str, dict[str, Any]]) -> None:
                 f"deformable scene; allowed: lattice_spacing / 2 = {a!r} m (particles touch "
                 f"at the unstressed lattice spacing)"
             )
+    if mech["coupling"] == "quasi_static" and mech["model"] == "newton_2d":
+        raise SceneError(
+            "mechanics.coupling = 'quasi_static' is not available with mechanics.model = "
+            "'newton_2d' (its equilibrium need not be unique where contacts open, so the "
+            "radius r(C) the invasion curvature is solved with is not a function of C); "
+            "allowed: mechanics.model = 'paper', 'chain_exact' or 'rigid', or "
+            "mechanics.coupling = 'after_event'"
+        )
     if scene["vapour"]["factorisation"] == "cholmod":
         from .vapour import cholmod_available
 
