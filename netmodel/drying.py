@@ -8,7 +8,10 @@ One pass of :meth:`DryingModel.run` is one event, in the paper's order:
 (ii)  :meth:`~DryingModel.advance` - bursts first: a cluster already at or past its
       critical deficit (the excess of a split, or a threshold that deformation lowered)
       invades at once, with zero time step; otherwise time advances to the next critical
-      state, tau = min_c (V*_c - dV_c) / Q_c, and every deficit grows by Q_c tau;
+      state, tau = min_c (V*_c - dV_c) / Q_c, and every deficit grows by Q_c tau
+      (``drying.redistribution = false``: the threshold of :meth:`invasion_thresholds`
+      instead of V*_c; ``mechanics.coupling = "quasi_static"``: first the grains are moved
+      to the equilibrium at the next invasion, :mod:`netmodel.quasistatic`);
 (iii) :meth:`~DryingModel.invade` - the pore behind the chosen cluster's largest interface
       throat empties, its liquid stays in the cluster (redistribution), the cluster is
       relabelled and split;

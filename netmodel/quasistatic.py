@@ -15,24 +15,31 @@ stage (ii) the engine finds the state at the next invasion, in which
   the curvature that deficit gives with the same radii,
 - k and dt are those of the first cluster to reach its threshold under those radii.
 
-It is found by a fixed point on the curvatures: radii -> thresholds, time step and
-curvatures -> pressures -> mechanics re-solved from the last committed grain state ->
-radii, until the invading cluster is the same twice and its curvature changed by at most
-:data:`QUASI_STATIC_RTOL` (relative). That state is committed (grains, overlaps, radii) and
-stage (ii) then advances time to it with the ordinary rule, so a scene whose deformation
-leaves the radii unchanged (``mechanics.model = "rigid"``, which builds none of this, or a
-one-column medium, whose throats cross only wall-to-wall chains) gives bit for bit the
-``"after_event"`` event sequence. The post-event solve of step (v) follows as usual, from
-the committed state (for ``paper``: one increment from it).
+It is found in two nested loops. Inner (:meth:`QuasiStatic._at`), at a trial time step
+dt: curvatures from the deficits dV_c + Q_c dt (Eq. 3 with the current radii) -> pore
+pressures -> mechanics, re-solved from the grain state committed after the last event ->
+radii (Eq. 7 or the exact window), until no curvature moves by more than
+:data:`QUASI_STATIC_CURVATURE_RTOL`; the map contracts by d ln r / d ln C, about 2e-3 at
+eps0 = 0.05. Outer (:meth:`QuasiStatic._root`): the time left to the first threshold,
+min_c (threshold_c(r) - deficit_c) / Q_c, as a function of dt, bracketed from dt = 0 (no
+cluster critical) and closed by Illinois regula falsi to :data:`QUASI_STATIC_TIME_RTOL`.
+(A plain fixed point on dt and the curvatures together was tried first and cycled at
+20 x 20: a small cluster's time to invasion is a small difference of volumes, so the loads
+of a big, fast-evaporating neighbour feed back into it strongly.) The state at the upper end of the bracket is committed
+(grains, overlaps, radii) and stage (ii) then advances time to it with the ordinary rule,
+so a scene whose deformation leaves the radii unchanged (``mechanics.model = "rigid"``,
+which builds none of this, or a one-column medium, whose throats cross only wall-to-wall
+chains) gives bit for bit the ``"after_event"`` event sequence. The post-event solve of
+step (v) follows as usual, from the committed state (for ``paper``: one increment from it).
 
 The evaporation rates of an interval stay those of the pattern and radii just after the
 last event (step i); only the invasion threshold follows the deformation. A burst (a
-cluster already at or past its threshold) takes no time and moves no grains. The
-fixed-point map C -> 2 / r_max(C) contracts with factor |d ln r_max / d ln C| (about 3e-3
-at eps0 = 0.05, the 2 x 2 test case); a run where it does not settle within
-:data:`QUASI_STATIC_MAX_TRIALS` trials stops with one line saying so. ``newton_2d`` is
-refused by the scene checker: where contacts open its equilibrium need not be unique, so
-r(C) is not a function of C.
+cluster already at or past its threshold) takes no time and moves no grains. A run where
+either loop does not settle within :data:`QUASI_STATIC_MAX_TRIALS` iterations stops with
+one line saying so (the solver state is restored first, so the partial result is the
+state after the last event). ``newton_2d`` is refused by the scene checker: where contacts
+open its equilibrium need not be unique, so r(C) is not a function of C. Cost: 11-16
+mechanics solves per event at 20 x 20 (``benchmarks/coupling_options.py``).
 """
 
 from __future__ import annotations
@@ -48,18 +55,19 @@ from .mechanics import updated_throat_radii
 
 #: inner fixed point (the grains at a given time): converged when no cluster's curvature
 #: changed by more than this fraction between two mechanics solves. The map contracts by
-#: about d ln r / d ln C ~ 3e-3 (eps0 = 0.05), so the radii are then within ~1e-13 of
+#: about d ln r / d ln C ~ 2e-3 (eps0 = 0.05), so the radii are then within ~1e-13 of
 #: the equilibrium at that curvature (rounding-level, not a user-facing approximation)
 QUASI_STATIC_CURVATURE_RTOL = 1e-10
 
 #: outer root (the time of the invasion): the bracket [lo, hi] on the time step, in which
 #: no cluster is critical at lo and one is at hi, is closed to this fraction of hi; the
 #: committed grains are those at hi, the event then happens at the time stage (ii) gives
-#: with their radii, which lies in [lo, hi]
+#: with their radii, hi + (time left at hi) <= hi, within this tolerance of the root
 QUASI_STATIC_TIME_RTOL = 1e-10
 
 #: mechanics solves per inner fixed point, and time evaluations per event, before the run
-#: stops with one line (the inner point takes 3-5 solves at eps0 = 0.05, the root 2-8)
+#: stops with one line (at 20 x 20, eps0 = 0.05: the inner point took 1-5 solves, warm
+#: started from the previous trial, the root 1-19 evaluations, mostly 4-6)
 QUASI_STATIC_MAX_TRIALS = 100
 
 
@@ -182,8 +190,6 @@ class QuasiStatic:
                 change = np.abs(curvature - previous)
                 if np.all(change <= QUASI_STATIC_CURVATURE_RTOL * scale):
                     break
-            elif res is not None:
-                break
             previous = curvature
             p = np.where(s.liquid, -model.surface_tension
                          * curvature[np.maximum(s.cluster, 0)], 0.0)

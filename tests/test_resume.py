@@ -49,6 +49,7 @@ SCENES = {
     "paper_tolerance": {"mechanics__model": "paper", "vapour__radius_tolerance": 1e-3},
     "chain_exact": {"mechanics__model": "chain_exact"},
     "newton_2d": {"mechanics__model": "newton_2d"},
+    "no_redistribution": {"drying__redistribution": "false"},
     "to_saturation": {"stop__at": "saturation", "stop__saturation": 0.1,
                       "output__snapshots": "[0.9, 0.5, 0.2]"},
 }
@@ -60,6 +61,28 @@ def test_resume_gives_the_uninterrupted_result(name, tmp_path):
     write_result(tmp_path / "full.h5", DryingModel(scene).run())
     events = load(tmp_path / "full.h5").events
     for stop in (1, events // 3, events - 1):  # the first event, mid-run, the last
+        part = DryingModel(scene, observers=[StopAfter(stop)]).run()
+        assert not part.complete and part.events == stop
+        write_result(tmp_path / "part.h5", part)
+        back = load(tmp_path / "part.h5")
+        model = DryingModel(back.scene.values)
+        model.restore(back, back.resume_state)
+        write_result(tmp_path / "resumed.h5", model.run())
+        assert_same_files(tmp_path / "full.h5", tmp_path / "resumed.h5")
+
+
+@pytest.mark.parametrize("sets", [
+    {"mechanics__model": "paper", "mechanics__coupling": "quasi_static"},
+    {"mechanics__model": "chain_exact", "mechanics__coupling": "quasi_static",
+     "drying__redistribution": "false"},
+], ids=["quasi_static_paper", "quasi_static_chain_exact_no_redistribution"])
+def test_resume_quasi_static_gives_the_uninterrupted_result(sets, tmp_path):
+    """The fixed point starts from the committed grain state after the last event, which
+    the checkpoint holds; its trial solves leave nothing else behind."""
+    scene = small_scene(nx=12, ny=12, rows=6, **sets)
+    write_result(tmp_path / "full.h5", DryingModel(scene).run())
+    events = load(tmp_path / "full.h5").events
+    for stop in (1, events // 2, events - 1):
         part = DryingModel(scene, observers=[StopAfter(stop)]).run()
         assert not part.complete and part.events == stop
         write_result(tmp_path / "part.h5", part)
