@@ -44,7 +44,8 @@ from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, runtime_checkable
 import numpy as np
 from scipy import ndimage
 
-from .clusters import critical_deficits, invasion_throats, pinned_thresholds, split_deficit
+from .clusters import (critical_deficits, invasion_throats, pinned_thresholds,
+                       split_deficit)
 from .errors import NetmodelError
 from .interface import Interface
 from .meniscus import cluster_curvature, cluster_max_radius

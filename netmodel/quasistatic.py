@@ -50,8 +50,8 @@ import numpy as np
 
 from .coupling import MechanicsFailure, solve_or_fail
 from .drying import CRITICAL_RTOL, Pattern
-from .meniscus import cluster_curvature, cluster_max_radius
 from .mechanics import updated_throat_radii
+from .meniscus import cluster_curvature, cluster_max_radius
 
 #: inner fixed point (the grains at a given time): converged when no cluster's curvature
 #: changed by more than this fraction between two mechanics solves. The map contracts by
@@ -129,7 +129,7 @@ class QuasiStatic:
         model._radius = state.radius
         return model.pattern()
 
-    def _root(self, model, pattern, q, saved, first) -> "_State":
+    def _root(self, model, pattern, q, saved, first) -> _State:
         """The state at the first time step where a cluster reaches its threshold."""
         lo, f_lo = 0.0, first
         x, hi_state, state = first, None, None
@@ -168,7 +168,7 @@ class QuasiStatic:
                 side = 1
         raise self._unsettled(model, "time of the invasion")
 
-    def _at(self, model, pattern, q, saved, dt, start=None) -> "_State":
+    def _at(self, model, pattern, q, saved, dt, start=None) -> _State:
         """Grains in equilibrium with the clusters ``dt`` (s) after the last event: a fixed
         point of curvatures (from the deficits, Eq. 3 with the current radii) -> pressures
         -> mechanics (from the saved state) -> radii. ``start``: a nearby state whose radii

@@ -223,12 +223,13 @@ def test_quasi_static_one_row_invades_at_the_curvature_of_the_narrowed_throat():
     from scipy.optimize import brentq
     r_v = np.array([[0.45e-6, 0.41e-6, 0.38e-6]])
     r_h = np.array([[0.30e-6, 0.30e-6]])
-    runs = {}
+    runs, results = {}, {}
     for coupling in ("after_event", "quasi_static"):
         scene = small_scene(nx=3, ny=1, rows=4, lam=0.0, mechanics__model="chain_exact",
                             grains__eps0=EPS0, mechanics__coupling=coupling,
                             stop__at="saturation", stop__saturation=0.0)
-        runs[coupling] = hand_set_model(scene, r_v, r_h).run().series
+        results[coupling] = hand_set_model(scene, r_v, r_h).run()
+        runs[coupling] = results[coupling].series
 
     def delta(C):
         F = corner_force(C)
@@ -252,6 +253,15 @@ def test_quasi_static_one_row_invades_at_the_curvature_of_the_narrowed_throat():
     assert ratio == pytest.approx((v2_qs - d1) / (v2_ae - d1), rel=QS_RTOL, abs=0)
     assert C > 2 / 0.41e-6 * (1 + 1e4 * QS_RTOL)  # the throat narrowed: higher suction
     assert ratio < 1 - 1e4 * QS_RTOL  # ... reached with less evaporated: earlier
+    # Dry at the end: no load, the chains are back at h0 and the radii where they started,
+    # up to Eq. 7's second-order error along the closed path of overlaps: per step
+    # |d2 r_geo / dh2| dh^2 / 2 = 0.048 dh^2 / a <= 6.2e-13 m for |dh| <= 3.6e-9 m (the
+    # left bond's 2 h(f_1) shift here), at most 4 steps with motion: 2.5e-12 m, so 5e-12.
+    # (The grain state committed before an invasion must be the one the next increment
+    # starts from: an increment counted twice would leave ~delta ~ 6e-10 m.)
+    final = results["quasi_static"]
+    np.testing.assert_allclose(final.mechanics["overlap_horizontal"], H0, rtol=1e-12)
+    assert np.max(np.abs(final.network["throat_radius_vertical"] - r_v)) <= 5e-12
 
 
 def test_quasi_static_equals_after_event_without_deformation(tmp_path):
@@ -285,7 +295,6 @@ def test_quasi_static_commits_the_equilibrium_at_the_invasion():
     the committed mechanics state is the solve under -gamma C of the same cluster. The
     two curvatures may differ by the inner tolerance QUASI_STATIC_CURVATURE_RTOL (1e-10:
     the last solve's loads are one iteration behind its radii)."""
-    import netmodel.quasistatic as qs
     scene = small_scene(nx=10, ny=10, rows=5, lam=0.1, mechanics__model="chain_exact",
                         grains__eps0=EPS0, mechanics__coupling="quasi_static")
     model = DryingModel(scene)
@@ -310,7 +319,7 @@ def test_quasi_static_commits_the_equilibrium_at_the_invasion():
     model.quasi_static.settle = checked
     model.run()
     assert len(errors) >= 20
-    assert max(errors) <= 10 * qs.QUASI_STATIC_CURVATURE_RTOL, max(errors)
+    assert max(errors) <= 1e-9, max(errors)  # 10 x the documented tolerance
 
 
 # ------------------------------------------------------- drying.redistribution = false
@@ -337,23 +346,23 @@ def test_no_redistribution_pins_the_curvature_while_the_pore_empties():
     c_star = 2 / 0.45e-6
     v1 = cap(c_star, 0.45e-6) + cap(c_star, 0.41e-6)
     v_pin = cap(c_star, 0.41e-6) + cap(c_star, 0.38e-6)
-    on_model, on = _row(2, "true", r_v, r_h)
-    off_model, off = _row(2, "false", r_v, r_h)
+    _, on = _row(2, "true", r_v, r_h)
+    _, off = _row(2, "false", r_v, r_h)
     a, b = on.series, off.series
     assert list(a["invaded_pore"]) == list(b["invaded_pore"]) == [-1, 0, 1]
     np.testing.assert_allclose(b["rate_nd"], a["rate_nd"], rtol=1e-14)  # same patterns
     # closed-form arithmetic in another order: rounding only
     np.testing.assert_allclose(a["saturation"][1], 1 - v1 / (2 * V_P), rtol=1e-13)
     np.testing.assert_allclose(b["saturation"][1], 1 - (V_P + v_pin) / (2 * V_P), rtol=1e-13)
-    assert b["time_nd"][1] / a["time_nd"][1] == pytest.approx((V_P + v_pin) / v1, rel=1e-13)
+    assert b["time_nd"][1] / a["time_nd"][1] == pytest.approx((V_P + v_pin) / v1, rel=1e-13, abs=0)
     second = (b["time_nd"][2] - b["time_nd"][1]) / (a["time_nd"][2] - a["time_nd"][1])
-    assert second == pytest.approx((V_P - v_pin) / (2 * V_P - v1), rel=1e-13)
+    assert second == pytest.approx((V_P - v_pin) / (2 * V_P - v1), rel=1e-13, abs=0)
     # the deficit left by event 1
     on_part = _row(2, "true", r_v, r_h, stop_after=1)[0]
     off_part = _row(2, "false", r_v, r_h, stop_after=1)[0]
     alive_on, alive_off = on_part.alive, off_part.alive
-    assert on_part.deficit[alive_on] == pytest.approx([v1 - V_P], rel=1e-13)
-    assert off_part.deficit[alive_off] == pytest.approx([v_pin], rel=1e-13)
+    assert on_part.deficit[alive_on] == pytest.approx([v1 - V_P], rel=1e-13, abs=0)
+    assert off_part.deficit[alive_off] == pytest.approx([v_pin], rel=1e-13, abs=0)
 
 
 def test_no_redistribution_leaves_the_cluster_at_its_critical_curvature():
@@ -370,7 +379,7 @@ def test_no_redistribution_leaves_the_cluster_at_its_critical_curvature():
     model = _row(3, "false", r_v, r_h, stop_after=1)[0]
     (c,) = np.flatnonzero(model.alive)
     held = cap(c_star, 0.41e-6) + cap(c_star, 0.38e-6) + cap(c_star, 0.30e-6)
-    assert model.deficit[c] == pytest.approx(held, rel=1e-13)
+    assert model.deficit[c] == pytest.approx(held, rel=1e-13, abs=0)
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -394,7 +403,7 @@ def test_the_options_from_the_command_line(tmp_path):
                    "--set", "mechanics.coupling=quasi_static",
                    "--set", "drying.redistribution=false")
     assert proc.returncode == 0, proc.stderr
-    import netmodel.results as results
+    from netmodel import results
     r = results.load(out)
     assert r.scene["mechanics"]["coupling"] == "quasi_static"
     assert r.scene["drying"]["redistribution"] is False
