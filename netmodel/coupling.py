@@ -99,6 +99,18 @@ class MechanicsCoupling:
         self.non_unique_events = 0
         self.unconverged_events = 0
         self.large_displacement_events = 0
+        #: mechanics.coupling = "quasi_static": per event, the open contacts and max |u| / R
+        #: of the grain state that decided it (the one committed just before the invasion;
+        #: row 0 the pre-stressed state); None for "after_event"
+        self.invasion_rows: list[tuple] | None = None
+        self._invasion_large = False  #: the state committed for this event moved > 0.5 R
+        if scene["mechanics"].get("coupling", "after_event") == "quasi_static":
+            self.invasion_rows = [(0, 0.0)]
+
+    def record_invasion_state(self, open_contacts: int, max_displacement_over_R: float) -> None:
+        """The grain state that decides the coming event (quasi_static; see invasion_rows)."""
+        self.invasion_rows.append((int(open_contacts), float(max_displacement_over_R)))
+        self._invasion_large = max_displacement_over_R > LARGE_DISPLACEMENT
 
     def deform(self, model, pressure: np.ndarray) -> None:
         """Solve the equilibrium under ``pressure`` (ny, nx) Pa; update ``model``'s radii.
@@ -135,7 +147,9 @@ class MechanicsCoupling:
             self.rows.append((kept[0], kept[1], res.fallbacks, 0, False, res.residual,
                               res.min_tangent_eigenvalue_over_K, 0, kept[8]))
             return
-        self.large_displacement_events += int(res.max_displacement_over_R > LARGE_DISPLACEMENT)
+        self.large_displacement_events += int(res.max_displacement_over_R > LARGE_DISPLACEMENT
+                                              or self._invasion_large)
+        self._invasion_large = False
         clipped = update_throat_radii(
             model.state.throat_radius_vertical, model.state.throat_radius_horizontal,
             res.overlap_horizontal, res.overlap_vertical, mode=self.aperture,
@@ -168,6 +182,8 @@ class MechanicsCoupling:
         out.update({name: np.array(value) for name, value in self.fields().items()})
         out["rows"] = np.array(self.rows, dtype=float)
         out["counters"] = np.array([getattr(self, n) for n in self._COUNTERS], dtype=np.int64)
+        if self.invasion_rows is not None:
+            out["invasion_rows"] = np.array(self.invasion_rows, dtype=float)
         return out
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
@@ -182,6 +198,8 @@ class MechanicsCoupling:
                      for row in state["rows"].tolist()]
         for name, value in zip(self._COUNTERS, state["counters"].tolist()):
             setattr(self, name, int(value))
+        if self.invasion_rows is not None:
+            self.invasion_rows = [(int(o), float(u)) for o, u in state["invasion_rows"].tolist()]
 
     def fields(self) -> dict[str, np.ndarray]:
         """Current mechanics fields, named as in the result file (``/mechanics/...``).
@@ -248,6 +266,11 @@ class MechanicsCoupling:
             "mechanics_converged": np.array(cols[4], dtype=bool),
             "mechanics_residual": np.array(cols[5], dtype=float),
         }
+        if self.invasion_rows is not None:
+            rows = self.invasion_rows[:n_rows]
+            out["open_contacts_at_invasion"] = np.array([r[0] for r in rows], dtype=np.int64)
+            out["max_displacement_over_R_at_invasion"] = np.array([r[1] for r in rows],
+                                                                  dtype=float)
         if self.model_name == "newton_2d":
             out["min_tangent_eigenvalue_over_K"] = np.array(cols[6], dtype=float)
             out["mechanics_branches"] = np.array(cols[7], dtype=np.int64)

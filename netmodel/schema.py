@@ -154,6 +154,13 @@ FIELDS: tuple[Field, ...] = (
           DEF),
     Field("/series/max_displacement_over_R", "(n+1,)", "float", "-", "max particle \\|u\\| / R",
           DEF),
+    Field("/series/open_contacts_at_invasion", "(n+1,)", "int", "-",
+          "`mechanics.coupling = \"quasi_static\"` only: open contacts of the grain state "
+          "that decided the event (in equilibrium at the invasion; the post-event state is "
+          "`open_contacts`); row 0 the pre-stressed state", DEF, optional=True),
+    Field("/series/max_displacement_over_R_at_invasion", "(n+1,)", "float", "-",
+          "`mechanics.coupling = \"quasi_static\"` only: max particle \\|u\\| / R of that "
+          "state", DEF, optional=True),
     Field("/series/mechanics_fallbacks", "(n+1,)", "int", "-",
           "`paper`: chains handed to the exact chain solver in that event", DEF),
     Field("/series/clipped_throats", "(n+1,)", "int", "-",

@@ -322,6 +322,26 @@ def test_quasi_static_commits_the_equilibrium_at_the_invasion():
     assert max(errors) <= 1e-9, max(errors)  # 10 x the documented tolerance
 
 
+def test_quasi_static_reports_the_state_that_decided_each_event(tmp_path):
+    """The grain state committed before an invasion is recorded per event
+    (/series/open_contacts_at_invasion, /series/max_displacement_over_R_at_invasion), so
+    validity concerns of that state are not hidden by the relaxed post-event one. At
+    eps0 = 0.005 the pre-load f(h0) = 9.4e-8 N is below the pull of one pore at the
+    invasion suction, gamma (2 / r) R^2 / sqrt 2 ~ 2.5e-7 N (r ~ 0.4 um): contacts open."""
+    from netmodel.results import load, write_result
+    scene = small_scene(nx=20, ny=20, rows=20, lam=0.05, mechanics__model="chain_exact",
+                        grains__eps0=0.005, mechanics__coupling="quasi_static")
+    res = DryingModel(scene).run()
+    back = load(write_result(tmp_path / "q.h5", res))  # the writer checks the schema
+    s = back.series
+    n = len(s["time_nd"])
+    assert s["open_contacts_at_invasion"].shape == s["max_displacement_over_R_at_invasion"].shape == (n,)
+    assert s["open_contacts_at_invasion"][0] == 0 and s["max_displacement_over_R_at_invasion"][0] == 0
+    assert s["open_contacts_at_invasion"].max() > 0
+    plain = DryingModel(small_scene(nx=6, ny=6, rows=3, mechanics__model="paper")).run()
+    assert "open_contacts_at_invasion" not in plain.series
+
+
 # ------------------------------------------------------- drying.redistribution = false
 def _row(nx, redistribution, r_v, r_h, stop_after=None):
     scene = small_scene(nx=nx, ny=1, rows=4, lam=0.0, stop__at="saturation",
