@@ -126,7 +126,9 @@ KEYS: tuple[Key, ...] = (
         "location at the next time step'); 'quasi_static' = the grains follow the rising "
         "suction between events, and a cluster invades when its largest throat reaches "
         "C = 2 / r(C) with r(C) the radius in mechanical equilibrium at that curvature "
-        "(fixed point on C, mechanics re-solved per trial; 'paper' and 'chain_exact' only)",
+        "(a root on the time step around a fixed point on the curvatures, mechanics "
+        "re-solved per trial, about 10-16 solves per event; 'paper' and 'chain_exact' "
+        "only)",
         choices=("after_event", "quasi_static")),
     Key("mechanics", "substeps", "int", 1, "-", ">= 1 and <= 1024",
         "'paper' only: split each event's load increment into this many Taylor steps",
@@ -331,7 +333,8 @@ def _check_ranges(scene: dict[str, dict[str, Any]]) -> None:
                 f"deformable scene; allowed: lattice_spacing / 2 = {a!r} m (particles touch "
                 f"at the unstressed lattice spacing)"
             )
-    if mech["coupling"] == "quasi_static" and mech["model"] == "newton_2d":
+    if mech["coupling"] == "quasi_static" and mech["model"] == "newton_2d" \
+            and run["mode"] == "drying":
         raise SceneError(
             "mechanics.coupling = 'quasi_static' is not available with mechanics.model = "
             "'newton_2d' (its equilibrium need not be unique where contacts open, so the "
