@@ -92,19 +92,32 @@ class QuasiStatic:
 
     def settle(self, model, pattern: Pattern, q: np.ndarray) -> Pattern:
         """Move the grains of ``model`` to the equilibrium at its next invasion; return
-        the pattern with the radii of that state (``pattern`` itself for a burst)."""
+        the pattern with the radii of that state (``pattern`` itself for a burst, or when
+        nothing moves). The coupling records the open contacts and max |u| / R of the
+        state that decides the event (``/series/..._at_invasion``)."""
+        coupling = model.coupling
+        kept = coupling.rows[-1]  # the grains as the last event left them
+        out, res = self._settle(model, pattern, q)
+        if res is None:
+            coupling.record_invasion_state(kept[0], kept[1])
+        else:
+            coupling.record_invasion_state(res.open_contacts, res.max_displacement_over_R)
+        return out
+
+    def _settle(self, model, pattern, q):
+        """(pattern, the committed MechanicsResult or None), see :meth:`settle`."""
         s = model.state
         m, owner = pattern
         if not s.alive.any():
-            return pattern
+            return pattern, None
         thresholds = model.invasion_thresholds(m, owner)
         if np.any(s.alive & (s.deficit >= thresholds * (1.0 - CRITICAL_RTOL))):
-            return pattern  # a burst: no time passes
+            return pattern, None  # a burst: no time passes
         with np.errstate(divide="ignore", invalid="ignore"):
             tau = np.where(s.alive & (q > 0), (thresholds - s.deficit) / q, np.inf)
         first = float(tau.min())
         if not np.isfinite(first):
-            return pattern  # nothing evaporates: stage (ii) says so
+            return pattern, None  # nothing evaporates: stage (ii) says so
         saved = model.coupling.solver.checkpoint()
         try:
             state = self._root(model, pattern, q, saved, first)
@@ -113,7 +126,7 @@ class QuasiStatic:
             raise
         if state.res is None or np.array_equal(state.radius, model._radius):
             model.coupling.solver.restore(saved)  # nothing moves: after_event's state
-            return pattern
+            return pattern, None
         # commit the state at the invasion: grains, overlaps, radii (no series row: the
         # event's row is written by the post-event solve of step v). The solver holds the
         # state of the last solve, which may be another trial: solve hi's loads again.
@@ -127,7 +140,7 @@ class QuasiStatic:
         s.throat_radius_vertical[...] = state.vertical
         s.throat_radius_horizontal[...] = state.horizontal
         model._radius = state.radius
-        return model.pattern()
+        return model.pattern(), res
 
     def _root(self, model, pattern, q, saved, first) -> _State:
         """The state at the first time step where a cluster reaches its threshold."""

@@ -85,10 +85,14 @@ def test_writer_refuses_what_the_schema_does_not_list(tmp_path):
 
 
 def test_every_field_a_run_writes_is_in_the_schema(tmp_path):
-    """A rigid, a newton_2d and a mechanics-only file hold exactly the schema's fields."""
+    """A rigid, a newton_2d, a quasi-static and a mechanics-only file hold exactly the
+    schema's fields (the ``_at_invasion`` series: quasi-static runs only)."""
     cases = {
         "rigid": ["--set", "output.snapshots=[0.9]"],
         "newton": ["--set", "mechanics.model=newton_2d", "--set", "output.snapshots=[0.9]"],
+        "quasi_static": ["--set", "mechanics.model=paper",
+                         "--set", "mechanics.coupling=quasi_static",
+                         "--set", "output.snapshots=[0.9]"],
     }
     small = ["--set", "network.nx=6", "--set", "network.ny=6", "--set", "boundary_layer.rows=3"]
     for name, extra in cases.items():
@@ -99,7 +103,8 @@ def test_every_field_a_run_writes_is_in_the_schema(tmp_path):
             fields = schema.read_all(h5)
         # /resume is written by interrupted runs only (tests/test_resume.py reads it back)
         listed = {f.path for f in schema.FIELDS if set(f.runs) & set(kinds)
-                  and not f.path.startswith("/resume")}
+                  and not f.path.startswith("/resume")
+                  and (name == "quasi_static" or not f.path.endswith("_at_invasion"))}
         assert {schema.field_for(p).path for p in fields} == listed, name
 
 
