@@ -50,7 +50,6 @@ from .errors import NetmodelError
 from .interface import Interface
 from .meniscus import cluster_curvature, cluster_max_radius
 from .network import Network, Topology, initial_throat_radii
-from .blas import single_threaded_blas
 from .vapour import Menisci, find_menisci, make_vapour, meniscus_rates
 
 if TYPE_CHECKING:
@@ -705,8 +704,7 @@ class DryingModel:
             s.pending = EventRecord(0.0, self.saturation(), float("nan"), -1,
                                     int(s.alive.sum()))
         try:
-            with single_threaded_blas():
-                self._loop(resumed)
+            self._loop(resumed)
         except BaseException:  # a failure (or a bug): the state may be mid-event
             s.stop_reason = "failed"
             raise
