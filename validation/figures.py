@@ -3,6 +3,9 @@
 Every function returns a :class:`Rendered` (PNG path, title, one-sentence caption) or a
 :class:`Skipped` (why the figure is absent). Captions are built from the files' own values.
 Units: lengths are shown over the particle radius R (stored in the scene, m); times in s.
+Every map has axes in pores and a scale bar in R; panels compared with each other share one
+colour scale (one colour bar); a failed or unconverged solve, or a DEM that left the
+lattice, is a greyed panel naming the failure, never a drawn field (:func:`panel_plan`).
 """
 
 from __future__ import annotations
@@ -16,11 +19,12 @@ import numpy as np
 from netmodel.medium import Medium
 
 from .inputs import H5Input
-from .render import PALETTE, Figure, particle_mesh, pore_mesh
+from .render import PALETTE, Sheet, particle_mesh, pore_mesh
 
 __all__ = ["Rendered", "Skipped", "RunInfo", "DemComparison", "run_info", "dem_comparisons",
            "fig_patterns", "fig_deformation", "fig_drying_curves", "fig_dem_side_by_side",
-           "fig_error_vs_time", "fig_stability_map", "SOLVER_LABELS"]
+           "fig_error_vs_time", "fig_stability_map", "SOLVER_LABELS", "panel_plan",
+           "scale_bar"]
 
 SOLVER_LABELS = {"paper_s1": "paper (1 Taylor step)", "paper_s4": "paper, 4 substeps",
                  "paper_s16": "paper, 16 substeps", "chain_exact": "chain_exact",
@@ -102,6 +106,22 @@ def _grid(runs):
     return lams, cols, cell
 
 
+def scale_bar(nx: int, a: float, R: float) -> tuple[float, str]:
+    """(length in pores, text in R) of a scale bar about a quarter of ``nx`` pores long
+    (1, 2 or 5 x 10^k pores; one pore = lattice spacing 2a)."""
+    target = max(1.0, nx / 4.0)
+    k = 10 ** math.floor(math.log10(target))
+    length = max(m * k for m in (1, 2, 5) if m * k <= target)
+    return float(length), f"{length * 2 * a / R:g} R"
+
+
+def _symbols(model: str, eps0: float, lam: float | None = None) -> str:
+    parts = [model] + ([f"$\\varepsilon_0$ = {eps0:g}"] if model != "rigid" else [])
+    if lam is not None:
+        parts.append(f"$\\lambda$ = {lam:g}")
+    return ", ".join(parts)
+
+
 def fig_patterns(runs: list[RunInfo], out: Path) -> Rendered | Skipped:
     """Drying patterns at breakthrough (paper Fig. 2)."""
     title = "Drying patterns at breakthrough"
@@ -109,58 +129,82 @@ def fig_patterns(runs: list[RunInfo], out: Path) -> Rendered | Skipped:
     if not runs:
         return Skipped(title, "no netmodel drying result with a breakthrough snapshot")
     lams, cols, cell = _grid(runs)
-    fig = Figure((len(lams), len(cols)), panel=(300, 340))
+    sh = Sheet((len(lams), len(cols)), panel=(2.5, 2.75))
     for (i, j), r in sorted(cell.items()):
         g = f"snapshots/{r.bt}"
         liquid = np.asarray(r.res.ds(f"{g}/liquid"), dtype=bool)
         front = np.asarray(r.res.ds(f"{g}/front_depth"))
         s_bt = float(r.res.attrs(g)["saturation"])
-        fig.pattern(i, j, liquid, front, f"{r.label(unicode=False)}\nS_BT = {s_bt:.3f}")
+        sh.pattern(i, j, liquid, front, f"{_symbols(r.model, r.eps0, r.lam)}\n"
+                   f"$S_{{BT}}$ = {s_bt:.3f}", name=f"pattern {r.label(unicode=False)}",
+                   scale=scale_bar(r.nx, r.medium.a, r.R))
     for i in range(len(lams)):
         for j in range(len(cols)):
             if (i, j) not in cell:
-                fig.note(i, j, "(no run)")
-    png = fig.save(out)
+                sh.greyed(i, j, "", "no run at this point", name=f"missing {i},{j}")
+    png = sh.save(out)
     cfg = ", ".join(("rigid" if not d else f"{m} at ε₀ = {-e:g}") for d, m, e in cols)
     cap = (f"Air (black) and liquid (white) pores at breakthrough with the drying front (red "
            f"line: per column the deepest air pore connected to the open top face), for "
            f"{cfg} (columns) and λ = {', '.join(f'{x:g}' for x in lams)} (rows), one throat "
-           f"realisation for all panels ({_media(runs)}).")
-    return Rendered(png, title, cap, *fig.shape_px)
+           f"realisation for all panels ({_media(runs)}); axes in pores, scale bar in "
+           f"particle radii R.")
+    return Rendered(png, title, cap, *sh.shape_px)
 
 
 def fig_deformation(runs: list[RunInfo], out: Path) -> Rendered | Skipped:
     """Horizontal displacement |dx|/R and vertical-throat aperture change dr/R at BT
-    (paper Fig. 3b, Fig. 7)."""
+    (paper Fig. 3b, Fig. 7); runs of one eps0 share each column's colour scale."""
     title = "Particle displacement and aperture change at breakthrough"
     runs = [r for r in runs if r.deformable and r.bt is not None
             and r.res.has(f"snapshots/{r.bt}/mechanics/displacement")]
     if not runs:
         return Skipped(title, "no deformable netmodel drying result with mechanics fields in "
                               "its breakthrough snapshot")
-    runs = sorted(runs, key=RunInfo.sort_key)
-    fig = Figure((len(runs), 3), panel=(300, 340))
-    for i, r in enumerate(runs):
+    runs = sorted(runs, key=lambda r: (-r.eps0, r.model, -r.lam, r.E))
+    fields = []
+    for r in runs:
         g = f"snapshots/{r.bt}"
-        liquid = np.asarray(r.res.ds(f"{g}/liquid"), dtype=bool)
-        fig.pattern(i, 0, liquid, np.asarray(r.res.ds(f"{g}/front_depth")),
-                    f"{r.label(unicode=False)}\npattern at BT")
         u = np.asarray(r.res.ds(f"{g}/mechanics/displacement"), dtype=float)
-        dx = np.abs(u[..., 0]) / r.R
-        fig.field(i, 1, particle_mesh(dx), f"abs(dx)/R, max {dx.max():.3g}", "abs(dx)/R (-)",
-                  clim=(0.0, float(dx.max()) or 1.0), cmap="viridis")
         dr = (np.asarray(r.res.ds(f"{g}/throat_radius_vertical"), dtype=float)
               - np.asarray(r.res.ds("network/throat_radius_initial_vertical"), dtype=float)) / r.R
-        m = float(np.abs(dr).max()) or 1.0
-        fig.field(i, 2, pore_mesh(dr), f"dr/R of vertical throats\nrange [{dr.min():.3g}, "
-                  f"{dr.max():.3g}]", "dr/R (-)", clim=(-m, m), cmap="RdBu_r")
-    png = fig.save(out)
+        fields.append((np.abs(u[..., 0]) / r.R, dr))
+    groups = {}
+    for k, r in enumerate(runs):
+        groups.setdefault((r.model, r.eps0), []).append(k)
+    sh = Sheet((len(runs), 3), panel=(2.6, 2.75))
+    for (model, eps0), ks in groups.items():
+        dx_max = max(float(fields[k][0].max()) for k in ks) or 1.0
+        dr_max = max(float(np.abs(fields[k][1]).max()) for k in ks) or 1.0
+        tag = f"eps0 {eps0:g}"
+        pu, pr = [], []
+        for k in ks:
+            r = runs[k]
+            g = f"snapshots/{r.bt}"
+            sb = scale_bar(r.nx, r.medium.a, r.R)
+            liquid = np.asarray(r.res.ds(f"{g}/liquid"), dtype=bool)
+            sh.pattern(k, 0, liquid, np.asarray(r.res.ds(f"{g}/front_depth")),
+                       f"{_symbols(r.model, r.eps0, r.lam)}\npattern at BT",
+                       name=f"pattern {r.label(unicode=False)}", scale=sb)
+            dx, dr = fields[k]
+            pu.append(sh.field(k, 1, particle_mesh(dx), f"$|\\Delta x|/R$, max {dx.max():.3g}",
+                               f"dx {r.label(unicode=False)}", (0.0, dx_max),
+                               group=f"dx {tag}", scale=sb,
+                               extent=(-0.5, 0.5, r.nx + 1.0, r.ny + 1.0)))
+            pr.append(sh.field(k, 2, pore_mesh(dr), f"$\\Delta r/R$ of vertical throats\n"
+                               f"range [{dr.min():.3g}, {dr.max():.3g}]",
+                               f"dr {r.label(unicode=False)}", (-dr_max, dr_max),
+                               cmap="RdBu_r", group=f"dr {tag}", scale=sb))
+        sh.colourbar(pu, f"$|\\Delta x|/R$ (–), $\\varepsilon_0$ = {eps0:g}")
+        sh.colourbar(pr, f"$\\Delta r/R$ (–), $\\varepsilon_0$ = {eps0:g}")
+    png = sh.save(out)
     cap = (f"Each row is one deformable run at breakthrough: its pattern, the horizontal "
            f"particle displacement ∣Δx∣/R from /snapshots/k/mechanics/displacement, and the "
            f"change of every vertical throat radius Δr/R (throat radius at breakthrough minus "
            f"/network/throat_radius_initial_vertical, drawn on the pore below the throat; red "
-           f"= opened), each panel on its own colour scale ({_media(runs)}).")
-    return Rendered(png, title, cap, *fig.shape_px)
+           f"= opened); the runs of one ε₀ share one colour scale per column (one colour bar "
+           f"each); axes in pores, scale bar in R ({_media(runs)}).")
+    return Rendered(png, title, cap, *sh.shape_px)
 
 
 def _staircase(s: np.ndarray, e: np.ndarray):
@@ -179,45 +223,47 @@ def fig_drying_curves(runs: list[RunInfo], out: Path) -> Rendered | Skipped:
     if not runs:
         return Skipped(title, "no netmodel drying result")
     lams = sorted({r.lam for r in runs}, reverse=True)
-    fig = Figure((2, len(lams)), panel=(620, 430))
+    sh = Sheet((2, len(lams)), panel=(4.6, 3.3))
     styles = ["-", "--", "-.", ":"]
     for j, lam in enumerate(lams):
         group = [r for r in runs if r.lam == lam]
-        ch_e = fig.chart(0, j)
-        ch_s = fig.chart(1, j)
+        ax_e = sh.chart(0, j, f"e(S) lambda {lam:g}",
+                        f"(a{j + 1}) drying rate against saturation, $\\lambda$ = {lam:g}")
+        ax_s = sh.chart(1, j, f"S(t) lambda {lam:g}",
+                        f"(b{j + 1}) saturation against time, $\\lambda$ = {lam:g}")
         for k, r in enumerate(group):
             s = np.asarray(r.res.ds("series/saturation"), dtype=float)
             e = np.asarray(r.res.ds("series/rate_nd"), dtype=float)
             t = np.asarray(r.res.ds("series/time_nd"), dtype=float)
             x, y = _staircase(s, e)
             colour = PALETTE[k % len(PALETTE)]
-            label = r.label(lam=False, unicode=False)
-            ch_e.line(x, y, color=colour, width=2.5, style=styles[k % 4], label=label)
-            ch_s.line(t, s, color=colour, width=2.5, style=styles[k % 4], label=label)
+            label = _symbols(r.model, r.eps0)
+            ax_e.plot(x, y, color=colour, lw=1.4, ls=styles[k % 4], label=label)
+            ax_s.plot(t, s, color=colour, lw=1.4, ls=styles[k % 4], label=label)
             if r.res.has("breakthrough"):
                 bt = r.res.attrs("breakthrough")
-                tag = "breakthrough" if k == 0 else ""
-                ch_e.scatter([bt["saturation"]], [bt["rate_nd"]], color=colour, size=12,
-                             style="d", label=tag)
-                ch_s.scatter([bt["time_nd"]], [bt["saturation"]], color=colour, size=12,
-                             style="d", label=tag)
-        ch_e.legend.SetHorizontalAlignment(ch_e.legend.RIGHT)
-        ch_e.legend.SetVerticalAlignment(ch_e.legend.BOTTOM)
-        ch_e.title = f"(a{j + 1}) drying rate vs saturation, lambda = {lam:g}"
-        ch_e.x_label = "saturation S (-)"
-        ch_e.y_label = "drying rate e~ = e / e0 (-)"
-        ch_e.x_range = [0.0, 1.0]
-        ch_s.title = f"(b{j + 1}) saturation vs time, lambda = {lam:g}"
-        ch_s.x_label = "time t~ = t / t0 (-)"
-        ch_s.y_label = "saturation S (-)"
-        ch_s.y_range = [0.0, 1.0]
-    png = fig.save(out)
+                tag = "breakthrough" if k == 0 else None
+                ax_e.plot([bt["saturation"]], [bt["rate_nd"]], "D", color=colour, ms=5,
+                          mec="black", mew=0.5, label=tag)
+                ax_s.plot([bt["time_nd"]], [bt["saturation"]], "D", color=colour, ms=5,
+                          mec="black", mew=0.5, label=tag)
+        ax_e.set_xlabel("saturation $S$ (–)")
+        ax_e.set_ylabel("drying rate $\\tilde e = e/e_0$ (–)")
+        ax_e.set_xlim(0.0, 1.0)
+        ax_e.set_ylim(bottom=0.0)
+        ax_e.legend(loc="lower right")
+        ax_s.set_xlabel("time $\\tilde t = t/t_0$ (–)")
+        ax_s.set_ylabel("saturation $S$ (–)")
+        ax_s.set_ylim(0.0, 1.0)
+        ax_s.set_xlim(left=0.0)
+        ax_s.legend(loc="upper right")
+    png = sh.save(out)
     stops = sorted({str(r.res.attrs("/").get("stop_reason", "")) for r in runs})
     cap = (f"Drying rate ẽ = e/e0 (piecewise constant between events) against saturation S "
            f"(top) and S against time t̃ = t/t0 (bottom) from /series, diamonds at "
            f"breakthrough, one panel per λ, runs ending by "
            f"{' / '.join(stops)} ({_media(runs)}).")
-    return Rendered(png, title, cap, *fig.shape_px)
+    return Rendered(png, title, cap, *sh.shape_px)
 
 
 # ----------------------------------------------------------------------- DEM comparisons
@@ -266,90 +312,244 @@ def dem_comparisons(src: H5Input) -> list[DemComparison]:
     return out
 
 
+#: dem_check solver -> the netmodel model whose verdict rules apply to it
+_SOLVER_MODEL = {"paper_s1": "paper", "chain_exact": "chain_exact", "newton_2d": "newton_2d"}
+
+
+class _CaseAsRun:
+    """A study case seen as a dem_check run file (what report.dem_assessment reads):
+    /dem is the lattice equilibrium, /netmodel/<solver> the solves; the coupled run's
+    'stored' state is hidden, so the assessment is of the solver drawn."""
+
+    def __init__(self, c: DemComparison):
+        self.c = c
+
+    def has(self, name: str) -> bool:
+        name = name.strip("/")
+        if name == "dem":
+            return "lattice" in self.c.dem
+        if name.startswith("netmodel/"):
+            s = name.split("/", 1)[1]
+            return s != "stored" and s in self.c.solvers
+        return self.c.src.has(f"{self.c.prefix}/{name}")
+
+    def attrs(self, name: str = "/") -> dict:
+        name = name.strip("/")
+        if name == "dem":
+            return self.c.dem_attrs("lattice")
+        if name.startswith("netmodel/"):
+            return self.c.solver_attrs(name.split("/", 1)[1])
+        return self.c.src.attrs(f"{self.c.prefix}/{name}" if name else (self.c.prefix or "/"))
+
+
+@dataclass
+class PanelPlan:
+    """What one panel of a DEM comparison shows: state "field" or "greyed", the label
+    (the failure, for a greyed panel) and, for a solver, its verdict with all reasons."""
+
+    state: str
+    label: str
+    verdict: str = ""
+    reasons: str = ""
+
+
+def _solver_flags(a: dict) -> list[tuple[str, str]]:
+    """FLAGGED reasons of one converged dem_check solve (report.VERDICT_RULES)."""
+    out = []
+    if not bool(a.get("stable", True)):
+        out.append(("FLAGGED", f"unstable tangent (λ_min/K = "
+                               f"{float(a.get('min_tangent_eigenvalue_over_K', np.nan)):+.3g})"))
+    u = float(a.get("max_displacement_over_R", np.nan))
+    if np.isfinite(u) and u > 0.5:
+        out.append(("FLAGGED", f"max |u|/R = {u:.3g} > 0.5"))
+    oc = int(a.get("open_contacts", 0))
+    if oc:
+        out.append(("FLAGGED", f"{oc} open contacts"))
+    return out
+
+
+def panel_plan(c: DemComparison, solvers) -> dict:
+    """Which panels of :func:`fig_dem_side_by_side` are drawn and which are greyed, with
+    their labels: "dem", and per solver s "u:s" (its field) and "err:s" (its error against
+    the DEM). The DEM panel is greyed unless YADE's lattice converged (a buckled or stopped
+    packing is not an equilibrium); a solver panel is greyed when the solve did not converge
+    (its state can be anywhere, e.g. 2e5 R); an error panel is greyed when either is. A drawn
+    solver carries its verdict: the DEM's (report.dem_assessment: DEM BUCKLED, DISAGREES,
+    NON-UNIQUE, UNCHECKED) and its own flags (FLAGGED), the most severe first."""
+    from .report import VERDICTS, dem_assessment
+    da = c.dem_attrs("lattice")
+    status = str(da.get("status", "?"))
+    plan = {}
+    if status == "converged":
+        plan["dem"] = PanelPlan("field", "converged")
+    else:
+        crit = str(da.get("buckling_criterion", "") or "")
+        msg = str(da.get("message", "") or "")
+        plan["dem"] = PanelPlan("greyed", f"DEM {status.upper().replace('_', ' ')}"
+                                + (f": {crit}" if crit else "")
+                                + (f"\n{_wrap(msg, 34)}" if msg else "")
+                                + "\nnot an equilibrium:\nfield not drawn")
+    for s in solvers:
+        a = c.solver_attrs(s)
+        if not bool(a.get("converged", True)):
+            why = [f"residual {float(a.get('residual', np.nan)):.2g} f(h0)"]
+            if not bool(a.get("stable", True)):
+                why.append("unstable tangent")
+            u = float(a.get("max_displacement_over_R", np.nan))
+            if np.isfinite(u):
+                why.append(f"its state: max |u|/R = {u:.3g}")
+            plan[f"u:{s}"] = PanelPlan("greyed", "NOT CONVERGED\n" + "\n".join(why)
+                                       + "\nfield not drawn", "FAILED", "not converged")
+        else:
+            found = []
+            if s in _SOLVER_MODEL and "lattice" in c.dem:
+                found += dem_assessment(_SOLVER_MODEL[s], _CaseAsRun(c), True)
+            found += _solver_flags(a)
+            found.sort(key=lambda f: VERDICTS.index(f[0]))
+            v = found[0][0] if found else "ok"
+            plan[f"u:{s}"] = PanelPlan("field", v, v, "; ".join(r for _, r in found))
+        if plan["dem"].state != "field":
+            plan[f"err:{s}"] = PanelPlan("greyed", f"no error:\nDEM {status.replace('_', ' ')}")
+        elif plan[f"u:{s}"].state != "field":
+            plan[f"err:{s}"] = PanelPlan("greyed", f"no error:\n{s} not converged")
+        else:
+            plan[f"err:{s}"] = PanelPlan("field", "")
+    return plan
+
+
 def _u_norm(u: np.ndarray) -> np.ndarray:
     return np.linalg.norm(np.asarray(u, dtype=float), axis=-1)
 
 
+def _arrows(u, top):
+    """Glyph centres and vectors of u (particle (I, J) at (I, -J)); ``top`` (shared by the
+    panels compared) is drawn 1.6 lattice units long."""
+    if not top > 0:
+        return None
+    ny1, nx1 = u.shape[:2]
+    J, I = np.mgrid[0:ny1, 0:nx1]
+    centres = np.stack([I.ravel(), -J.ravel(), np.full(I.size, 0.1)], axis=1).astype(float)
+    vec = np.stack([u[..., 0].ravel(), -u[..., 1].ravel(), np.zeros(I.size)], axis=1)
+    return centres, vec / top * 1.6
+
+
+def _log_limits(arrays) -> tuple[float, float]:
+    """Shared log colour limits: whole decades around the positive values of ``arrays``."""
+    pos = np.concatenate([a[np.isfinite(a) & (a > 0)].ravel() for a in arrays] or [np.ones(1)])
+    if not pos.size:
+        return 1e-3, 1.0
+    hi = 10 ** math.ceil(math.log10(pos.max()))
+    lo = 10 ** math.floor(math.log10(pos.min()))
+    return max(lo, hi * 1e-14), hi
+
+
 def fig_dem_side_by_side(c: DemComparison, out: Path,
                          solvers=("paper_s1", "newton_2d")) -> Rendered | Skipped:
-    """DEM lattice displacement next to netmodel's, with the per-particle error fields."""
+    """The load, the DEM lattice displacement and netmodel's, with the per-particle error
+    fields: displacements on one colour scale, errors on one log scale; greyed panels for
+    what has no field (see :func:`panel_plan`)."""
     title = f"DEM and netmodel displacements: {c.label}"
     if "lattice" not in c.dem:
         return Skipped(title, "no DEM lattice equilibrium in this case (chains only)")
     med = c.medium()
-    R = float(med["R"])
+    R, a_half = float(med["R"]), float(med.get("a", med["R"]))
     nx, ny = int(med["nx"]), int(med["ny"])
     da = c.dem_attrs("lattice")
     status = str(da.get("status", "?"))
-    u_dem = np.asarray(c.src.ds(f"{c.dem['lattice']}/displacement"), dtype=float)
     solvers = [s for s in solvers if s in c.solvers]
-    mags = [_u_norm(u_dem) / R]
-    us = {}
+    plan = panel_plan(c, solvers)
+    u = {"dem": np.asarray(c.src.ds(f"{c.dem['lattice']}/displacement"), dtype=float)}
     for s in solvers:
-        us[s] = np.asarray(c.src.ds(f"{c.prefix}/netmodel/{s}/displacement"), dtype=float)
-        mags.append(_u_norm(us[s]) / R)
-    converged = status == "converged"
-    ok = {s: bool(c.solver_attrs(s).get("converged", True)) for s in solvers}
-    # one colour scale for the DEM and every converged solver; a solver that did not
-    # converge gets its own (its state can be far off, e.g. 7 R on a buckling lattice)
-    vmax = float(max([mags[0].max()] + [m.max() for s, m in zip(solvers, mags[1:])
-                                          if ok[s]])) or 1.0
-    ncols = 1 + 2 * len(solvers)
-    fig = Figure((1, ncols), panel=(300, 350))
+        u[s] = np.asarray(c.src.ds(f"{c.prefix}/netmodel/{s}/displacement"), dtype=float)
+    drawn_u = [k for k in ["dem"] + solvers
+               if plan["dem" if k == "dem" else f"u:{k}"].state == "field"]
+    mag = {k: _u_norm(v) / R for k, v in u.items()}
+    vmax = max([float(mag[k].max()) for k in drawn_u] or [1.0]) or 1.0
+    top = max([float(_u_norm(u[k]).max()) for k in drawn_u] or [0.0])
+    err = {}
+    if plan["dem"].state == "field":
+        scale = float(_u_norm(u["dem"]).max()) or 1.0
+        for s in solvers:
+            if plan[f"err:{s}"].state == "field":
+                err[s] = _u_norm(u[s] - u["dem"]) / scale
+    elim = _log_limits(list(err.values()))
+
+    ncols = 2 + 2 * len(solvers)
+    sh = Sheet((1, ncols), panel=(2.45, 3.7))
+    sb = scale_bar(nx, a_half, R)
     extent = (-0.5, 0.5, nx + 1.0, ny + 1.0)
-
-    def arrows(u):
-        mag = _u_norm(u)
-        top = mag.max()
-        if not top > 0:
-            return None
-        J, I = np.mgrid[0:ny + 1, 0:nx + 1]
-        centres = np.stack([I.ravel(), -J.ravel(), np.full(I.size, 0.1)], axis=1).astype(float)
-        vec = np.stack([u[..., 0].ravel(), -u[..., 1].ravel(), np.zeros(I.size)], axis=1)
-        return centres, vec / top * 1.6
-
-    dem_title = (f"DEM lattice (YADE), {status}" + (" (stopped)" if not converged else "")
-                 + f"\nmax norm(u)/R = {mags[0].max():.3g}")
-    fig.field(0, 0, particle_mesh(mags[0]), dem_title, "norm(u)/R (-)", clim=(0.0, vmax),
-              extent=extent, arrows=arrows(u_dem))
+    # the load
+    ppath = f"{c.prefix}/input/pressure"
+    load_panel = []
+    if c.src.has(ppath):
+        p = np.asarray(c.src.ds(ppath), dtype=float) / 1e3
+        lo, hi = float(np.nanmin(p)), float(np.nanmax(p))
+        ca = c.src.attrs(c.prefix or "/")
+        what = (f"drying run at $S$ = {float(ca['saturation']):.3f}"
+                if c.origin() == "drying_run" and "saturation" in ca else f"{c.load()} load")
+        load_panel.append(sh.field(0, 0, pore_mesh(p), f"pore pressure\n{what}",
+                                   "load", (min(lo, 0.0), max(hi, 0.0)), cmap="cividis",
+                                   group="load", scale=sb, extent=(0.0, 0.0, float(nx),
+                                                                   float(ny))))
+    else:
+        sh.greyed(0, 0, "load", "pressure not stored\nin this file", "load",
+                  extent=(0.0, 0.0, float(nx), float(ny)))
+    upanels = []
+    if plan["dem"].state == "field":
+        upanels.append(sh.field(0, 1, particle_mesh(mag["dem"]),
+                                f"DEM lattice (YADE), {status}\nmax $\\|u\\|/R$ = "
+                                f"{mag['dem'].max():.3g}", "u:dem", (0.0, vmax), group="u",
+                                extent=extent, arrows=_arrows(u["dem"], top), scale=sb))
+    else:
+        upanels.append(sh.greyed(0, 1, "DEM lattice (YADE)", plan["dem"].label, "u:dem",
+                                 extent=extent))
     for k, s in enumerate(solvers):
-        a = c.solver_attrs(s)
-        flag = "" if ok[s] else ", NOT converged"
-        if not bool(a.get("stable", True)):
-            flag += ", unstable"
-        fig.field(0, 1 + 2 * k, particle_mesh(mags[1 + k]),
-                  f"{SOLVER_LABELS.get(s, s)}{flag}\nmax norm(u)/R = {mags[1 + k].max():.3g}",
-                  "norm(u)/R (-)", clim=(0.0, vmax if ok[s] else float(mags[1 + k].max())),
-                  extent=extent, arrows=arrows(us[s]))
-        if converged:
-            err = _u_norm(us[s] - u_dem) / float(_u_norm(u_dem).max())
-            stored = float(a.get("lattice_displacement_max", np.nan))
-            fig.field(0, 2 + 2 * k, particle_mesh(err),
-                      f"{s} error vs DEM\nmax {err.max():.2e} (dem_check: {stored:.2e})",
-                      "error (-)", cmap="magma")
+        pl = plan[f"u:{s}"]
+        name = SOLVER_LABELS.get(s, s)
+        if pl.state == "field":
+            upanels.append(sh.field(0, 2 + k, particle_mesh(mag[s]),
+                                    f"{name}: {pl.verdict}\nmax $\\|u\\|/R$ = "
+                                    f"{mag[s].max():.3g}", f"u:{s}", (0.0, vmax), group="u",
+                                    extent=extent, arrows=_arrows(u[s], top), scale=sb))
         else:
-            fig.note(0, 2 + 2 * k, f"{s} error vs DEM:\nnone, the DEM did not\nconverge "
-                                   f"({status}):\n{_wrap(str(da.get('message', '')), 30)}")
-    png = fig.save(out)
+            upanels.append(sh.greyed(0, 2 + k, name, pl.label, f"u:{s}", extent=extent))
+    epanels = []
+    for k, s in enumerate(solvers):
+        pl = plan[f"err:{s}"]
+        col = 2 + len(solvers) + k
+        if pl.state == "field":
+            epanels.append(sh.field(0, col, particle_mesh(np.maximum(err[s], elim[0])),
+                                    f"error of {s}\nmax {err[s].max():.2e}", f"err:{s}", elim,
+                                    cmap="magma", log=True, group="err", extent=extent,
+                                    scale=sb))
+        else:
+            epanels.append(sh.greyed(0, col, f"error of {s}", pl.label, f"err:{s}",
+                                     extent=extent))
+    sh.colourbar(load_panel, "pore pressure $p$ (kPa)")
+    sh.colourbar(upanels, "displacement $\\|u\\|/R$ (–), one scale")
+    sh.colourbar(epanels, "$\\|u - u_{DEM}\\| / \\max\\|u_{DEM}\\|$ (–), one log scale")
+    png = sh.save(out)
     load = f"{c.load()} load"
     ca = c.src.attrs(c.prefix or "/")
     if c.origin() == "drying_run" and "saturation" in ca:
         load = (f"pressures of a paper-mechanics drying run (λ = {float(ca.get('lambda', np.nan)):g}"
                 f", seed {int(ca.get('seed', 0))}) at S = {float(ca['saturation']):.3f} "
                 f"(snapshot {int(ca.get('snapshot', -1))})")
-    own = [s for s in solvers if not ok[s]]
-    cap = (f"Particle displacement magnitude ‖u‖/R (colour, one scale for the DEM and the "
-           f"converged solvers" + (f", own scale for {', '.join(own)}, which did not converge"
-                                   if own else "")
-           + f"; red arrows show u, the longest 1.6 lattice units in each panel) of the YADE "
-           f"lattice ({status}" + ("" if converged else ": the state where YADE stopped, not "
-                                   "an equilibrium") + f", residual "
+    grey = [k for k, p in plan.items() if p.state == "greyed"]
+    verdicts = "; ".join(f"{s}: {plan[f'u:{s}'].verdict}"
+                         + (f" ({plan[f'u:{s}'].reasons})" if plan[f'u:{s}'].reasons else "")
+                         for s in solvers)
+    cap = (f"The {load} on the {nx} x {ny}, ε₀ = {float(med['eps0']):g}, E = "
+           f"{float(med['E']):.3g} Pa medium (left, pore pressure in kPa), the particle "
+           f"displacement magnitude ‖u‖/R of the YADE lattice ({status}, residual "
            f"{float(da.get('residual', np.nan)):.1e}) and of netmodel's "
-           f"{' and '.join(solvers)} under the {load} on the {nx} x {ny}, ε₀ = "
-           f"{float(med['eps0']):g}, E = {float(med['E']):.3g} Pa medium, with each solver's "
-           f"per-particle error ‖u − u_DEM‖ divided by the largest DEM displacement"
-           + ("." if converged else " (not computed: no DEM equilibrium)."))
-    return Rendered(png, title, cap, *fig.shape_px)
+           f"{' and '.join(solvers)} on one colour scale (red arrows: u, the longest of them "
+           f"1.6 pores), and each solver's per-particle error ‖u − u_DEM‖ / max ‖u_DEM‖ on "
+           f"one log scale; axes in pores, scale bar in R. Verdicts: {verdicts}."
+           + (f" Greyed (no field drawn): {', '.join(grey)}: a DEM that did not converge is "
+              f"not an equilibrium and an unconverged solve has no meaningful state."
+              if grey else ""))
+    return Rendered(png, title, cap, *sh.shape_px)
 
 
 def _wrap(text: str, width: int) -> str:
@@ -383,26 +583,29 @@ def fig_error_vs_time(comps: list[DemComparison], out: Path) -> Rendered | Skipp
         return Skipped(title, "no DEM case with a converged lattice equilibrium")
     ncols = 4 if len(usable) >= 4 else len(usable) + 1
     nrows = math.ceil((len(usable) + 1) / ncols)
-    fig = Figure((nrows, ncols), panel=(480, 400))
+    sh = Sheet((nrows, ncols), panel=(3.3, 2.9))
     order = ["paper_s1", "paper_s4", "paper_s16", "chain_exact", "newton_2d"]
     zero_omitted = 0
-    kinds = (("lattice", "o", "vs YADE lattice"), ("chains", "x", "vs YADE rows/columns"))
-    legend_entries = []
-
-    def draw(ch, c, legend_only=False):
-        nonlocal zero_omitted
+    kinds = (("lattice", "o", "against YADE lattice"), ("chains", "x", "against YADE rows/columns"))
+    handles = {}
+    xs_all, ys_all = [], []
+    for k, c in enumerate(usable):
+        med = c.medium()
+        ax = sh.chart(k // ncols, k % ncols, f"error-time {c.label}",
+                      f"{c.label}\n{int(med['nx'])} x {int(med['ny'])} pores, "
+                      f"$\\varepsilon_0$ = {float(med['eps0']):g}")
         xs, ys = [], []
-        present = [s for s in order if s in c.solvers]
-        for j, s in enumerate(present):
+        for s in [s for s in order if s in c.solvers]:
             a = c.solver_attrs(s)
             t = float(a.get("wall_time_s", np.nan))
             colour = PALETTE[order.index(s) % len(PALETTE)]
             for kind, style, tag in kinds:
                 e = float(a.get(f"{kind}_displacement_max", np.nan))
-                if kind not in c.dem or not (np.isfinite(e) and e > 0):
+                if kind not in c.dem or not (np.isfinite(e) and e > 0 and np.isfinite(t)):
                     continue
-                ch.scatter([t], [e], color=colour, size=11 if style == "o" else 13,
-                           style=style, label=f"{s} {tag}")
+                h, = ax.plot([t], [e], style, color=colour, ms=6 if style == "o" else 7,
+                             mew=1.5, ls="none")
+                handles.setdefault(f"{s} {tag}", h)
                 xs.append(t)
                 ys.append(e)
         ypath = f"{c.prefix}/yade_tolerance" if c.prefix else "/yade_tolerance"
@@ -411,46 +614,27 @@ def fig_error_vs_time(comps: list[DemComparison], out: Path) -> Rendered | Skipp
             st = np.asarray(c.src.ds(f"{ypath}/stepping_time_s"), dtype=float)
             er = np.asarray(c.src.ds(f"{ypath}/displacement_error_max"), dtype=float)
             keep = np.isfinite(rt) & np.isfinite(er) & (er > 0)
-            if not legend_only:
-                zero_omitted += int(np.count_nonzero(er == 0))
+            zero_omitted += int(np.count_nonzero(er == 0))
             if keep.sum() >= 1:
-                ch.line(rt[keep], er[keep], color="#555555", width=2.5, style="-",
-                        label="YADE to each tolerance: total run time")
-                ch.line(st[keep], er[keep], color="#999999", width=2.5, style="--",
-                        label="YADE: stepping time only")
+                h, = ax.plot(rt[keep], er[keep], "-", color="#555555", lw=1.6)
+                handles.setdefault("YADE to each tolerance: total run time", h)
+                h, = ax.plot(st[keep], er[keep], "--", color="#999999", lw=1.6)
+                handles.setdefault("YADE: stepping time only", h)
                 xs += list(rt[keep]) + list(st[keep])
                 ys += list(er[keep])
-        return xs, ys
-
-    for k, c in enumerate(usable):
-        ch = fig.chart(k // ncols, k % ncols)
-        xs, ys = draw(ch, c)
-        ch.legend_visible = False
-        ch.x_axis.log_scale = True
-        ch.y_axis.log_scale = True
-        ch.x_range = _decades(xs)
-        ch.y_range = _decades(ys)
-        med = c.medium()
-        ch.title = f"{c.label}\n{int(med['nx'])} x {int(med['ny'])}, eps0 {float(med['eps0']):g}"
-        ch.x_label = "run time (s)"
-        ch.y_label = "max displacement error (-)"
-    # the key: the same plots as the richest case, drawn outside a hidden chart's range
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlim(*_decades(xs))
+        ax.set_ylim(*_decades(ys))
+        ax.set_xlabel("run time (s)")
+        ax.set_ylabel("max $\\|u - u_{DEM}\\|$ / max $\\|u_{DEM}\\|$ (–)")
+        xs_all += xs
+        ys_all += ys
     k = len(usable)
-    key = fig.chart(k // ncols, k % ncols)
-    richest = max(usable, key=lambda c: len(c.solvers) + len(c.dem))
-    draw(key, richest, legend_only=True)
-    key.x_range = [1e30, 1e31]
-    key.y_range = [1e30, 1e31]
-    key.x_axis.log_scale = True
-    key.y_axis.log_scale = True
-    key.hide_axes()
-    key.title = "key"
-    key.legend.SetLabelSize(14)
-    key.legend.SetHorizontalAlignment(key.legend.CENTER)
-    key.legend.SetVerticalAlignment(key.legend.CENTER)
-    for j in range(k + 1, nrows * ncols):
-        fig.note(j // ncols, j % ncols, "")
-    png = fig.save(out)
+    key = sh.blank(k // ncols, k % ncols)
+    key.legend(list(handles.values()), list(handles.keys()), loc="center", frameon=True,
+               title="key", fontsize=8)
+    png = sh.save(out)
     cap = (f"Largest particle-displacement error (max ‖u − u_DEM‖ / max ‖u_DEM‖) against run "
            f"time on log-log axes for {len(usable)} DEM cases: one point per netmodel solver "
            f"(median solve time; circles against the YADE lattice, crosses against YADE's "
@@ -459,12 +643,12 @@ def fig_error_vs_time(comps: list[DemComparison], out: Path) -> Rendered | Skipp
            f"only; its {zero_omitted} zero-error reference points cannot be drawn on log axes)"
            + (f"; {len(skipped)} cases without a converged DEM lattice "
               f"({', '.join(skipped)}) have no error and are left out." if skipped else "."))
-    return Rendered(png, title, cap, *fig.shape_px)
+    return Rendered(png, title, cap, *sh.shape_px)
 
 
 def fig_stability_map(study: H5Input, out: Path) -> Rendered | Skipped:
     """Smallest tangent eigenvalue / K over (n, eps0) with the DEM confirmations."""
-    from .render import pv
+    from matplotlib.patches import Rectangle
     title = "Stability map"
     if not study.has("stability/min_eigenvalue_over_K"):
         return Skipped(title, "the dem_check study has no /stability map")
@@ -478,24 +662,13 @@ def fig_stability_map(study: H5Input, out: Path) -> Rendered | Skipped:
             a = study.attrs(f"stability/dem/{key}")
             dem[(int(a["n"]), float(a["eps0"]))] = a
     m, k = lam.shape
-    cw = 1.6  # cell width in world units (cell height 1)
-    fig = Figure((1, 1), panel=(int(90 * k + 200), int(62 * m + 170)))
-    pl = fig.pl
-    g = pv.ImageData(dimensions=(k + 1, m + 1, 1), origin=(0.0, 0.0, 0.0), spacing=(cw, 1, 1))
-    g.cell_data["v"] = lam.ravel()  # row i = eps0[i] (ascending upwards), column j = n[j]
     neg = lam[lam < 0]
     c = float(np.abs(neg).max()) if neg.size else float(np.abs(lam).max())
-    args = fig._bar_args("", "%+.2g")
-    args.update(position_x=0.3, position_y=0.03, width=0.4, height=0.08, n_labels=5)
-    pl.add_mesh(g, scalars="v", cmap="RdBu", clim=(-c, c), show_edges=False, lighting=False,
-                scalar_bar_args=args)
-    grid = []
-    for j in range(k + 1):
-        grid.append(pv.Line((j * cw, 0, 0.1), (j * cw, m, 0.1)))
-    for i in range(m + 1):
-        grid.append(pv.Line((0, i, 0.1), (k * cw, i, 0.1)))
-    for ln in grid:
-        pl.add_mesh(ln, color="white", line_width=2)
+    sh = Sheet((1, 1), panel=(0.62 * k + 1.6, 0.42 * m + 1.6))
+    ax = sh.chart(0, 0, "stability map")
+    ax.grid(False)
+    im = ax.imshow(lam, origin="lower", cmap="RdBu", vmin=-c, vmax=c, aspect="auto",
+                   extent=(-0.5, k - 0.5, -0.5, m - 0.5))
     for i in range(m):
         for j in range(k):
             v = lam[i, j]
@@ -504,30 +677,25 @@ def fig_stability_map(study: H5Input, out: Path) -> Rendered | Skipped:
             if key in dem:
                 st = str(dem[key]["status"])
                 txt += "\nDEM " + {"converged": "conv.", "buckled": "buckled"}.get(st, st)
-            fig.text3d(txt, ((j + 0.5) * cw, i + 0.5), 0.2 if key not in dem else 0.17,
-                       colour="white" if abs(v) > 0.55 * c else "black")
+            ax.text(j, i, txt, ha="center", va="center", fontsize=6.5 if key in dem else 7,
+                    color="white" if abs(v) > 0.55 * c else "black")
     for (n_, e_), a in dem.items():
         if n_ in ns and e_ in eps:
             j, i = ns.index(n_), eps.index(e_)
-            box = np.array([(j * cw, i, 0.3), ((j + 1) * cw, i, 0.3), ((j + 1) * cw, i + 1, 0.3),
-                            (j * cw, i + 1, 0.3), (j * cw, i, 0.3)], dtype=float)
             colour = "#009E73" if bool(a.get("confirmed", False)) else "#E69F00"
-            pl.add_mesh(pv.lines_from_points(box), color=colour, line_width=5)
-    for j, n_ in enumerate(ns):
-        fig.text3d(str(n_), ((j + 0.5) * cw, m + 0.35), 0.26)
-    fig.text3d("lattice size n (n x n pores)", (k * cw / 2.0, m + 0.9), 0.3)
-    for i, e_ in enumerate(eps):
-        fig.text3d(f"{e_:g}", (-0.2, i + 0.5), 0.26, align="right")
-    fig.text3d("eps0 (-)", (-0.9, m + 0.35), 0.26)
-    fig.text3d("smallest tangent eigenvalue / K (-), colours clipped at +/-%.2g" % c,
-               (k * cw / 2.0, -0.45), 0.24)
-    fig._frame(k * cw + 2.0, m + 1.3, x0=-1.8, y0=m + 1.2, bottom=0.2, top=0.02)
-    png = fig.save(out)
+            ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, ec=colour, lw=2.5))
+    ax.set_xticks(range(k), [str(n_) for n_ in ns])
+    ax.set_yticks(range(m), [f"{e_:g}" for e_ in eps])
+    ax.set_xlabel("lattice size $n$ ($n \\times n$ pores)")
+    ax.set_ylabel("pre-compression strain $\\varepsilon_0$ (–)")
+    cb = sh.fig.colorbar(im, ax=ax, location="right", shrink=0.9, extend="both")
+    cb.set_label("smallest tangent eigenvalue $\\lambda_{min}/K$ (–)")
+    png = sh.save(out)
     diff = float(np.nanmax(np.abs(lam - closed)))
     n_conf = sum(bool(a.get("confirmed", False)) for a in dem.values())
     cap = (f"Smallest eigenvalue of netmodel's full 2-D tangent divided by the contact "
            f"stiffness K in the pre-stressed n x n lattice, over n and ε₀ (blue: stable, red: "
-           f"unstable; it differs from dem_check's closed form by at most {diff:.1e}), with "
-           f"the {len(dem)} YADE runs under a small finger load outlined ({n_conf} behaving as "
-           f"the sign predicts, green; otherwise orange).")
-    return Rendered(png, title, cap, *fig.shape_px)
+           f"unstable, colours clipped at ±{c:.2g}; it differs from dem_check's closed form by "
+           f"at most {diff:.1e}), with the {len(dem)} YADE runs under a small finger load "
+           f"outlined ({n_conf} behaving as the sign predicts, green; otherwise orange).")
+    return Rendered(png, title, cap, *sh.shape_px)

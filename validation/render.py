@@ -1,18 +1,33 @@
-"""Off-screen pyvista rendering: lattice fields, drying patterns, 2-D charts, PNG output.
+"""Figure sheets: pyvista renders the lattice fields, matplotlib lays them out.
 
 Geometry is drawn in lattice units (one pore = one unit square, x to the right, depth
-down): pore (i, j) covers x in [i, i+1], y in [-(j+1), -j]; particle (I, J) sits at
-(I, -J). Every function here only draws arrays it is given.
+down): pore (i, j) covers x in [i, i+1], depth in [j, j+1]; particle (I, J) sits at
+x = I, depth J (the pore corners). pyvista renders a field (cells, arrows, lines) into an
+image with a parallel camera framing exactly its extent; matplotlib places that image on
+axes in pore units, adds titles with proper symbols, one colour bar per group of panels that
+share a colour scale, a scale bar in particle radii R, greyed panels for what cannot be drawn
+(a failed or unconverged solve), and the 2-D charts. Every function only draws arrays it is
+given.
+
+Each saved PNG carries a ``panels`` text chunk (JSON): for every panel its name, state
+("field", "chart" or "greyed"), label, colour-scale group and limits, its pixel box and the
+boxes of what is drawn over the field (the scale bar), so tests can check every panel of a
+committed figure (:func:`read_panels`).
 """
 
 from __future__ import annotations
 
+import io
+import json
+import math
 import os
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["pv", "Figure", "pore_mesh", "particle_mesh", "PALETTE", "fmt_clim"]
+__all__ = ["pv", "Sheet", "Panel", "pore_mesh", "particle_mesh", "PALETTE", "GREY",
+           "read_panels", "front_line"]
 
 os.environ.setdefault("PYVISTA_OFF_SCREEN", "true")
 import pyvista as pv  # noqa: E402
@@ -22,23 +37,27 @@ try:
     pv.vtk_verbosity("off")  # no "bad X server connection" chatter on headless machines
 except Exception:  # pragma: no cover - older pyvista
     pass
-pv.global_theme.font.family = "arial"
+
+import matplotlib  # noqa: E402  (a pyvista dependency: its colour maps)
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib import colors as mcolors  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
 #: line/marker colours (colour-blind-safe Okabe-Ito order)
 PALETTE = ["#0072B2", "#D55E00", "#009E73", "#CC79A7", "#E69F00", "#56B4E9", "#000000",
            "#F0E442"]
+#: fill of a greyed panel (a field that is not drawn: failed / unconverged solve)
+GREY = "#c8c8c8"
+#: pixels of one rendered field image along its longer side (downsampled by matplotlib)
+RENDER_PX = 480
+DPI = 100
 
-
-_ASCII = {"λ": "lambda", "ε₀": "eps0", "ε": "eps", "Δ": "d", "−": "-", "‖": "", "∣": "",
-          "|": "", "±": "+/-", "×": "x", "≤": "<=", "≥": ">=", "$": "USD"}
-
-
-def safe_text(text: str) -> str:
-    """Text VTK renders as written: its FreeType path has no Greek glyphs, and a '|' or '$'
-    sends the string to matplotlib's MathText parser, which mangles it. ASCII only."""
-    for k, v in _ASCII.items():
-        text = text.replace(k, v)
-    return text.encode("ascii", "replace").decode("ascii")
+STYLE = {"font.size": 9, "axes.titlesize": 9, "axes.labelsize": 9, "xtick.labelsize": 8,
+         "ytick.labelsize": 8, "legend.fontsize": 8, "font.family": "DejaVu Sans",
+         "mathtext.fontset": "dejavusans", "savefig.facecolor": "white",
+         "figure.facecolor": "white", "axes.grid": False}
 
 
 def pore_mesh(values: np.ndarray, name: str = "v") -> "pv.ImageData":
@@ -59,174 +78,6 @@ def particle_mesh(values: np.ndarray, name: str = "v") -> "pv.ImageData":
     return g
 
 
-def fmt_clim(lo: float, hi: float) -> str:
-    """printf format for colour-bar labels spanning [lo, hi]."""
-    span = max(abs(lo), abs(hi))
-    if span == 0 or 1e-2 <= span < 1e3:
-        return "%.3g"
-    return "%.1e"
-
-
-class Figure:
-    """A grid of panels rendered off-screen into one PNG.
-
-    shape: (rows, cols); panel: (width, height) px of one panel. Use :meth:`field`,
-    :meth:`pattern`, :meth:`chart` and :meth:`note` per panel, then :meth:`save`.
-    """
-
-    def __init__(self, shape: tuple[int, int], panel: tuple[int, int] = (330, 360)):
-        self.shape = shape
-        self.panel = panel
-        w, h = shape[1] * panel[0], shape[0] * panel[1]
-        self.pl = pv.Plotter(off_screen=True, shape=shape, window_size=(w, h), border=False)
-        self.pl.set_background("white")
-        self._bars = 0
-
-    @property
-    def shape_px(self) -> tuple[int, int]:
-        """(width, height) of the PNG in pixels."""
-        return self.shape[1] * self.panel[0], self.shape[0] * self.panel[1]
-
-    # ---------------------------------------------------------------- panels
-    def _title(self, text: str, size: int = 12):
-        """Centred title lines at the top of the current panel (fixed pixel size)."""
-        actor = self.pl.add_text(safe_text(text), position=(self.panel[0] / 2.0,
-                                                             self.panel[1] - 6.0),
-                                 font_size=size, color="black")
-        prop = actor.GetTextProperty()
-        prop.SetJustificationToCentered()
-        prop.SetVerticalJustificationToTop()
-        prop.SetFontSize(size + 2)
-
-    def _frame(self, nx: float, ny: float, x0: float = 0.0, y0: float = 0.0,
-               bottom: float = 0.24, top: float = 0.14):
-        """Top-down parallel camera fitting the box [x0, x0+nx] x [y0-ny, y0] between a
-        title band (``top`` of the panel height) and a colour-bar band (``bottom``)."""
-        w, h = self.panel
-        f = 1.0 - bottom - top
-        aspect = w / h
-        scale = max(ny / (2 * f), nx / (2 * 0.92 * aspect))
-        cx, cy = x0 + nx / 2.0, y0 - ny / 2.0
-        yc = bottom + f / 2.0  # where the box centre sits, as a fraction of the height
-        fy = cy - (yc - 0.5) * 2 * scale
-        cam = self.pl.camera
-        cam.parallel_projection = True
-        cam.focal_point = (cx, fy, 0.0)
-        cam.position = (cx, fy, 10.0 * max(nx, ny, 1))
-        cam.up = (0.0, 1.0, 0.0)
-        cam.parallel_scale = scale
-
-    def _bar_args(self, title: str, fmt: str) -> dict:
-        self._bars += 1
-        # pyvista keys colour bars by title: make every one unique (trailing spaces only)
-        return dict(title=safe_text(title) + " " * self._bars, vertical=False, position_x=0.1,
-                    position_y=0.035, width=0.8, height=0.1, title_font_size=13,
-                    label_font_size=12, fmt=fmt, n_labels=2, color="black", shadow=False,
-                    font_family="arial")
-
-    def _bar_labels_below(self, actor) -> None:
-        # horizontal bar: title above, tick labels below (they overlap otherwise)
-        bar = self.pl.scalar_bars[actor] if isinstance(actor, str) else actor
-        bar.SetTextPositionToPrecedeScalarBar()
-
-    def field(self, row: int, col: int, mesh, title: str, bar_title: str,
-              clim: tuple[float, float] | None = None, cmap: str = "viridis",
-              extent: tuple[float, float, float, float] | None = None,
-              lines: list | None = None, arrows: tuple | None = None):
-        """A colour map of ``mesh`` cell data ``v``; extent = (x0, y0, width, height).
-
-        lines: extra polylines [(points (k, 3), colour, width)]; arrows: (centres (k, 3),
-        vectors (k, 3)) drawn in black on top.
-        """
-        self.pl.subplot(row, col)
-        v = mesh.cell_data["v"]
-        finite = v[np.isfinite(v)]
-        if clim is None:
-            clim = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
-        if clim[0] == clim[1]:
-            clim = (clim[0] - 0.5 * (abs(clim[0]) or 1.0), clim[1] + 0.5 * (abs(clim[1]) or 1.0))
-        args = self._bar_args(bar_title, fmt_clim(*clim))
-        self.pl.add_mesh(mesh, scalars="v", cmap=cmap, clim=clim, show_edges=False,
-                         lighting=False, nan_color="lightgray", scalar_bar_args=args)
-        self._bar_labels_below(args["title"])
-        self.pl.add_mesh(mesh.outline(), color="gray", line_width=1)
-        for pts, colour, width in lines or []:
-            self.pl.add_mesh(pv.lines_from_points(pts), color=colour, line_width=width)
-        if arrows is not None:
-            centres, vectors = arrows
-            pd = pv.PolyData(centres)
-            pd["vec"] = vectors
-            glyphs = pd.glyph(orient="vec", scale="vec", factor=1.0,
-                              geom=pv.Arrow(tip_length=0.35, tip_radius=0.16,
-                                            shaft_radius=0.06))
-            self.pl.add_mesh(glyphs, color="#FF2A00", lighting=False)
-        self._title(title)
-        if extent is None:
-            b = mesh.bounds
-            extent = (b[0], b[3], b[1] - b[0], b[3] - b[2])
-        x0, y0, w, h = extent
-        self._frame(w, h, x0, y0)
-
-    def pattern(self, row: int, col: int, liquid: np.ndarray, front_depth: np.ndarray,
-                title: str, legend: str = "black air, white liquid, red front"):
-        """Air (black) and liquid (white) pores with the drying-front line (red)."""
-        self.pl.subplot(row, col)
-        ny, nx = liquid.shape
-        mesh = pore_mesh(liquid.astype(float))
-        self.pl.add_mesh(mesh, scalars="v", cmap=["black", "white"], clim=(0, 1),
-                         show_scalar_bar=False, lighting=False)
-        self.pl.add_mesh(mesh.outline(), color="gray", line_width=1)
-        self.pl.add_mesh(pv.lines_from_points(front_line(front_depth)), color="red",
-                         line_width=3)
-        self._title(title)
-        self.pl.add_text(legend, position=(6, 8), font_size=7, color="black")
-        self._frame(nx, ny, bottom=0.12)
-
-    def chart(self, row: int, col: int):
-        """A :class:`pyvista.Chart2D` filling the panel (returned for plotting)."""
-        self.pl.subplot(row, col)
-        ch = pv.Chart2D()
-        ch.background_color = "white"
-        ch.x_axis.label_size = 15
-        ch.y_axis.label_size = 15
-        ch.x_axis.tick_label_size = 13
-        ch.y_axis.tick_label_size = 13
-        ch.GetTitleProperties().SetFontSize(15)
-        ch.GetTitleProperties().SetBold(True)
-        ch.legend.SetLabelSize(12)
-        self.pl.add_chart(ch)
-        return ch
-
-    def text3d(self, text: str, centre: tuple[float, float], height: float,
-               colour: str = "black", align: str = "center") -> None:
-        """World-space text (one mesh per line, each ``height`` tall, lines stacked),
-        centred on ``centre`` (or right-aligned to it with align="right")."""
-        lines = safe_text(text).split("\n")
-        gap = 1.35 * height
-        y0 = centre[1] + gap * (len(lines) - 1) / 2.0
-        for k, line in enumerate(lines):
-            if not line.strip():
-                continue
-            mesh = pv.Text3D(line, depth=0.0, height=height)
-            b = mesh.bounds
-            w = b[1] - b[0]
-            cx = centre[0] - w / 2.0 if align == "right" else centre[0]
-            mesh.translate((cx - (b[0] + b[1]) / 2.0, y0 - k * gap - (b[2] + b[3]) / 2.0,
-                            0.2 - b[4]), inplace=True)
-            self.pl.add_mesh(mesh, color=colour, lighting=False)
-
-    def note(self, row: int, col: int, text: str, size: int = 11):
-        """A panel holding only text (for a missing field, with the reason)."""
-        self.pl.subplot(row, col)
-        self.pl.add_text(safe_text(text), position="upper_left", font_size=size, color="black")
-
-    def save(self, path: str | Path) -> Path:
-        path = Path(path)
-        self.pl.screenshot(str(path), transparent_background=False)
-        self.pl.close()
-        return path
-
-
 def front_line(front_depth: np.ndarray) -> np.ndarray:
     """Step polyline (k, 3) along the drying front: per column i, the bottom edge of its
     deepest open-face-connected air pore (depth d -> y = -(d+1)); -1 (none) -> the top."""
@@ -235,3 +86,267 @@ def front_line(front_depth: np.ndarray) -> np.ndarray:
         y = -(d + 1.0) if d >= 0 else 0.0
         pts += [(i, y, 0.05), (i + 1, y, 0.05)]
     return np.array(pts, dtype=float)
+
+
+def make_norm(clim, log: bool = False):
+    lo, hi = float(clim[0]), float(clim[1])
+    if log:
+        return mcolors.LogNorm(lo, hi, clip=True)
+    if lo == hi:
+        lo, hi = lo - 0.5 * (abs(lo) or 1.0), hi + 0.5 * (abs(hi) or 1.0)
+    return mcolors.Normalize(lo, hi, clip=True)
+
+
+def render_field(mesh, cmap, norm, extent, arrows=None, lines=(), nan_colour="#e8e8e8",
+                 size=None):
+    """RGB image (h, w, 3) of ``mesh`` cell data ``v`` coloured by matplotlib's ``cmap`` and
+    ``norm`` (so the colour bar drawn by matplotlib is exact), rendered by pyvista with a
+    parallel camera framing extent = (x0, y_top, width, height) in world units (y up);
+    size: (width, height) px (default: RENDER_PX along the longer side).
+
+    arrows: (centres (k, 3), vectors (k, 3)) drawn as red glyphs; lines: [(points (k, 3),
+    colour, width px)]."""
+    x0, y0, w, h = extent
+    if size is not None:
+        W, H = size
+    elif w >= h:
+        W, H = RENDER_PX, max(8, int(round(RENDER_PX * h / w)))
+    else:
+        W, H = max(8, int(round(RENDER_PX * w / h))), RENDER_PX
+    v = np.asarray(mesh.cell_data["v"], dtype=float)
+    cm = plt.get_cmap(cmap)
+    rgb = np.array(cm(norm(np.where(np.isfinite(v), v, np.nan))), dtype=float)[:, :3]
+    rgb[~np.isfinite(v)] = mcolors.to_rgb(nan_colour)
+    m = mesh.copy()
+    m.cell_data["rgb"] = (rgb * 255).round().astype(np.uint8)
+    pl = pv.Plotter(off_screen=True, window_size=(W, H), border=False)
+    pl.set_background("white")
+    pl.add_mesh(m, scalars="rgb", rgb=True, show_scalar_bar=False, lighting=False)
+    for pts, colour, width in lines:
+        pl.add_mesh(pv.lines_from_points(pts), color=colour, line_width=width, lighting=False)
+    if arrows is not None:
+        centres, vectors = arrows
+        pd = pv.PolyData(centres)
+        pd["vec"] = vectors
+        glyphs = pd.glyph(orient="vec", scale="vec", factor=1.0,
+                          geom=pv.Arrow(tip_length=0.35, tip_radius=0.16, shaft_radius=0.06))
+        if glyphs.n_points:
+            pl.add_mesh(glyphs, color="#FF2A00", lighting=False)
+    cam = pl.camera
+    cam.parallel_projection = True
+    cx, cy = x0 + w / 2.0, y0 - h / 2.0
+    cam.focal_point = (cx, cy, 0.0)
+    cam.position = (cx, cy, 10.0 * max(w, h, 1.0))
+    cam.up = (0.0, 1.0, 0.0)
+    cam.parallel_scale = h / 2.0
+    img = np.asarray(pl.screenshot(return_img=True, transparent_background=False))[..., :3]
+    pl.close()
+    return img
+
+
+@dataclass
+class Panel:
+    name: str
+    state: str  # "field" | "chart" | "greyed"
+    label: str = ""
+    group: str = ""
+    clim: tuple | None = None
+    ax: object = None
+    mappable: object = None
+    overlays: list = field(default_factory=list)  # artists drawn over the field (scale bar)
+
+    def record(self, fig_h: int) -> dict:
+        bb = self.ax.get_window_extent()
+        box = [int(round(bb.x0)), int(round(fig_h - bb.y1)), int(round(bb.x1)),
+               int(round(fig_h - bb.y0))]  # left, top, right, bottom in image pixels
+        masks = []
+        r = self.ax.figure.canvas.get_renderer()
+        for a in self.overlays:
+            if hasattr(a, "get_bbox_patch"):  # text: its box
+                ob, pad = (a.get_bbox_patch() or a).get_window_extent(r), 1
+            else:  # a line: its extent does not include its width
+                ob = a.get_window_extent(r)
+                pad = int(math.ceil(a.get_linewidth() * self.ax.figure.dpi / 144.0)) + 1
+            masks.append([int(math.floor(ob.x0)) - pad, int(math.floor(fig_h - ob.y1)) - pad,
+                          int(math.ceil(ob.x1)) + pad, int(math.ceil(fig_h - ob.y0)) + pad])
+        return dict(name=self.name, state=self.state, label=self.label, group=self.group,
+                    clim=None if self.clim is None else [float(c) for c in self.clim],
+                    box=box, overlays=masks)
+
+
+class Sheet:
+    """A grid of matplotlib axes; fields rendered by pyvista (:func:`render_field`).
+
+    shape: (rows, cols); panel: (width, height) in inches of one panel (colour bars and
+    titles included by constrained layout). Draw with :meth:`field`, :meth:`pattern`,
+    :meth:`greyed`, :meth:`chart`; add shared colour bars with :meth:`colourbar`; then
+    :meth:`save`.
+    """
+
+    def __init__(self, shape, panel=(2.6, 2.9), title: str = "", **gridspec):
+        plt.rcParams.update(STYLE)
+        self.shape = shape
+        self.fig, axes = plt.subplots(*shape, figsize=(shape[1] * panel[0], shape[0] * panel[1]),
+                                      dpi=DPI, squeeze=False, layout="constrained",
+                                      gridspec_kw=gridspec or None)
+        self.axes = axes
+        self.panels: list[Panel] = []
+        self._used = set()
+        self._renders = []
+        if title:
+            self.fig.suptitle(title, fontsize=10)
+
+    def ax(self, row, col):
+        self._used.add((row, col))
+        return self.axes[row][col]
+
+    # ---------------------------------------------------------------- fields
+    def field(self, row, col, mesh, title, name, clim, cmap="viridis", log=False,
+              extent=None, arrows=None, lines=(), group="", scale=None):
+        """A colour map of ``mesh`` cell data ``v`` on axes in pore units.
+
+        extent: (x0, y_top, width, height) world box (default: the mesh bounds);
+        scale: (length in lattice units, text) of the scale bar, e.g. (2, "4 R")."""
+        ax = self.ax(row, col)
+        if extent is None:
+            b = mesh.bounds
+            extent = (b[0], b[3], b[1] - b[0], b[3] - b[2])
+        norm = make_norm(clim, log)
+        x0, y0, w, h = extent
+        ax.set_xlim(x0, x0 + w)
+        ax.set_ylim(-(y0 - h), -y0)  # depth grows downwards
+        ax.set_aspect("equal")
+        # rendered in save(), once the layout fixes the axes' size in pixels (one rendered
+        # pixel per PNG pixel: no resampling of the field)
+        self._renders.append((ax, mesh, cmap, norm, extent, arrows, lines))
+        ax.set_xlabel("x (pores)")
+        ax.set_ylabel("depth (pores)")
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
+        ax.yaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
+        ax.set_title(title)
+        overlays = self._scalebar(ax, extent, *scale) if scale is not None else []
+        p = Panel(name, "field", title, group, tuple(norm_limits(norm)), ax)
+        p.overlays = overlays
+        p.mappable = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
+        self.panels.append(p)
+        return p
+
+    @staticmethod
+    def _scalebar(ax, extent, length, text):
+        x0, y0, w, h = extent
+        xs = x0 + 0.06 * w
+        yb = -(y0 - h) - 0.06 * h
+        a1, = ax.plot([xs, xs + length], [yb, yb], color="white", lw=4.5, solid_capstyle="butt")
+        a2, = ax.plot([xs, xs + length], [yb, yb], color="black", lw=2.5, solid_capstyle="butt")
+        a3 = ax.text(xs + length / 2.0, yb - 0.025 * h, text, ha="center", va="bottom",
+                fontsize=8, color="black",
+                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
+        return [a1, a2, a3]
+
+    def pattern(self, row, col, liquid, front_depth, title, name, scale=None):
+        """Air (black) and liquid (white) pores with the drying-front line (red)."""
+        ny, nx = liquid.shape
+        p = self.field(row, col, pore_mesh(liquid.astype(float)), title, name, (0.0, 1.0),
+                       cmap=mcolors.ListedColormap(["black", "white"]),
+                       extent=(0.0, 0.0, float(nx), float(ny)),
+                       lines=[(front_line(front_depth), "red", 3)], scale=scale)
+        p.mappable = None
+        return p
+
+    def greyed(self, row, col, title, label, name, extent=None):
+        """A panel for a field that is not drawn (a failed or unconverged solve, a DEM
+        that left the lattice): grey, with the failure written on it."""
+        ax = self.ax(row, col)
+        ax.set_facecolor(GREY)
+        if extent is not None:
+            x0, y0, w, h = extent
+            ax.set_xlim(x0, x0 + w)
+            ax.set_ylim(-(y0 - h), -y0)
+            ax.set_aspect("equal")
+        ax.set_xticks([])
+        ax.set_yticks([])
+        for s in ax.spines.values():
+            s.set_color("#888888")
+        ax.set_title(title)
+        ax.text(0.5, 0.5, label, ha="center", va="center", transform=ax.transAxes,
+                fontsize=8, wrap=True, color="#222222")
+        p = Panel(name, "greyed", f"{title}: {label}", "", None, ax)
+        p.mappable = None
+        self.panels.append(p)
+        return p
+
+    def chart(self, row, col, name, title=""):
+        ax = self.ax(row, col)
+        ax.grid(True, which="major", color="#dddddd", lw=0.6)
+        if title:
+            ax.set_title(title)
+        p = Panel(name, "chart", title, "", None, ax)
+        p.mappable = None
+        self.panels.append(p)
+        return ax
+
+    def colourbar(self, panels, label, **kw):
+        """One colour bar for ``panels`` (which must share their colour scale)."""
+        drawn = [p for p in panels if p.state == "field" and p.mappable is not None]
+        if not drawn:
+            return None
+        # greyed panels of the group give up the same room, so all panels are one size
+        room = [p.ax for p in panels if p.state in ("field", "greyed")]
+        lims = {tuple(p.clim) for p in drawn}
+        assert len(lims) == 1, f"panels {[p.name for p in drawn]} do not share a colour scale"
+        kw.setdefault("location", "bottom")
+        kw.setdefault("shrink", 0.9)
+        kw.setdefault("aspect", 25 * len(drawn))
+        cb = self.fig.colorbar(drawn[0].mappable, ax=room, **kw)
+        cb.set_label(label)
+        return cb
+
+    def blank(self, row, col):
+        ax = self.ax(row, col)
+        ax.set_axis_off()
+        return ax
+
+    def save(self, path) -> Path:
+        path = Path(path)
+        for r in range(self.shape[0]):
+            for c in range(self.shape[1]):
+                if (r, c) not in self._used:
+                    self.axes[r][c].set_axis_off()
+        self.fig.canvas.draw()
+        for ax, mesh, cmap, norm, extent, arrows, lines in self._renders:
+            bb = ax.get_window_extent()
+            x0, y0, w, h = extent
+            img = render_field(mesh, cmap, norm, extent, arrows=arrows, lines=lines,
+                               size=(max(8, int(round(bb.width))), max(8, int(round(bb.height)))))
+            ax.imshow(img, extent=(x0, x0 + w, -(y0 - h), -y0), interpolation="nearest",
+                      aspect="equal")
+        self.fig.canvas.draw()
+        w, h = self.fig.canvas.get_width_height()
+        records = [p.record(h) for p in self.panels]
+        buf = io.BytesIO()
+        self.fig.savefig(buf, dpi=DPI, format="png")
+        plt.close(self.fig)
+        # RGB (no alpha: the page is white) and optimised, with the panel records
+        from PIL import Image, PngImagePlugin
+        info = PngImagePlugin.PngInfo()
+        info.add_text("panels", json.dumps(records))
+        with Image.open(buf) as im:
+            im.convert("RGB").save(path, format="PNG", optimize=True, pnginfo=info)
+        self.size_px = (w, h)
+        return path
+
+    @property
+    def shape_px(self):
+        return self.size_px
+
+
+def norm_limits(norm) -> tuple[float, float]:
+    return float(norm.vmin), float(norm.vmax)
+
+
+def read_panels(path) -> list[dict]:
+    """The ``panels`` records :meth:`Sheet.save` wrote into a PNG (empty if none)."""
+    from PIL import Image
+    with Image.open(path) as im:
+        text = im.info.get("panels") or getattr(im, "text", {}).get("panels")
+    return json.loads(text) if text else []

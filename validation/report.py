@@ -354,8 +354,27 @@ def _dem_case_rows(comps: list):
                 cells.append(_sci(c.solver_attrs(s).get(f"{kind}_displacement_max", np.nan)))
             else:
                 cells.append("–")
+        cells.append(_dem_verdict_cell(c))
         rows.append(cells)
     return rows
+
+
+def _dem_verdict_cell(c) -> str:
+    """The verdict of each solver drawn in the case's figure (figures.panel_plan: the DEM's
+    assessment and the solve's own flags), with its reasons."""
+    solvers = [s for s in ("paper_s1", "newton_2d") if s in c.solvers]
+    if "lattice" not in c.dem or not solvers:
+        return "–"
+    plan = F.panel_plan(c, solvers)
+    out = []
+    for s in solvers:
+        p = plan[f"u:{s}"]
+        v = p.verdict or "ok"
+        cls = {"FAILED": "bad", "DISAGREES": "bad", "DEM BUCKLED": "bad", "FLAGGED": "warn",
+               "NON-UNIQUE": "warn", "UNCHECKED": "warn2"}.get(v, "ok")
+        out.append(f'{_e(s)}: <span class="{cls}">{_e(v)}</span>'
+                   + (f"<br><small>{_e(p.reasons)}</small>" if p.reasons and v != "ok" else ""))
+    return "<br>".join(out)
 
 
 def _range_text(values) -> str:
@@ -726,10 +745,13 @@ def _page(out, command, notes, jobs_info, man, rendered, dem_figs, skipped, summ
          "The pattern runs of this report: one throat realisation, rigid and deformable "
          "(paper mechanics), dried to the end.", drying),
         ("dem", "DEM cross-check",
-         "Each figure: the YADE lattice equilibrium, netmodel's paper model (decoupled chains, "
-         "one Taylor step: what the drying runs use) and newton_2d (full 2-D Hertz "
-         "equilibrium), each with its per-particle error against YADE; then every case in "
-         "one table, and error against run time.", dem_blocks),
+         "Each figure: the load (pore pressures), the YADE lattice equilibrium, netmodel's "
+         "paper model (decoupled chains, one Taylor step: what the drying runs use) and "
+         "newton_2d (full 2-D Hertz equilibrium) on one displacement scale, each with its "
+         "per-particle error against YADE on one log scale. A DEM that left the lattice "
+         "(buckled) or did not converge, and a solve that did not converge, are greyed panels "
+         "naming the failure, never drawn as fields; each drawn solver shows its verdict. "
+         "Then every case in one table, and error against run time.", dem_blocks),
         ("lattice", "Stability of the frictionless square lattice", "",
          [by_title["Stability map"]] if "Stability map" in by_title else []),
     ]
@@ -765,7 +787,7 @@ def _dem_table_html(rows) -> str:
     heads = ["case", "origin", "load", "pores", "ε₀", "λ<sub>min</sub>/K (pre-stressed)",
              "open contacts (newton_2d / chain_exact)", "YADE lattice", "YADE rows/columns", "paper vs lattice", "chain_exact vs lattice",
              "newton_2d vs lattice", "paper vs rows/cols", "chain_exact vs rows/cols",
-             "stored (coupled run) vs lattice"]
+             "stored (coupled run) vs lattice", "verdict (as in the figure)"]
     return ("<h3>DEM cases</h3><p>Largest displacement error max ‖u − u_DEM‖ / max ‖u_DEM‖ "
             "of each netmodel solver (one solve of the whole load from the pre-stressed "
             "state; 'stored' is the state the coupled drying run stored for that pressure, "

@@ -17,8 +17,8 @@ import h5py
 import numpy as np
 import pytest
 
-from val_helpers import (KNOWN_FAILURES, check_png, html_refs, run_validation,
-                         yade_available)
+from val_helpers import (KNOWN_FAILURES, check_panels, check_png, html_refs,
+                         run_validation, yade_available)
 from validation.inputs import open_input
 from validation.metrics import case_summary
 from validation.report import VOLUME_BALANCE_TOL, verdict
@@ -82,6 +82,7 @@ def test_every_png_is_a_real_figure(quick):
         stats = check_png(out / img["src"])
         # the page states each image's true width
         assert int(img["width"]) == stats["width"], img["src"]
+        check_panels(out / img["src"])  # every panel drawn, or greyed with its failure
 
 
 def test_each_figure_has_a_caption_with_units_or_definitions(quick):
