@@ -19,7 +19,7 @@ import numpy as np
 from netmodel.medium import Medium
 
 from .inputs import H5Input
-from .render import PALETTE, Sheet, particle_mesh, pore_mesh
+from .render import PALETTE, SYMLOG_LINEAR, Sheet, particle_mesh, pore_mesh
 
 __all__ = ["Rendered", "Skipped", "RunInfo", "DemComparison", "run_info", "dem_comparisons",
            "fig_patterns", "fig_deformation", "fig_drying_curves", "fig_dem_side_by_side",
@@ -194,16 +194,19 @@ def fig_deformation(runs: list[RunInfo], out: Path) -> Rendered | Skipped:
             pr.append(sh.field(k, 2, pore_mesh(dr), f"$\\Delta r/R$ of vertical throats\n"
                                f"range [{dr.min():.3g}, {dr.max():.3g}]",
                                f"dr {r.label(unicode=False)}", (-dr_max, dr_max),
-                               cmap="RdBu_r", group=f"dr {tag}", scale=sb))
+                               cmap="RdBu_r", log="symlog", group=f"dr {tag}", scale=sb))
         sh.colourbar(pu, f"$|\\Delta x|/R$ (–), $\\varepsilon_0$ = {eps0:g}")
-        sh.colourbar(pr, f"$\\Delta r/R$ (–), $\\varepsilon_0$ = {eps0:g}")
+        sh.colourbar(pr, f"$\\Delta r/R$ (–), $\\varepsilon_0$ = {eps0:g}, symlog\n"
+                         f"(linear within ±{SYMLOG_LINEAR * dr_max:.1g})")
     png = sh.save(out)
     cap = (f"Each row is one deformable run at breakthrough: its pattern, the horizontal "
            f"particle displacement ∣Δx∣/R from /snapshots/k/mechanics/displacement, and the "
            f"change of every vertical throat radius Δr/R (throat radius at breakthrough minus "
            f"/network/throat_radius_initial_vertical, drawn on the pore below the throat; red "
            f"= opened); the runs of one ε₀ share one colour scale per column (one colour bar "
-           f"each); axes in pores, scale bar in R ({_media(runs)}).")
+           f"each; Δr/R on a symmetric log scale, linear within 1 % of its limit, so that a run "
+           f"with ten times smaller changes still shows); axes in pores, scale bar in R "
+           f"({_media(runs)}).")
     return Rendered(png, title, cap, *sh.shape_px)
 
 

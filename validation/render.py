@@ -10,7 +10,7 @@ share a colour scale, a scale bar in particle radii R, greyed panels for what ca
 given.
 
 Each saved PNG carries a ``panels`` text chunk (JSON): for every panel its name, state
-("field", "chart" or "greyed"), label, colour-scale group and limits, its pixel box and the
+("field", "uniform", "chart" or "greyed"), label, colour-scale group and limits, its pixel box and the
 boxes of what is drawn over the field (the scale bar), so tests can check every panel of a
 committed figure (:func:`read_panels`).
 """
@@ -88,8 +88,19 @@ def front_line(front_depth: np.ndarray) -> np.ndarray:
     return np.array(pts, dtype=float)
 
 
-def make_norm(clim, log: bool = False):
+#: a symmetric-log colour scale is linear within +-SYMLOG_LINEAR x its limit (two decades
+#: of logarithmic scale outside it)
+SYMLOG_LINEAR = 1e-2
+
+
+def make_norm(clim, log: bool | str = False):
+    """Colour norm for limits ``clim``: linear, log=True: logarithmic, log="symlog":
+    symmetric logarithmic (linear within +-SYMLOG_LINEAR of the larger limit)."""
     lo, hi = float(clim[0]), float(clim[1])
+    if log == "symlog":
+        m = max(abs(lo), abs(hi)) or 1.0
+        return mcolors.SymLogNorm(SYMLOG_LINEAR * m, linscale=0.5, vmin=lo, vmax=hi, base=10,
+                                  clip=True)
     if log:
         return mcolors.LogNorm(lo, hi, clip=True)
     if lo == hi:
@@ -147,7 +158,7 @@ def render_field(mesh, cmap, norm, extent, arrows=None, lines=(), nan_colour="#e
 @dataclass
 class Panel:
     name: str
-    state: str  # "field" | "chart" | "greyed"
+    state: str  # "field" | "uniform" (a field of one colour, said so) | "chart" | "greyed"
     label: str = ""
     group: str = ""
     clim: tuple | None = None
@@ -227,6 +238,18 @@ class Sheet:
         overlays = self._scalebar(ax, extent, *scale) if scale is not None else []
         p = Panel(name, "field", title, group, tuple(norm_limits(norm)), ax)
         p.overlays = overlays
+        v = np.asarray(mesh.cell_data["v"], dtype=float)
+        v = v[np.isfinite(v)]
+        nv = np.asarray(norm(v), dtype=float) if v.size else np.zeros(1)
+        if v.size == 0 or float(nv.max() - nv.min()) < 1.0 / 256:
+            # one colour of the 256-entry map: the field is uniform on this (shared) scale;
+            # say so on the panel rather than leave a flat square
+            lo, hi = (float(v.min()), float(v.max())) if v.size else (math.nan, math.nan)
+            p.state = "uniform"
+            p.label = f"{title}: uniform on this scale, {lo:.3g} to {hi:.3g}"
+            ax.text(0.5, 0.5, f"uniform on this scale:\n{lo:.3g} to {hi:.3g}", ha="center",
+                    va="center", transform=ax.transAxes, fontsize=8,
+                    bbox=dict(boxstyle="round,pad=0.3", fc="white", ec="#888888"))
         p.mappable = matplotlib.cm.ScalarMappable(norm=norm, cmap=cmap)
         self.panels.append(p)
         return p
@@ -287,17 +310,22 @@ class Sheet:
 
     def colourbar(self, panels, label, **kw):
         """One colour bar for ``panels`` (which must share their colour scale)."""
-        drawn = [p for p in panels if p.state == "field" and p.mappable is not None]
+        drawn = [p for p in panels if p.state in ("field", "uniform") and p.mappable is not None]
         if not drawn:
             return None
         # greyed panels of the group give up the same room, so all panels are one size
-        room = [p.ax for p in panels if p.state in ("field", "greyed")]
+        room = [p.ax for p in panels]
         lims = {tuple(p.clim) for p in drawn}
         assert len(lims) == 1, f"panels {[p.name for p in drawn]} do not share a colour scale"
         kw.setdefault("location", "bottom")
         kw.setdefault("shrink", 0.9)
         kw.setdefault("aspect", 25 * len(drawn))
         cb = self.fig.colorbar(drawn[0].mappable, ax=room, **kw)
+        norm = drawn[0].mappable.norm
+        if isinstance(norm, mcolors.SymLogNorm):  # decades either side of zero, no crowding
+            m = max(abs(norm.vmin), abs(norm.vmax))
+            ticks = [-m, -0.1 * m, 0.0, 0.1 * m, m]
+            cb.set_ticks(ticks, labels=[f"{t:.1g}" for t in ticks])
         cb.set_label(label)
         return cb
 

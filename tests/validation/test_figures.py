@@ -44,11 +44,12 @@ def _field(scale: float, phase: float = 0.0) -> np.ndarray:
     return scale * np.stack([ux, uy], axis=-1)
 
 
-def make_case(dem_status="converged", newton_converged=True, newton_scale=4e-9):
+def make_case(dem_status="converged", newton_converged=True, newton_scale=4e-9,
+              paper_factor=1.0):
     p = "/cases/c"
     u_dem = _field(5e-9)
     rng = np.random.default_rng(0)
-    u_paper = u_dem * (1.0 + 0.2 * rng.standard_normal(u_dem.shape))
+    u_paper = paper_factor * u_dem * (1.0 + 0.2 * rng.standard_normal(u_dem.shape))
     u_newton = u_dem + 1e-19 * rng.standard_normal(u_dem.shape) if newton_converged \
         else _field(newton_scale, phase=1.0)
     pressure = -1e5 * (1.0 + rng.random((NY, NX)))
@@ -154,3 +155,16 @@ def test_compared_panels_share_one_colour_scale(rendered, key):
     for n in errs:
         e = np.linalg.norm(u[n[4:]] - u["dem"], axis=-1).max() / scale
         assert lo < e <= hi
+
+
+def test_a_field_of_one_colour_says_so(tmp_path):
+    """A converged solve whose displacement is 1e-9 of the DEM's (a symmetric load can leave
+    |dx| at rounding level) is one colour on the shared scale: its panel states "uniform on
+    this scale" with the range instead of showing a flat square, and passes the panel check
+    (which rejects the flat square)."""
+    c, _ = make_case(paper_factor=1e-9)
+    r = fig_dem_side_by_side(c, tmp_path / "uniform.png")
+    panels = {p["name"]: p for p in check_panels(r.path)}
+    assert panels["u:paper_s1"]["state"] == "uniform"
+    assert "uniform on this scale" in panels["u:paper_s1"]["label"]
+    assert panels["u:dem"]["state"] == "field"

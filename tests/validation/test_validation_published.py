@@ -135,11 +135,12 @@ def test_published_dem_figures_grey_what_has_no_field(dem_study):
         c = comps[m.group(1)]
         panels = {q["name"]: q for q in read_panels(p)}
         status = str(c.dem_attrs("lattice")["status"])
-        assert (panels["u:dem"]["state"] == "field") == (status == "converged"), p.name
+        drawn = {n: q["state"] != "greyed" for n, q in panels.items()}
+        assert drawn["u:dem"] == (status == "converged"), p.name
         for s in ("paper_s1", "newton_2d"):
             conv = bool(c.solver_attrs(s)["converged"])
-            assert (panels[f"u:{s}"]["state"] == "field") == conv, (p.name, s)
-            assert (panels[f"err:{s}"]["state"] == "field") == (conv and status == "converged")
+            assert drawn[f"u:{s}"] == conv, (p.name, s)
+            assert drawn[f"err:{s}"] == (conv and status == "converged"), (p.name, s)
             if conv and status == "buckled":
                 assert "DEM BUCKLED" in panels[f"u:{s}"]["label"], (p.name, s)
         buckled += status == "buckled"

@@ -123,7 +123,7 @@ def panel_stats(path: Path, box, overlays=()) -> dict:
 def check_panels(path: Path) -> list[dict]:
     """Assert every panel recorded in a figure's ``panels`` chunk (validation.render.Sheet)
     is what it says: a drawn panel is not flat and not only text, a greyed panel is grey
-    and names its failure. Returns the panel records with their pixel stats."""
+    and names its failure, a field that is one colour on its (shared) scale says so. Returns the panel records with their pixel stats."""
     from validation.render import GREY, read_panels
     panels = read_panels(path)
     assert panels, f"{path.name}: no panel records (not written by validation.render.Sheet)"
@@ -137,6 +137,8 @@ def check_panels(path: Path) -> list[dict]:
             share = float(np.mean(np.all(px == grey, axis=1)))
             assert share >= MIN_GREY_SHARE, f"{where}: greyed but only {share:.0%} grey"
             assert p["label"].strip(), f"{where}: greyed without a label"
+        elif p["state"] == "uniform":  # a field of one colour on its scale, labelled so
+            assert "uniform on this scale" in p["label"], where
         else:
             assert st["std"] > MIN_PANEL_STD, f"{where}: flat (pixel std {st['std']:.1f})"
             assert st["chroma"] > MIN_PANEL_CHROMA, \
