@@ -112,6 +112,17 @@ class MechanicsCoupling:
         self.invasion_rows.append((int(open_contacts), float(max_displacement_over_R)))
         self._invasion_large = max_displacement_over_R > LARGE_DISPLACEMENT
 
+    def aperture_args(self, model) -> dict:
+        """The aperture rule's settings and reference state (keyword arguments of
+        :func:`~netmodel.mechanics.aperture.update_throat_radii`): from the last committed
+        overlaps and the initial radii of ``model``."""
+        return dict(mode=self.aperture, a=self.lattice.a, R=self.lattice.R,
+                    previous_overlap_horizontal=self.overlap_horizontal,
+                    previous_overlap_vertical=self.overlap_vertical,
+                    initial_radius_vertical=model.throat_radius_initial_vertical,
+                    initial_radius_horizontal=model.throat_radius_initial_horizontal,
+                    initial_overlap=self.lattice.h0, min_radius=self.min_radius)
+
     def deform(self, model, pressure: np.ndarray) -> None:
         """Solve the equilibrium under ``pressure`` (ny, nx) Pa; update ``model``'s radii.
 
@@ -152,13 +163,7 @@ class MechanicsCoupling:
         self._invasion_large = False
         clipped = update_throat_radii(
             model.state.throat_radius_vertical, model.state.throat_radius_horizontal,
-            res.overlap_horizontal, res.overlap_vertical, mode=self.aperture,
-            a=self.lattice.a, R=self.lattice.R,
-            previous_overlap_horizontal=self.overlap_horizontal,
-            previous_overlap_vertical=self.overlap_vertical,
-            initial_radius_vertical=model.throat_radius_initial_vertical,
-            initial_radius_horizontal=model.throat_radius_initial_horizontal,
-            initial_overlap=self.lattice.h0, min_radius=self.min_radius)
+            res.overlap_horizontal, res.overlap_vertical, **self.aperture_args(model))
         self.overlap_horizontal = res.overlap_horizontal
         self.overlap_vertical = res.overlap_vertical
         self.displacement = res.displacement

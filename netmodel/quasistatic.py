@@ -210,13 +210,7 @@ class QuasiStatic:
             res, pressure = self._solve(model, p), p
             new = updated_throat_radii(
                 s.throat_radius_vertical, s.throat_radius_horizontal,
-                res.overlap_horizontal, res.overlap_vertical, mode=coupling.aperture,
-                a=coupling.lattice.a, R=coupling.lattice.R,
-                previous_overlap_horizontal=coupling.overlap_horizontal,
-                previous_overlap_vertical=coupling.overlap_vertical,
-                initial_radius_vertical=model.throat_radius_initial_vertical,
-                initial_radius_horizontal=model.throat_radius_initial_horizontal,
-                initial_overlap=coupling.lattice.h0, min_radius=coupling.min_radius)
+                res.overlap_horizontal, res.overlap_vertical, **coupling.aperture_args(model))
             vertical, horizontal = new.vertical, new.horizontal
             radius = model.topology.radius(vertical, horizontal)
             if np.array_equal(radius, model._radius):

@@ -57,10 +57,15 @@ SCENES = {
 
 @pytest.mark.parametrize("name", sorted(SCENES))
 def test_resume_gives_the_uninterrupted_result(name, tmp_path):
-    scene = small_scene(rows=10, **SCENES[name])
+    assert_resumes_bitwise(small_scene(rows=10, **SCENES[name]), 3, tmp_path)
+
+
+def assert_resumes_bitwise(scene, parts: int, tmp_path) -> None:
+    """Stopped after the first event, after 1/parts of the run and before the last, then
+    resumed from the written file: the same file as the uninterrupted run."""
     write_result(tmp_path / "full.h5", DryingModel(scene).run())
     events = load(tmp_path / "full.h5").events
-    for stop in (1, events // 3, events - 1):  # the first event, mid-run, the last
+    for stop in (1, events // parts, events - 1):
         part = DryingModel(scene, observers=[StopAfter(stop)]).run()
         assert not part.complete and part.events == stop
         write_result(tmp_path / "part.h5", part)
@@ -79,18 +84,7 @@ def test_resume_gives_the_uninterrupted_result(name, tmp_path):
 def test_resume_quasi_static_gives_the_uninterrupted_result(sets, tmp_path):
     """The fixed point starts from the committed grain state after the last event, which
     the checkpoint holds; its trial solves leave nothing else behind."""
-    scene = small_scene(nx=12, ny=12, rows=6, **sets)
-    write_result(tmp_path / "full.h5", DryingModel(scene).run())
-    events = load(tmp_path / "full.h5").events
-    for stop in (1, events // 2, events - 1):
-        part = DryingModel(scene, observers=[StopAfter(stop)]).run()
-        assert not part.complete and part.events == stop
-        write_result(tmp_path / "part.h5", part)
-        back = load(tmp_path / "part.h5")
-        model = DryingModel(back.scene.values)
-        model.restore(back, back.resume_state)
-        write_result(tmp_path / "resumed.h5", model.run())
-        assert_same_files(tmp_path / "full.h5", tmp_path / "resumed.h5")
+    assert_resumes_bitwise(small_scene(nx=12, ny=12, rows=6, **sets), 2, tmp_path)
 
 
 def test_partial_result_is_the_state_after_its_last_event():
