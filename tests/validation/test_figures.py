@@ -146,7 +146,7 @@ def test_compared_panels_share_one_colour_scale(rendered, key):
     lims = {tuple(panels[n]["clim"]) for n in drawn}
     assert len(lims) == 1
     top = max(np.linalg.norm(u[n[2:]], axis=-1).max() / R for n in drawn)
-    assert lims.pop() == pytest.approx((0.0, top), rel=1e-12)
+    assert lims.pop() == pytest.approx((0.0, top), rel=1e-12, abs=0)
     errs = [n for n in ("err:paper_s1", "err:newton_2d") if panels[n]["state"] == "field"]
     elims = {tuple(panels[n]["clim"]) for n in errs}
     assert len(elims) == 1

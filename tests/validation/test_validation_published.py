@@ -205,7 +205,10 @@ def _read_csv(path):
     return header, body
 
 
-CSV_FOLDERS = sorted(p.parent.name for p in (REPO / "reports").glob("*/summary.csv"))
+# sweep reports: a summary.csv with its ensemble.csv (reports/apertures has a summary.csv of
+# DEM states, not runs)
+CSV_FOLDERS = sorted(p.parent.name for p in (REPO / "reports").glob("*/summary.csv")
+                     if (p.parent / "ensemble.csv").exists())
 
 
 @pytest.mark.parametrize("folder", CSV_FOLDERS)
