@@ -59,6 +59,20 @@ if TYPE_CHECKING:
 CRITICAL_RTOL = 1e-12
 
 
+def critical_clusters(alive: np.ndarray, deficit: np.ndarray,
+                      thresholds: np.ndarray) -> np.ndarray:
+    """Per cluster id: alive and at its invasion threshold (m^3) within ``CRITICAL_RTOL``."""
+    return alive & (deficit >= thresholds * (1.0 - CRITICAL_RTOL))
+
+
+def time_to_thresholds(alive: np.ndarray, q: np.ndarray, deficit: np.ndarray,
+                       thresholds: np.ndarray) -> np.ndarray:
+    """Per cluster id, the time (s) at rates ``q`` (m^3/s) until its deficit (m^3) reaches
+    its threshold; inf for dead or non-evaporating clusters."""
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(alive & (q > 0), (thresholds - deficit) / q, np.inf)
+
+
 class StalledError(NetmodelError):
     """No cluster evaporates although liquid is left (cannot happen for a valid scene)."""
 
@@ -451,11 +465,10 @@ class DryingModel:
         s = self.state
         m, owner = pattern
         vstar = self.invasion_thresholds(m, owner)
-        critical = s.alive & (s.deficit >= vstar * (1.0 - CRITICAL_RTOL))
+        critical = critical_clusters(s.alive, s.deficit, vstar)
         dt, burst = 0.0, bool(critical.any())
         if not burst:
-            with np.errstate(divide="ignore", invalid="ignore"):
-                tau = np.where(s.alive & (q > 0), (vstar - s.deficit) / q, np.inf)
+            tau = time_to_thresholds(s.alive, q, s.deficit, vstar)
             c_next = int(np.argmin(tau))
             dt = float(tau[c_next])
             if not np.isfinite(dt):
@@ -466,7 +479,7 @@ class DryingModel:
             s.time += dt
             for obs in self.observers:
                 obs.on_advance(self, sat_before, t_before_nd)
-            critical = s.alive & (s.deficit >= vstar * (1.0 - CRITICAL_RTOL))
+            critical = critical_clusters(s.alive, s.deficit, vstar)
             critical[c_next] = True
         # the invasion throat of each critical cluster: its largest (tie: smallest key)
         ids = np.flatnonzero(critical)
@@ -560,21 +573,33 @@ class DryingModel:
         s = self.state
         if m is None:
             m, owner = self.pattern()
-        rmax = cluster_max_radius(owner, m.radius, s.n_ids)
         guess = s.curvature_guess
         if len(guess) < s.n_ids:
             guess = np.concatenate([guess, np.zeros(s.n_ids - len(guess))])
-        c = cluster_curvature(s.deficit, owner, m.radius, s.n_ids, rmax=rmax, guess=guess)
-        single = (s.n_pores == 1) & (rmax > 0)
-        c = np.where(single, 2.0 / np.where(rmax > 0, rmax, 1.0), c)
-        c = np.where(s.alive, c, 0.0)
+        c = self.curvatures_of(s.deficit, owner, m.radius, guess)
         s.curvature_guess = c
         return c
 
+    def curvatures_of(self, deficit: np.ndarray, owner: np.ndarray, radius: np.ndarray,
+                      guess: np.ndarray | None = None) -> np.ndarray:
+        """C_c (1/m) per cluster id of the deficits ``deficit`` (m^3) with meniscus radii
+        ``radius`` (m) by the engine's rule (single-pore clusters pinned at 2 / max r, dead
+        ids 0); ``guess`` is the Newton warm start. The state is untouched."""
+        s = self.state
+        rmax = cluster_max_radius(owner, radius, s.n_ids)
+        c = cluster_curvature(deficit, owner, radius, s.n_ids, rmax=rmax, guess=guess)
+        single = (s.n_pores == 1) & (rmax > 0)
+        c = np.where(single, 2.0 / np.where(rmax > 0, rmax, 1.0), c)
+        return np.where(s.alive, c, 0.0)
+
     def pressures(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:
         """Stage (iv): gauge pressure of every pore (Pa, (ny, nx)): -gamma C_c in liquid, 0 in air."""
-        c = self.curvatures(m, owner)
-        p = -self.surface_tension * c[np.maximum(self.state.cluster, 0)]
+        return self.pressures_of(self.curvatures(m, owner))
+
+    def pressures_of(self, curvature: np.ndarray) -> np.ndarray:
+        """Gauge pressure of every pore (Pa, (ny, nx)) for cluster curvatures ``curvature``
+        (1/m per cluster id): -gamma C_c in liquid, 0 in air."""
+        p = -self.surface_tension * curvature[np.maximum(self.state.cluster, 0)]
         return np.where(self.state.liquid, p, 0.0)
 
     # ------------------------------------------------ (v) mechanics, radii

@@ -49,9 +49,8 @@ from dataclasses import replace
 import numpy as np
 
 from .coupling import MechanicsFailure, solve_or_fail
-from .drying import CRITICAL_RTOL, Pattern
+from .drying import Pattern, critical_clusters, time_to_thresholds
 from .mechanics import updated_throat_radii
-from .meniscus import cluster_curvature, cluster_max_radius
 
 #: inner fixed point (the grains at a given time): converged when no cluster's curvature
 #: changed by more than this fraction between two mechanics solves. The map contracts by
@@ -111,11 +110,9 @@ class QuasiStatic:
         if not s.alive.any():
             return pattern, None
         thresholds = model.invasion_thresholds(m, owner)
-        if np.any(s.alive & (s.deficit >= thresholds * (1.0 - CRITICAL_RTOL))):
+        if np.any(critical_clusters(s.alive, s.deficit, thresholds)):
             return pattern, None  # a burst: no time passes
-        with np.errstate(divide="ignore", invalid="ignore"):
-            tau = np.where(s.alive & (q > 0), (thresholds - s.deficit) / q, np.inf)
-        first = float(tau.min())
+        first = float(time_to_thresholds(s.alive, q, s.deficit, thresholds).min())
         if not np.isfinite(first):
             return pattern, None  # nothing evaporates: stage (ii) says so
         saved = model.coupling.solver.checkpoint()
@@ -197,15 +194,14 @@ class QuasiStatic:
         res = pressure = None
         previous = None
         for _ in range(QUASI_STATIC_MAX_TRIALS + 1):
-            curvature = self._curvatures(model, deficit, owner, radius[m.throat])
+            curvature = model.curvatures_of(deficit, owner, radius[m.throat])
             if previous is not None:
                 scale = np.maximum(np.abs(curvature), np.abs(previous))
                 change = np.abs(curvature - previous)
                 if np.all(change <= QUASI_STATIC_CURVATURE_RTOL * scale):
                     break
             previous = curvature
-            p = np.where(s.liquid, -model.surface_tension
-                         * curvature[np.maximum(s.cluster, 0)], 0.0)
+            p = model.pressures_of(curvature)
             coupling.solver.restore(saved)
             res, pressure = self._solve(model, p), p
             new = updated_throat_radii(
@@ -219,8 +215,7 @@ class QuasiStatic:
             raise self._unsettled(model, "grains' equilibrium")
         mt = replace(m, radius=radius[m.throat])
         thresholds = model.invasion_thresholds(mt, owner, radius)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            left = np.where(s.alive & (q > 0), (thresholds - deficit) / q, np.inf)
+        left = time_to_thresholds(s.alive, q, deficit, thresholds)
         k = int(np.argmin(left))
         return _State(dt, float(left[k]), k, radius, vertical, horizontal, res, pressure)
 
@@ -250,14 +245,3 @@ class QuasiStatic:
                 f"quasi-static trial after event {s.events}; use mechanics.coupling = "
                 f"'after_event' or mechanics.model = 'chain_exact'")
         return res
-
-    @staticmethod
-    def _curvatures(model, deficit, owner, radius) -> np.ndarray:
-        """C_c (1/m) of the deficits ``deficit`` with meniscus radii ``radius`` (m), by the
-        engine's rule (single-pore clusters pinned at 2 / max r); the state is untouched."""
-        s = model.state
-        rmax = cluster_max_radius(owner, radius, s.n_ids)
-        c = cluster_curvature(deficit, owner, radius, s.n_ids, rmax=rmax)
-        single = (s.n_pores == 1) & (rmax > 0)
-        c = np.where(single, 2.0 / np.where(rmax > 0, rmax, 1.0), c)
-        return np.where(s.alive, c, 0.0)

@@ -282,7 +282,6 @@ class IncrementalVapour:
                  max_update: int = MAX_UPDATE, backend: str = "auto",
                  radius_tolerance: float = 0.0):
         self.network = net = network
-        self._pattern = None  #: the fixed sparsity pattern of A (built on first use)
         self.prefactor = prefactor
         self.refactor_every = refactor_every
         self.radius_tolerance = radius_tolerance
@@ -311,6 +310,7 @@ class IncrementalVapour:
         self.adjacent[n_pores:, 0] = np.arange(nx)  # BL cell i: top-face throat i
         self.factorisations = 0
         self.solves = 0
+        self._pattern = None  #: the sparsity pattern of A on all unknowns (built on first use)
         #: exact deformable runs: the radii move every event and each set_radii renews the
         #: factor, so an emptied pore only marks it stale (set by the first set_radii)
         self._radii_renew = False
@@ -320,12 +320,15 @@ class IncrementalVapour:
     def _node_air(self, liquid_flat: np.ndarray) -> np.ndarray:
         return np.concatenate([~liquid_flat, np.ones(self.network.nx, dtype=bool)])
 
-    def _contributions(self, throats, air, radius, liquid_node: int = -1):
-        """Matrix entries of ``throats`` for occupancy ``air`` (per node) and radii (m),
-        with ``liquid_node`` (if >= 0) taken as liquid whatever ``air`` says.
+    def _throat_terms(self, throats, air, radius, liquid_node: int = -1):
+        """What each of ``throats`` contributes to A for occupancy ``air`` (per node) and
+        radii ``radius`` (m, per throat), with ``liquid_node`` (if >= 0) taken as liquid
+        whatever ``air`` says: (u, w, g, both, menisci_u, menisci_w) = its two ends as
+        unknowns, its conductance g (l = 2a), whether it links two air nodes, and whether
+        it holds a meniscus with the air on the u or on the w side.
 
-        Returns (rows, cols, values): air-air links g (l = 2a) on both diagonals and
-        -g off them; a meniscus adds 2g (l = a) to its air side's diagonal.
+        An air-air link puts g on both diagonals and -g off them; a meniscus puts 2g
+        (l = a) on its air side's diagonal.
         """
         u, w = self.t_u[throats], self.t_w[throats]
         g = self.prefactor * np.pi * radius[throats] ** 2 / (2.0 * self.network.a)
@@ -333,9 +336,14 @@ class IncrementalVapour:
         if liquid_node >= 0:
             au &= u != liquid_node
             aw &= w != liquid_node
-        both = au & aw
+        return u, w, g, au & aw, au & ~aw, ~au & aw
+
+    def _contributions(self, throats, air, radius, liquid_node: int = -1):
+        """The non-zero matrix entries (rows, cols, values) of ``throats`` (see
+        :meth:`_throat_terms` for the arguments and the rule)."""
+        u, w, g, both, menisci_u, menisci_w = self._throat_terms(throats, air, radius,
+                                                                 liquid_node)
         gb = g[both]
-        menisci_u, menisci_w = au & ~aw, ~au & aw
         rows = np.concatenate([u[both], w[both], u[both], w[both], u[menisci_u], w[menisci_w]])
         cols = np.concatenate([u[both], w[both], w[both], u[both], u[menisci_u], w[menisci_w]])
         vals = np.concatenate([gb, gb, -gb, -gb, 2 * g[menisci_u], 2 * g[menisci_w]])
@@ -386,7 +394,7 @@ class IncrementalVapour:
     def _air_matrix(self, air: np.ndarray, radius: np.ndarray,
                     compact: np.ndarray) -> sp.csc_matrix:
         """A on the air unknowns (``compact`` numbers them) for radii ``radius`` (m): the
-        entries of :meth:`_contributions` for every throat plus the condensed BL block,
+        entries of :meth:`_throat_terms` for every throat plus the condensed BL block,
         summed in a sparsity pattern of the whole lattice that is sorted once, so that each
         factorisation costs one weighted bincount instead of a COO -> CSC conversion.
         A is symmetric, so its CSR arrays are its CSC arrays."""
@@ -397,11 +405,10 @@ class IncrementalVapour:
             unique, inverse = np.unique(keys, return_inverse=True)
             self._pattern = (inverse, unique // n, unique % n)
         inverse, entry_row, entry_col = self._pattern
-        g = self.prefactor * np.pi * radius ** 2 / (2.0 * self.network.a)
-        au, aw = air[u], air[w]
-        link = np.where(au & aw, g, 0.0)
-        values = np.concatenate([-link, -link, link + np.where(au & ~aw, 2.0 * g, 0.0),
-                                 link + np.where(aw & ~au, 2.0 * g, 0.0), self._bl[2]])
+        _, _, g, both, menisci_u, menisci_w = self._throat_terms(slice(None), air, radius)
+        link = np.where(both, g, 0.0)
+        values = np.concatenate([-link, -link, link + np.where(menisci_u, 2.0 * g, 0.0),
+                                 link + np.where(menisci_w, 2.0 * g, 0.0), self._bl[2]])
         data = np.bincount(inverse, values, minlength=len(entry_row))
         keep = air[entry_row] & air[entry_col]  # a liquid row of A0 is not factorised
         n_air = int(np.count_nonzero(air))
