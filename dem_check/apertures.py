@@ -42,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from . import theory
+from .compare import throat_radius_change
 from .errors import InputError
 from .window import largest_passing_sphere, throat_window_radii, window_ring
 
@@ -238,29 +239,27 @@ def rounding_floor(a: float) -> float:
 
 def compare_state(state: DemState) -> StateComparison:
     """Measure every throat's DEM aperture and every predictor's (module docstring)."""
-    from netmodel.mechanics import eq7_increment, window_radius
     from netmodel.mechanics.newton2d import contact_geometry, split_overlaps
 
     m = state.medium
-    a, R, h0 = m.a, m.R, 2.0 * m.a * m.eps0
+    a, R = m.a, m.R
     period = 2.0 * a  # spec §4: the window is (2a - h) x 2a, images 2a out of plane
     # undeformed window: every throat's ring is the same rectangle
     spacing = 2.0 * a * (1.0 - m.eps0)
     r0 = largest_passing_sphere(window_ring([0.0, 0.0], [spacing, 0.0], period), R).radius
     r_v, r_h = throat_window_radii(state.displacement, spacing, R, period)
     dr_dem = _window_change(r_v, r_h, r0)
-    h = _throats(*theory.throat_overlaps(*centre_overlaps(state.displacement, spacing, R)))
+    overlaps = centre_overlaps(state.displacement, spacing, R)
+    h = _throats(*theory.throat_overlaps(*overlaps))
     lattice = m.lattice()
-    h_axial = _throats(*theory.throat_overlaps(*lattice.linearised_overlaps(state.displacement)))
 
-    def eq7(hh):
-        return eq7_increment(np.full_like(hh, h0), hh - h0, a)
-
-    def exact(hh):
-        return window_radius(hh, a, R) - window_radius(h0, a, R)
+    def change(contact_overlaps, mode):  # netmodel's rules (Eq. 7, exact) on the throats
+        return _throats(*throat_radius_change(*contact_overlaps, m, mode))
 
     nan = np.full_like(dr_dem, np.nan)
-    predicted = {"eq7_dem": eq7(h), "exact_dem": exact(h), "eq7_dem_axial": eq7(h_axial)}
+    predicted = {"eq7_dem": change(overlaps, "eq7"), "exact_dem": change(overlaps, "exact"),
+                 "eq7_dem_axial": change(lattice.linearised_overlaps(state.displacement),
+                                         "eq7")}
     for solver in NETMODEL_SOLVERS:
         u = state.netmodel.get(solver)
         if u is None:
@@ -270,8 +269,8 @@ def compare_state(state: DemState) -> StateComparison:
             oh, ov = split_overlaps(lattice, contact_geometry(lattice, u).overlap)
         else:
             oh, ov = lattice.linearised_overlaps(u)
-        hs = _throats(*theory.throat_overlaps(oh, ov))
-        predicted[f"{solver}_eq7"], predicted[f"{solver}_exact"] = eq7(hs), exact(hs)
+        predicted[f"{solver}_eq7"] = change((oh, ov), "eq7")
+        predicted[f"{solver}_exact"] = change((oh, ov), "exact")
     nv, nh = m.ny * m.nx, m.ny * (m.nx - 1)
     jv, iv = np.divmod(np.arange(nv), m.nx)
     jh, ih = np.divmod(np.arange(nh), max(m.nx - 1, 1))
@@ -288,8 +287,7 @@ def taylor_ratios(c: StateComparison) -> tuple[float, float]:
     a lower bound above 1e3 x :func:`rounding_floor` (NaN if none). Taylor's theorem gives
     <= 1 and >= 1 if the DEM window radius is r_geo of the centre-distance overlap."""
     m = c.state.medium
-    h0 = 2.0 * m.a * m.eps0
-    lower, upper = theory.eq7_remainder_bounds(h0, c.overlap, m.a)
+    lower, upper = theory.eq7_remainder_bounds(m.h0, c.overlap, m.a)
     err = c.dr_dem - c.predicted["eq7_dem"]
     # where the DEM window's rounding is below 1e-3 of the remainder
     moving = (lower > 1e3 * rounding_floor(m.a)) & np.isfinite(err)
@@ -317,12 +315,11 @@ def summary_row(c: StateComparison) -> dict:
     """One state's summary: validity, scales and, per predictor, median / max of
     |error| / max |dr_DEM|."""
     s, m = c.state, c.state.medium
-    h0 = 2.0 * m.a * m.eps0
     up, low = taylor_ratios(c)
     row = dict(state=s.name, nx=m.nx, ny=m.ny, eps0=m.eps0, E=m.E, dem_status=s.status,
                max_disp_over_R=s.max_disp_over_R, valid=s.valid,
                open_contacts=int(np.count_nonzero(c.overlap <= 0)),
-               max_overlap_change_m=float(np.max(np.abs(c.overlap - h0))),
+               max_overlap_change_m=float(np.max(np.abs(c.overlap - m.h0))),
                max_dr_dem_m=c.scale, eq7_taylor_ratio_to_upper=up,
                eq7_taylor_ratio_to_lower=low, eq7_error_order=error_order(c),
                netmodel_source=";".join(f"{k}:{v}" for k, v in s.netmodel_source.items()))
