@@ -433,12 +433,23 @@ class SweepProgress:
             self.stream.flush()
 
 
+def run_order(runs: list[RunSpec]) -> list[RunSpec]:
+    """``runs`` by the position of their seed in the sweep, then in file order (stable)."""
+    seeds = list(dict.fromkeys(r.seed for r in runs))
+    rank = {seed: k for k, seed in enumerate(seeds)}
+    return sorted(runs, key=lambda r: rank[r.seed])
+
+
 def execute(sweep: Sweep, out: Path, pool, *, verbose_runs: bool = False,
             echo=print) -> tuple[int, int, int]:
     """Run every run of ``sweep`` whose file is not complete. Returns (done now, skipped,
-    failed)."""
+    failed).
+
+    Runs start seed by seed across the grid (every point's first seed, then every point's
+    second, ...), so a sweep stopped early has its points at the same seeds, the pairs
+    the paired statistics need."""
     todo, skipped = [], 0
-    for run in sweep.runs:
+    for run in run_order(sweep.runs):
         result = out / "runs" / f"{run.name}.h5"
         if is_complete(result, run.scene.to_toml()):
             skipped += 1

@@ -78,6 +78,14 @@ seeds = 1
         "disorder.lambda=0.1__grains.eps0=0.05__seed=0"]
 
 
+def test_runs_start_seed_by_seed_across_the_grid(tmp_path):
+    """A sweep stopped early must leave its points at the same seeds (paired statistics):
+    the start order is every point's first seed, then every point's second, ..."""
+    s = sw.load_sweep(sweep_file(tmp_path, seeds="[7, 2, 5]"))
+    order = [(r.seed, dict(r.point)["disorder.lambda"]) for r in sw.run_order(s.runs)]
+    assert order == [(7, 0.1), (7, 0.3), (2, 0.1), (2, 0.3), (5, 0.1), (5, 0.3)]
+
+
 def test_base_scene_file_with_overrides(tmp_path):
     write(tmp_path / "base.toml", "[network]\nnx = 30\nny = 9\n")
     path = write(tmp_path / "s.toml", 'scene = "base.toml"\n[network]\nnx = 7\n'
