@@ -50,10 +50,28 @@ def meniscus_volume_dC(curvature, radius):
 
 def _volume_and_slope(curvature, radius):
     """meniscus_volume and meniscus_volume_dC in one pass (for the Newton iteration)."""
-    c, s, radius = _cap(curvature, radius)
-    r4 = (np.pi / 6.0) * radius**4
-    shape = (2.0 + s) / (1.0 + s) ** 2
-    return r4 * c * shape, r4 * (shape + _slope_term(c, s, radius))
+    return _volume_and_slope_of(np.asarray(curvature, dtype=float),
+                                _radius_parts(np.asarray(radius, dtype=float)))
+
+
+def _radius_parts(radius):
+    """What :func:`_volume_and_slope_of` needs of the radii (m), computed once per solve."""
+    return radius, (np.pi / 6.0) * radius**4, radius**2
+
+
+def _volume_and_slope_of(curvature, parts):
+    """meniscus_volume and meniscus_volume_dC at ``curvature`` for radii given as
+    :func:`_radius_parts` (the same arithmetic as :func:`_cap` and :func:`_slope_term`,
+    with the radius powers hoisted out of the Newton loop)."""
+    radius, r4, r2 = parts
+    x = np.clip(curvature * radius / 2.0, 0.0, 1.0)
+    c = 2.0 * x / radius
+    s = np.sqrt((1.0 - x) * (1.0 + x))
+    one_s = 1.0 + s
+    shape = (2.0 + s) / one_s**2
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope = np.where(s > 0, c * (3.0 + s) / one_s**3 * (c * r2 / 4.0) / s, np.inf)
+    return r4 * c * shape, r4 * (shape + slope)
 
 
 def cluster_max_radius(owner, radius, n_clusters):
@@ -92,8 +110,6 @@ def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13,
     out = np.where(has & (deficit >= v_star), c_hi, 0.0)
     if not active.any():
         return out
-    lo = np.zeros(n_clusters)
-    hi = c_hi.copy()
     # Start from the small-curvature law, which is a lower bound (dV is convex in C).
     r4 = np.bincount(owner, radius**4, minlength=n_clusters)
     c = np.where(active, np.minimum(8.0 * deficit / (np.pi * np.where(r4 > 0, r4, 1.0)), c_hi), 0.0)
@@ -102,26 +118,44 @@ def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13,
         c = np.where(active & (guess > 0) & (guess < c_hi), guess, c)
     # converged where the volume sum matches to rounding (a few ulp per meniscus)
     tol = 4e-16 * deficit * np.maximum(np.bincount(owner, minlength=n_clusters), 1)
-    idx = np.nonzero(active[owner])[0]  # menisci of the clusters still iterating
+    # The iteration runs on the clusters still iterating only (``ids``, numbered 0..k-1
+    # in ``local``), so that its cost follows them and not every cluster id; each
+    # cluster's arithmetic is the same as on the whole set.
+    ids = np.flatnonzero(active)
+    idx = np.flatnonzero(active[owner])  # menisci of the clusters still iterating
+    local = np.cumsum(active) - 1  # cluster id -> place in ids (for ids only)
+    o = local[owner[idx]]
+    r = radius[idx]
+    ci, lo, hi = c[ids], np.zeros(ids.size), c_hi[ids]
+    d_i, tol_i, chi_i = deficit[ids], tol[ids], c_hi[ids]
+    r_parts = _radius_parts(r)
     for _ in range(max_iter):
-        o, r = owner[idx], radius[idx]
-        v, dv = _volume_and_slope(c[o], r)
-        f = np.bincount(o, v, minlength=n_clusters) - deficit
-        active &= ~(np.abs(f) <= tol)  # keep this c as it is
-        if not active.any():
+        k = ids.size
+        v, dv = _volume_and_slope_of(ci[o], r_parts)
+        f = np.bincount(o, v, minlength=k) - d_i
+        going = ~(np.abs(f) <= tol_i)  # converged ones keep this c as it is
+        if going.any():
+            df = np.bincount(o, dv, minlength=k)
+            lo = np.where(going & (f <= 0), ci, lo)
+            hi = np.where(going & (f > 0), ci, hi)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                step = ci - f / df
+            bad = ~np.isfinite(step) | (step <= lo) | (step >= hi)
+            c_new = np.where(bad, 0.5 * (lo + hi), step)
+            # a bracket narrower than rtol C*: its midpoint is the answer
+            narrow = going & (hi - lo <= rtol * chi_i)
+            going &= ~narrow
+            ci = np.where(going, c_new, np.where(narrow, 0.5 * (lo + hi), ci))
+        if going.all():
+            continue
+        c[ids[~going]] = ci[~going]
+        if not going.any():
             break
-        df = np.bincount(o, dv, minlength=n_clusters)
-        lo = np.where(active & (f <= 0), c, lo)
-        hi = np.where(active & (f > 0), c, hi)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = c - f / df
-        bad = ~np.isfinite(step) | (step <= lo) | (step >= hi)
-        c_new = np.where(bad, 0.5 * (lo + hi), step)
-        # a bracket narrower than rtol C*: its midpoint is the answer
-        narrow = active & (hi - lo <= rtol * c_hi)
-        active &= ~narrow
-        c = np.where(active, c_new, np.where(narrow, 0.5 * (lo + hi), c))
-        if not active.any():
-            break
-        idx = idx[active[owner[idx]]]
+        keep = going[o]
+        renumber = np.cumsum(going) - 1
+        o, r_parts = renumber[o[keep]], tuple(part[keep] for part in r_parts)
+        ids, ci, lo, hi = ids[going], ci[going], lo[going], hi[going]
+        d_i, tol_i, chi_i = d_i[going], tol_i[going], chi_i[going]
+    else:
+        c[ids] = ci
     return np.where(has & (deficit > 0) & (deficit < v_star), c, out)

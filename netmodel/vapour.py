@@ -100,6 +100,9 @@ def bl_schur(nx: int, rows: int, g_cell: float, g_edge: float) -> tuple[np.ndarr
     modes = np.cos(np.pi * np.outer(i + 0.5, k) / nx)
     modes /= np.linalg.norm(modes, axis=0)
     schur = (modes * d) @ modes.T
+    # symmetric exactly (the product is only to rounding), so that a solver reading one
+    # triangle (CHOLMOD) and one reading both (SuperLU) factorise the same matrix
+    schur = 0.5 * (schur + schur.T)
     # the edge load g_edge * ones is sqrt(nx) times mode 0 (= ones / sqrt(nx))
     rhs = np.full(nx, q[0])
     return schur, rhs
@@ -186,6 +189,10 @@ class VapourSolver:
 REFACTOR_EVERY = 32
 #: largest low-rank update (changed unknowns) before a refactorisation
 MAX_UPDATE = 192
+#: CHOLMOD: unknowns put in front of the kept elimination order (see :class:`_KeptOrder`)
+#: before a fresh fill-reducing ordering is computed (100 x 100 `paper`: 16, 64 and 256
+#: cost the same within the noise of a loaded machine; 1024 left 2.6x the fill)
+ORDER_RENEW_AFTER = 128
 
 
 def cholmod_available() -> bool:
@@ -203,10 +210,12 @@ class _Factor:
     ``backend``: "cholmod" (scikit-sparse; the matrix is symmetric positive definite, so a
     simplicial Cholesky factor, measured ~2.5x faster to build than SuperLU's LU here, see
     benchmarks/engine_speed.py), "superlu" (scipy), or "auto" (CHOLMOD when importable,
-    else SuperLU). ``name`` says which one ran.
+    else SuperLU). ``name`` says which one ran. ``ordering`` (CHOLMOD): "default" (its
+    fill-reducing choice, AMD here) or "natural" for a matrix already in elimination order
+    (then only its lower triangle is read).
     """
 
-    def __init__(self, matrix: sp.csc_matrix, backend: str = "auto"):
+    def __init__(self, matrix: sp.csc_matrix, backend: str = "auto", ordering: str = "default"):
         if not np.all(np.isfinite(matrix.data)):
             raise VapourFailure("the vapour conductance matrix holds non-finite values "
                                 f"({_radius_hint(matrix)})")
@@ -217,7 +226,7 @@ class _Factor:
 
                 failures += (CholmodError,)  # e.g. not positive definite
                 self.name = "cholmod"
-                self._f = cholesky(matrix, mode="simplicial")
+                self._f = cholesky(matrix, mode="simplicial", ordering_method=ordering)
             else:
                 self.name = "superlu"
                 self._f = spla.splu(matrix, permc_spec="MMD_AT_PLUS_A")
@@ -253,6 +262,83 @@ def make_vapour(network: Network, prefactor: float, liquid, r_v, r_h, solver: st
                              refactor_every=refactor_every, radius_tolerance=radius_tolerance,
                              backend=factorisation)
 
+
+
+class _KeptOrder:
+    """The lower triangle of A on the air unknowns, in an elimination order kept from one
+    factorisation to the next (CHOLMOD only), so that most factorisations skip the
+    fill-reducing ordering (AMD, ~45 % of a factorisation at 100 x 100) and the matrix
+    assembly is three gathers.
+
+    The order is AMD's at a renewal; an unknown that became air since is put in front of
+    it (eliminated first: its <= 4 air neighbours gain at most 6 fill entries). Putting a
+    column in front of the lower triangle's CSC arrays leaves every other column as it is
+    (its new entries lie in the new column), so the arrays are kept in buffers filled from
+    their end, and a factorisation reads their tails. ``rank`` numbers the unknowns
+    downwards from ``2 n`` so that a column put in front gets the next lower number.
+
+    Each stored entry names its entry in the lattice pattern of
+    :meth:`IncrementalVapour._air_matrix`, whose values it takes; A is symmetric, so a
+    column's values are its row's.
+    """
+
+    def __init__(self, lattice_indptr: np.ndarray, entry_col: np.ndarray, n: int):
+        self.lattice_indptr, self.entry_col, self.n = lattice_indptr, entry_col, n
+        size = len(entry_col)
+        self.rows = np.zeros(size, dtype=np.int64)  #: absolute rank of each stored entry
+        self.entry = np.zeros(size, dtype=np.int64)  #: its lattice-pattern entry
+        self.column_start = np.zeros(2 * n + 2, dtype=np.int64)  #: per absolute rank
+        self.rank = np.full(n, -1, dtype=np.int64)  #: absolute rank per unknown, -1 = liquid
+
+    def renew(self, order: np.ndarray, prepended: int = 0) -> None:
+        """Build the arrays for elimination order ``order`` (unknowns); the first
+        ``prepended`` of them count as put in front since the last renewal."""
+        n = self.n
+        self.rank[:] = -1
+        self.first = 2 * n - len(order)  #: absolute rank of the first column
+        self.rank[order] = np.arange(self.first, 2 * n)
+        # every column at once, as _put_in_front would build them one by one from the back
+        entry_row = np.repeat(np.arange(n), np.diff(self.lattice_indptr))
+        column, row = self.rank[entry_row], self.rank[self.entry_col]
+        lower = np.flatnonzero((column >= 0) & (row >= column))
+        lower = lower[np.argsort(column[lower] * (2 * n + 1) + row[lower], kind="stable")]
+        self.start = len(self.entry_col) - len(lower)  #: the stored entries are rows[start:]
+        self.rows[self.start:] = row[lower]
+        self.entry[self.start:] = lower
+        counts = np.bincount(column[lower] - self.first, minlength=len(order))
+        self.column_start[self.first] = self.start
+        self.column_start[self.first + 1:2 * n + 1] = self.start + np.cumsum(counts)
+        self.order = np.array(order, dtype=np.int64)
+        self.prepended = prepended
+
+    def _put_in_front(self, node: int) -> None:
+        self.first -= 1
+        self.rank[node] = self.first
+        entries = np.arange(self.lattice_indptr[node], self.lattice_indptr[node + 1])
+        ranks = self.rank[self.entry_col[entries]]
+        low = ranks >= self.rank[node]  # the lower triangle: this rank or later ones
+        entries, ranks = entries[low], ranks[low]
+        by_rank = np.argsort(ranks)
+        k = len(entries)
+        self.start -= k
+        self.rows[self.start:self.start + k] = ranks[by_rank]
+        self.entry[self.start:self.start + k] = entries[by_rank]
+        self.column_start[self.rank[node]] = self.start
+
+    def put_in_front(self, nodes: np.ndarray) -> None:
+        """Unknowns ``nodes`` became air: eliminate them first, the last one first."""
+        for node in nodes:
+            self._put_in_front(int(node))
+        self.order = np.concatenate([np.asarray(nodes, dtype=np.int64)[::-1], self.order])
+        self.prepended += len(nodes)
+
+    def matrix(self, lattice_data: np.ndarray) -> sp.csc_matrix:
+        """The lower triangle of A in the kept order, values from ``lattice_data``."""
+        n_air = 2 * self.n - self.first
+        indptr = self.column_start[self.first:2 * self.n + 1] - self.start
+        return sp.csc_matrix((lattice_data[self.entry[self.start:]],
+                              self.rows[self.start:] - self.first, indptr),
+                             shape=(n_air, n_air))
 
 
 class IncrementalVapour:
@@ -311,6 +397,7 @@ class IncrementalVapour:
         self.factorisations = 0
         self.solves = 0
         self._pattern = None  #: the sparsity pattern of A on all unknowns (built on first use)
+        self._kept: _KeptOrder | None = None  #: CHOLMOD's kept elimination order
         #: exact deformable runs: the radii move every event and each set_radii renews the
         #: factor, so an emptied pore only marks it stale (set by the first set_radii)
         self._radii_renew = False
@@ -360,7 +447,14 @@ class IncrementalVapour:
         compact = np.full(self.n, -1, dtype=np.int64)
         air_nodes = np.flatnonzero(air)
         compact[air_nodes] = np.arange(air_nodes.size)
-        self.factor = _Factor(self._air_matrix(air, radius, compact), self.backend)
+        if self.backend == "cholmod" or (self.backend == "auto" and cholmod_available()):
+            kept = self._kept_order(air, radius, compact)
+            self.factor = _Factor(kept.matrix(self._lattice_values(air, radius)), "cholmod",
+                                  ordering="natural")
+            air_nodes = kept.order
+            compact[air_nodes] = np.arange(air_nodes.size)
+        else:
+            self.factor = _Factor(self._air_matrix(air, radius, compact), self.backend)
         self.backend_name = self.factor.name
         self.factorisations += 1
         self._compact, self._air_nodes = compact, air_nodes
@@ -391,6 +485,62 @@ class IncrementalVapour:
         #: D = A - A0 on S x S (position order), accumulated from each change
         self._d[:] = 0.0
 
+    def _kept_order(self, air: np.ndarray, radius: np.ndarray,
+                    compact: np.ndarray) -> _KeptOrder:
+        """The elimination order for air set ``air``: the kept one with the unknowns that
+        became air put in front, or AMD's for this matrix after ORDER_RENEW_AFTER of them
+        (or when an ordered unknown is no longer air)."""
+        kept = self._kept
+        if kept is not None:
+            new = np.flatnonzero(air & (kept.rank < 0))
+            if kept.prepended + new.size <= ORDER_RENEW_AFTER and np.all(air[kept.order]):
+                kept.put_in_front(new)
+                return kept
+        from sksparse.cholmod import analyze
+
+        self._ensure_pattern()
+        if kept is None:
+            kept = self._kept = _KeptOrder(self._lattice_indptr, self._pattern[2], self.n)
+        amd = analyze(self._air_matrix(air, radius, compact), mode="simplicial").P()
+        kept.renew(np.flatnonzero(air)[amd])
+        return kept
+
+    def _ensure_pattern(self) -> None:
+        """The sparsity pattern of A on all unknowns (every throat's four entries and the
+        BL block), sorted by (row, column) once: ``_pattern`` = (for each of those
+        entries its place in the pattern, the pattern's rows, its columns)."""
+        if self._pattern is not None:
+            return
+        n, u, w = self.n, self.t_u, self.t_w
+        bl_r, bl_c, _ = self._bl
+        keys = np.concatenate([u * n + w, w * n + u, u * n + u, w * n + w, bl_r * n + bl_c])
+        unique, inverse = np.unique(keys, return_inverse=True)
+        self._pattern = (inverse, unique // n, unique % n)
+        self._values = np.concatenate([np.zeros(4 * len(u)), self._bl[2]])
+        self._lattice_indptr = np.searchsorted(unique // n, np.arange(n + 1))
+
+    def _lattice_values(self, air: np.ndarray, radius: np.ndarray) -> np.ndarray:
+        """The values of A in the lattice pattern for occupancy ``air`` and radii
+        ``radius`` (m); a liquid unknown's row and column are zero."""
+        self._ensure_pattern()
+        inverse, entry_row, _ = self._pattern
+        _, _, g, both, menisci_u, menisci_w = self._throat_terms(slice(None), air, radius)
+        # written into one kept buffer: fresh temporaries of this size cost more in page
+        # faults than the arithmetic
+        t = len(g)
+        values = self._values
+        link, link_w, diag_u, diag_w = (values[k * t:(k + 1) * t] for k in range(4))
+        np.multiply(g, both, out=link)
+        np.multiply(g, menisci_u, out=diag_u)
+        diag_u *= 2.0
+        diag_u += link
+        np.multiply(g, menisci_w, out=diag_w)
+        diag_w *= 2.0
+        diag_w += link
+        np.negative(link, out=link)
+        link_w[:] = link
+        return np.bincount(inverse, values, minlength=len(entry_row))
+
     def _air_matrix(self, air: np.ndarray, radius: np.ndarray,
                     compact: np.ndarray) -> sp.csc_matrix:
         """A on the air unknowns (``compact`` numbers them) for radii ``radius`` (m): the
@@ -398,18 +548,8 @@ class IncrementalVapour:
         summed in a sparsity pattern of the whole lattice that is sorted once, so that each
         factorisation costs one weighted bincount instead of a COO -> CSC conversion.
         A is symmetric, so its CSR arrays are its CSC arrays."""
-        n, u, w = self.n, self.t_u, self.t_w
-        if self._pattern is None:
-            bl_r, bl_c, _ = self._bl
-            keys = np.concatenate([u * n + w, w * n + u, u * n + u, w * n + w, bl_r * n + bl_c])
-            unique, inverse = np.unique(keys, return_inverse=True)
-            self._pattern = (inverse, unique // n, unique % n)
-        inverse, entry_row, entry_col = self._pattern
-        _, _, g, both, menisci_u, menisci_w = self._throat_terms(slice(None), air, radius)
-        link = np.where(both, g, 0.0)
-        values = np.concatenate([-link, -link, link + np.where(menisci_u, 2.0 * g, 0.0),
-                                 link + np.where(menisci_w, 2.0 * g, 0.0), self._bl[2]])
-        data = np.bincount(inverse, values, minlength=len(entry_row))
+        data = self._lattice_values(air, radius)
+        _, entry_row, entry_col = self._pattern
         keep = air[entry_row] & air[entry_col]  # a liquid row of A0 is not factorised
         n_air = int(np.count_nonzero(air))
         indptr = np.zeros(n_air + 1, dtype=np.int64)
@@ -520,6 +660,9 @@ class IncrementalVapour:
                 "update_nodes": np.array(self.update_nodes, dtype=np.int64),
                 "pending": np.array(self._pending, dtype=np.int64), "d": self._d[:k, :k].copy(),
                 "change_rows": changes[0], "change_cols": changes[1], "change_values": changes[2],
+                **({} if self._kept is None else
+                   {"order": self._kept.order.copy(),
+                    "order_prepended": np.array(self._kept.prepended, dtype=np.int64)}),
                 "liquid": self.liquid.copy(), "radius": self.radius,
                 "actual_radius": self.actual_radius,
                 "counters": np.array([int(getattr(self, n)) for n in self._COUNTERS],
@@ -531,6 +674,11 @@ class IncrementalVapour:
         bit to those of the solver that was saved."""
         net = self.network
         counters = dict(zip(self._COUNTERS, state["counters"].tolist()))
+        if "order" in state:  # the elimination order of the saved factor, as it was
+            self._ensure_pattern()
+            self._kept = _KeptOrder(self._lattice_indptr, self._pattern[2], self.n)
+            self._kept.renew(np.asarray(state["order"], dtype=np.int64),
+                             int(state["order_prepended"]))
         if not counters["_stale"]:  # a stale factor is rebuilt from scratch before use
             self._set_base(np.asarray(state["base_liquid"]).reshape(net.ny, net.nx),
                            np.array(state["base_radius"]))

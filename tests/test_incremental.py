@@ -164,3 +164,58 @@ def test_cholmod_requested_without_scikit_sparse_is_one_scene_error(monkeypatch)
     assert DryingModel(small_scene(nx=6, ny=6, rows=3)).vapour.backend_name == "superlu"
     with pytest.raises(SceneError, match=r"vapour.factorisation = 'cholmod' needs scikit-sparse"):
         small_scene(nx=6, ny=6, rows=3, vapour__factorisation="cholmod")
+
+
+@needs_cholmod
+def test_kept_elimination_order_equals_its_rebuild_and_is_renewed():
+    """CHOLMOD's kept order: the lower triangle built by putting each new air unknown in
+    front equals, array for array, the one rebuilt from scratch for the same order (what a
+    resumed run factorises, so resume stays bitwise); the order is renewed by AMD after
+    ORDER_RENEW_AFTER unknowns; and the matrix it hands to CHOLMOD is the lower triangle
+    of A, permuted: the same entries as the full symmetric air matrix."""
+    import netmodel.vapour as vapour
+
+    scene = small_scene(nx=20, ny=20, rows=20, seed=4, lam=0.3, mechanics__model="paper",
+                        grains__eps0=0.05, vapour__factorisation="cholmod")
+    model = DryingModel(scene)
+    checked = {"events": 0, "renewals": 0}
+    renew = vapour._KeptOrder.renew
+
+    def counting(self, *a, **k):
+        checked["renewals"] += 1
+        return renew(self, *a, **k)
+
+    class Compare:
+        def on_advance(self, *a):
+            pass
+
+        def on_record(self, m, record):
+            v = m.vapour
+            v.psi(np.array([v.n - 1]))  # factorise this state
+            kept = v._kept
+            rebuilt = vapour._KeptOrder(v._lattice_indptr, v._pattern[2], v.n)
+            rebuilt.renew(kept.order, kept.prepended)
+            values = v._lattice_values(v.base_air, v.base_radius)
+            a, b = kept.matrix(values), rebuilt.matrix(values)
+            for name in ("indptr", "indices", "data"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+            # A on the air unknowns, numbered as in the factor, from the lattice entries
+            _, rows, cols = v._pattern
+            air = v.base_air[rows] & v.base_air[cols]
+            number = kept.rank - kept.first
+            full = np.zeros(a.shape)
+            np.add.at(full, (number[rows[air]], number[cols[air]]), values[air])
+            np.testing.assert_array_equal(a.toarray(), np.tril(full))
+            checked["events"] += 1
+
+    vapour._KeptOrder.renew = counting
+    try:
+        model.observers.append(Compare())
+        res = model.run()
+    finally:
+        vapour._KeptOrder.renew = renew
+    assert checked["events"] == res.events + 1  # the initial state is recorded too
+    # after the AMD ordering of the start, one more each time ORDER_RENEW_AFTER unknowns
+    # were put in front (one per event here; besides the rebuild per record of this test)
+    amd = checked["renewals"] - checked["events"]
+    assert amd == res.events // (vapour.ORDER_RENEW_AFTER + 1) >= 1
