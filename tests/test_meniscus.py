@@ -69,7 +69,10 @@ def test_cluster_curvature_inverts_the_volume_sum():
     c = cluster_curvature(targets, owner, r, 4)
     assert c[0] == 0.0
     back = np.bincount(owner, meniscus_volume(c[owner], r), minlength=4)
-    # the solve stops at a bracket of 1e-13 C*; the volume sum is then exact to ~1e-12
+    # The solve stops at a bracket of 1e-13 C*. A curvature error dC moves the volume by
+    # (C dV/dC / V) dC / C; that factor is ~1 at small C but grows as 1 / s near C*
+    # (s = sqrt(1 - (C / C*)^2) ~ 1.4e-3 at 0.999999 V*), so the volume is matched to
+    # ~1e-13 / 1.4e-3 = 7e-11 there: rtol 1e-10
     np.testing.assert_allclose(back[1:], targets[1:], rtol=1e-10)
     assert np.all(c <= 2 / rmax)
     at_critical = cluster_curvature(vstar * 1.5, owner, r, 4)

@@ -246,6 +246,9 @@ def test_stability_points_reported(n, eps0, expect):
     spec = {(8, 0.05): 0.016, (12, 0.05): -0.07, (16, 0.01): 0.012}[(n, eps0)]
     m, lattice, p, forces = setup(n, eps0, "finger", scale=0.03)
     lam = tangent_min_eigenvalue_over_K(lattice)
+    # the spec prints these to 0.001 (0.016, 0.012) and 0.01 (-0.07); 0.0015 is that last
+    # digit's rounding (0.0005) plus the spread between the spec's lattice sizes and ours
+    # at the next digit, and still separates every value from 0 by > 7 tolerances
     assert lam == pytest.approx(spec, abs=0.0015)
     assert lam == pytest.approx(theory.min_eigenvalue_over_K(n, n, eps0), abs=1e-12)
     res = solve("newton_2d", lattice, p)
