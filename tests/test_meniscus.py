@@ -69,11 +69,16 @@ def test_cluster_curvature_inverts_the_volume_sum():
     c = cluster_curvature(targets, owner, r, 4)
     assert c[0] == 0.0
     back = np.bincount(owner, meniscus_volume(c[owner], r), minlength=4)
-    # The solve stops at a bracket of 1e-13 C*. A curvature error dC moves the volume by
-    # (C dV/dC / V) dC / C; that factor is ~1 at small C but grows as 1 / s near C*
-    # (s = sqrt(1 - (C / C*)^2) ~ 1.4e-3 at 0.999999 V*), so the volume is matched to
-    # ~1e-13 / 1.4e-3 = 7e-11 there: rtol 1e-10
-    np.testing.assert_allclose(back[1:], targets[1:], rtol=1e-10)
+    # The solve stops when the volume sum matches to a few ulp per meniscus (4e-16 n), or
+    # at a bracket of 1e-13 C*: a curvature error of at most 1e-13 C* moves the volume by
+    # dV/dC 1e-13 C*, which near C* (dV/dC diverges as 1 / s) is far above rounding. Each
+    # cluster's bound is the larger of the two, with a factor 2 for dV/dC rising across
+    # the bracket (dV is convex in C).
+    n_menisci = np.bincount(owner, minlength=4)
+    slope = np.bincount(owner, meniscus_volume_dC(c[owner], r), minlength=4)
+    bound = np.maximum(4e-16 * n_menisci * targets,
+                       2 * slope * 1e-13 * (2 / rmax))
+    assert np.all(np.abs(back[1:] - targets[1:]) <= bound[1:])
     assert np.all(c <= 2 / rmax)
     at_critical = cluster_curvature(vstar * 1.5, owner, r, 4)
     np.testing.assert_allclose(at_critical, 2 / rmax, rtol=0)
