@@ -20,16 +20,21 @@ import numpy as np
 
 def _cap(curvature, radius):
     """(C clipped to [0, 2/r], s = sqrt(1 - (C r / 2)^2), radius) as float arrays."""
-    curvature = np.asarray(curvature, dtype=float)
     radius = np.asarray(radius, dtype=float)
+    return (*_clipped(np.asarray(curvature, dtype=float), radius), radius)
+
+
+def _clipped(curvature, radius):
+    """(C clipped to [0, 2/r], s = sqrt(1 - (C r / 2)^2)) for float arrays (1/m, m)."""
     x = np.clip(curvature * radius / 2.0, 0.0, 1.0)
-    return 2.0 * x / radius, np.sqrt((1.0 - x) * (1.0 + x)), radius
+    return 2.0 * x / radius, np.sqrt((1.0 - x) * (1.0 + x))
 
 
-def _slope_term(c, s, radius):
-    """The part of d(dV)/dC that comes from s(C); infinite at the hemisphere (s = 0)."""
+def _slope_term(c, s, r2):
+    """The part of d(dV)/dC that comes from s(C), for r2 = r^2 (m^2); infinite at the
+    hemisphere (s = 0)."""
     with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(s > 0, c * (3.0 + s) / (1.0 + s) ** 3 * (c * radius**2 / 4.0) / s, np.inf)
+        return np.where(s > 0, c * (3.0 + s) / (1.0 + s) ** 3 * (c * r2 / 4.0) / s, np.inf)
 
 
 def meniscus_volume(curvature, radius):
@@ -45,33 +50,22 @@ def meniscus_volume(curvature, radius):
 def meniscus_volume_dC(curvature, radius):
     """d(meniscus_volume)/dC (m^4); infinite at the hemisphere C = 2/r."""
     c, s, radius = _cap(curvature, radius)
-    return (np.pi / 6.0) * radius**4 * ((2.0 + s) / (1.0 + s) ** 2 + _slope_term(c, s, radius))
-
-
-def _volume_and_slope(curvature, radius):
-    """meniscus_volume and meniscus_volume_dC in one pass (for the Newton iteration)."""
-    return _volume_and_slope_of(np.asarray(curvature, dtype=float),
-                                _radius_parts(np.asarray(radius, dtype=float)))
+    return (np.pi / 6.0) * radius**4 * ((2.0 + s) / (1.0 + s) ** 2
+                                       + _slope_term(c, s, radius**2))
 
 
 def _radius_parts(radius):
-    """What :func:`_volume_and_slope_of` needs of the radii (m), computed once per solve."""
+    """What :func:`_volume_and_slope` needs of the radii (m), computed once per solve."""
     return radius, (np.pi / 6.0) * radius**4, radius**2
 
 
-def _volume_and_slope_of(curvature, parts):
-    """meniscus_volume and meniscus_volume_dC at ``curvature`` for radii given as
-    :func:`_radius_parts` (the same arithmetic as :func:`_cap` and :func:`_slope_term`,
-    with the radius powers hoisted out of the Newton loop)."""
+def _volume_and_slope(curvature, parts):
+    """meniscus_volume and meniscus_volume_dC in one pass at ``curvature`` (1/m), for
+    radii given as :func:`_radius_parts` (their powers hoisted out of the Newton loop)."""
     radius, r4, r2 = parts
-    x = np.clip(curvature * radius / 2.0, 0.0, 1.0)
-    c = 2.0 * x / radius
-    s = np.sqrt((1.0 - x) * (1.0 + x))
-    one_s = 1.0 + s
-    shape = (2.0 + s) / one_s**2
-    with np.errstate(divide="ignore", invalid="ignore"):
-        slope = np.where(s > 0, c * (3.0 + s) / one_s**3 * (c * r2 / 4.0) / s, np.inf)
-    return r4 * c * shape, r4 * (shape + slope)
+    c, s = _clipped(curvature, radius)
+    shape = (2.0 + s) / (1.0 + s) ** 2
+    return r4 * c * shape, r4 * (shape + _slope_term(c, s, r2))
 
 
 def cluster_max_radius(owner, radius, n_clusters):
@@ -131,7 +125,7 @@ def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13,
     r_parts = _radius_parts(r)
     for _ in range(max_iter):
         k = ids.size
-        v, dv = _volume_and_slope_of(ci[o], r_parts)
+        v, dv = _volume_and_slope(ci[o], r_parts)
         f = np.bincount(o, v, minlength=k) - d_i
         going = ~(np.abs(f) <= tol_i)  # converged ones keep this c as it is
         if going.any():
