@@ -204,6 +204,11 @@ def cholmod_available() -> bool:
     return True
 
 
+def uses_cholmod(backend: str) -> bool:
+    """Does ``vapour.factorisation = backend`` factorise with CHOLMOD?"""
+    return backend == "cholmod" or (backend == "auto" and cholmod_available())
+
+
 class _Factor:
     """A sparse factorisation with one method, ``solve(rhs)``.
 
@@ -221,7 +226,7 @@ class _Factor:
                                 f"({_radius_hint(matrix)})")
         failures: tuple = (RuntimeError, ArithmeticError)  # SuperLU: "exactly singular"
         try:
-            if backend == "cholmod" or (backend == "auto" and cholmod_available()):
+            if uses_cholmod(backend):
                 from sksparse.cholmod import CholmodError, cholesky
 
                 failures += (CholmodError,)  # e.g. not positive definite
@@ -289,6 +294,8 @@ class _KeptOrder:
         self.entry = np.zeros(size, dtype=np.int64)  #: its lattice-pattern entry
         self.column_start = np.zeros(2 * n + 2, dtype=np.int64)  #: per absolute rank
         self.rank = np.full(n, -1, dtype=np.int64)  #: absolute rank per unknown, -1 = liquid
+        self.order: np.ndarray | None = None  #: unknowns in elimination order (None: none yet)
+        self.prepended = 0  #: unknowns put in front since the last renewal
 
     def renew(self, order: np.ndarray, prepended: int = 0) -> None:
         """Build the arrays for elimination order ``order`` (unknowns); the first
@@ -396,8 +403,10 @@ class IncrementalVapour:
         self.adjacent[n_pores:, 0] = np.arange(nx)  # BL cell i: top-face throat i
         self.factorisations = 0
         self.solves = 0
-        self._pattern = None  #: the sparsity pattern of A on all unknowns (built on first use)
-        self._kept: _KeptOrder | None = None  #: CHOLMOD's kept elimination order
+        self._build_pattern()
+        #: CHOLMOD's kept elimination order (None: SuperLU)
+        self._kept = _KeptOrder(self._lattice_indptr, self._pattern[2], n) \
+            if uses_cholmod(backend) else None
         #: exact deformable runs: the radii move every event and each set_radii renews the
         #: factor, so an emptied pore only marks it stale (set by the first set_radii)
         self._radii_renew = False
@@ -447,14 +456,14 @@ class IncrementalVapour:
         compact = np.full(self.n, -1, dtype=np.int64)
         air_nodes = np.flatnonzero(air)
         compact[air_nodes] = np.arange(air_nodes.size)
-        if self.backend == "cholmod" or (self.backend == "auto" and cholmod_available()):
-            kept = self._kept_order(air, radius, compact)
-            self.factor = _Factor(kept.matrix(self._lattice_values(air, radius)), "cholmod",
-                                  ordering="natural")
+        values = self._lattice_values(air, radius)
+        if self._kept is not None:
+            kept = self._kept_order(air, values, compact)
+            self.factor = _Factor(kept.matrix(values), "cholmod", ordering="natural")
             air_nodes = kept.order
             compact[air_nodes] = np.arange(air_nodes.size)
         else:
-            self.factor = _Factor(self._air_matrix(air, radius, compact), self.backend)
+            self.factor = _Factor(self._air_matrix(air, values, compact), self.backend)
         self.backend_name = self.factor.name
         self.factorisations += 1
         self._compact, self._air_nodes = compact, air_nodes
@@ -485,32 +494,28 @@ class IncrementalVapour:
         #: D = A - A0 on S x S (position order), accumulated from each change
         self._d[:] = 0.0
 
-    def _kept_order(self, air: np.ndarray, radius: np.ndarray,
+    def _kept_order(self, air: np.ndarray, values: np.ndarray,
                     compact: np.ndarray) -> _KeptOrder:
         """The elimination order for air set ``air``: the kept one with the unknowns that
-        became air put in front, or AMD's for this matrix after ORDER_RENEW_AFTER of them
-        (or when an ordered unknown is no longer air)."""
+        became air put in front, or AMD's for this matrix (lattice ``values``, unknowns
+        numbered by ``compact``) after ORDER_RENEW_AFTER of them, before the first
+        ordering, or when an ordered unknown is no longer air."""
         kept = self._kept
-        if kept is not None:
+        if kept.order is not None:
             new = np.flatnonzero(air & (kept.rank < 0))
             if kept.prepended + new.size <= ORDER_RENEW_AFTER and np.all(air[kept.order]):
                 kept.put_in_front(new)
                 return kept
         from sksparse.cholmod import analyze
 
-        self._ensure_pattern()
-        if kept is None:
-            kept = self._kept = _KeptOrder(self._lattice_indptr, self._pattern[2], self.n)
-        amd = analyze(self._air_matrix(air, radius, compact), mode="simplicial").P()
+        amd = analyze(self._air_matrix(air, values, compact), mode="simplicial").P()
         kept.renew(np.flatnonzero(air)[amd])
         return kept
 
-    def _ensure_pattern(self) -> None:
+    def _build_pattern(self) -> None:
         """The sparsity pattern of A on all unknowns (every throat's four entries and the
         BL block), sorted by (row, column) once: ``_pattern`` = (for each of those
         entries its place in the pattern, the pattern's rows, its columns)."""
-        if self._pattern is not None:
-            return
         n, u, w = self.n, self.t_u, self.t_w
         bl_r, bl_c, _ = self._bl
         keys = np.concatenate([u * n + w, w * n + u, u * n + u, w * n + w, bl_r * n + bl_c])
@@ -522,7 +527,6 @@ class IncrementalVapour:
     def _lattice_values(self, air: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """The values of A in the lattice pattern for occupancy ``air`` and radii
         ``radius`` (m); a liquid unknown's row and column are zero."""
-        self._ensure_pattern()
         inverse, entry_row, _ = self._pattern
         _, _, g, both, menisci_u, menisci_w = self._throat_terms(slice(None), air, radius)
         # written into one kept buffer: fresh temporaries of this size cost more in page
@@ -541,14 +545,13 @@ class IncrementalVapour:
         link_w[:] = link
         return np.bincount(inverse, values, minlength=len(entry_row))
 
-    def _air_matrix(self, air: np.ndarray, radius: np.ndarray,
+    def _air_matrix(self, air: np.ndarray, data: np.ndarray,
                     compact: np.ndarray) -> sp.csc_matrix:
-        """A on the air unknowns (``compact`` numbers them) for radii ``radius`` (m): the
-        entries of :meth:`_throat_terms` for every throat plus the condensed BL block,
-        summed in a sparsity pattern of the whole lattice that is sorted once, so that each
-        factorisation costs one weighted bincount instead of a COO -> CSC conversion.
+        """A on the air unknowns (``compact`` numbers them, in increasing order) from its
+        values ``data`` in the lattice pattern (:meth:`_lattice_values`: every throat's
+        entries plus the condensed BL block, summed in a pattern sorted once, so that each
+        factorisation costs one weighted bincount instead of a COO -> CSC conversion).
         A is symmetric, so its CSR arrays are its CSC arrays."""
-        data = self._lattice_values(air, radius)
         _, entry_row, entry_col = self._pattern
         keep = air[entry_row] & air[entry_col]  # a liquid row of A0 is not factorised
         n_air = int(np.count_nonzero(air))
@@ -674,9 +677,7 @@ class IncrementalVapour:
         bit to those of the solver that was saved."""
         net = self.network
         counters = dict(zip(self._COUNTERS, state["counters"].tolist()))
-        if "order" in state:  # the elimination order of the saved factor, as it was
-            self._ensure_pattern()
-            self._kept = _KeptOrder(self._lattice_indptr, self._pattern[2], self.n)
+        if "order" in state and self._kept is not None:  # the saved factor's order, as it was
             self._kept.renew(np.asarray(state["order"], dtype=np.int64),
                              int(state["order_prepended"]))
         if not counters["_stale"]:  # a stale factor is rebuilt from scratch before use
