@@ -66,6 +66,10 @@ def _parser() -> argparse.ArgumentParser:
     pp.add_argument("--sweep", required=True, metavar="DIR",
                     help="a folder written by python -m netmodel sweep")
     pp.add_argument("--out", required=True, help="report folder (index.html, PNGs, paper.json)")
+    pp.add_argument("--sensitivity", action="append", default=None, metavar="DIR",
+                    help="a sweep folder varying the paper's open choices (e.g. "
+                         "grains.pressure_area_factor); its runs, pooled with --sweep's, make "
+                         "the report's sensitivity section (repeatable)")
     return p
 
 
@@ -77,7 +81,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         if args.command == "paper":
             from .paper import build_paper
-            res = build_paper(args.sweep, args.out, command=command)
+            res = build_paper(args.sweep, args.out, command=command,
+                              sensitivity=args.sensitivity)
         elif args.command == "report":
             from .report import build_report
             res = build_report(args.out, args.inputs, command=command)

@@ -65,10 +65,45 @@ class Run:
     bt_front: np.ndarray | None
     bt_dx_over_R: np.ndarray | None  #: (ny+1, nx+1) horizontal particle displacement / R
     bt_dr_over_R: np.ndarray | None  #: (ny, nx) change of the vertical throat radii / R
+    #: the scene's values of the paper's open choices (:data:`OPTIONS`)
+    options: dict[str, Any] = field(default_factory=dict)
+    size: tuple[int, int, int] = (0, 0, 0)  #: (nx, ny, boundary-layer rows)
 
     @property
     def point(self) -> tuple[str, float, float]:
         return (self.model, self.lam, self.eps0 if self.model != "rigid" else math.nan)
+
+
+#: the scene keys of the paper's open choices (README, "Where the paper leaves a choice
+#: open"), with their defaults: a run's variant in a sensitivity study is its values of these
+OPTIONS = (("grains", "pressure_area_factor", 1.0), ("mechanics", "coupling", "after_event"),
+           ("drying", "redistribution", True), ("network", "pore_volume", 0.0))
+
+
+def scene_options(scene: dict) -> dict[str, Any]:
+    """``{"section.key": value}`` of :data:`OPTIONS` in a resolved scene."""
+    return {f"{sec}.{key}": scene[sec][key] for sec, key, _ in OPTIONS}
+
+
+def _factor_words(factor: float) -> str:
+    """A_p's factor as written before "R^2": "" for 1, "pi " for pi, else the number."""
+    if factor == 1.0:
+        return ""
+    return "pi " if abs(factor - math.pi) < 1e-12 else f"{factor:g} "
+
+
+def describe_options(options: dict[str, Any]) -> str:
+    """The open choices of a run in words, e.g. "A_p = pi R^2, mechanics after each event"."""
+    factor = float(options["grains.pressure_area_factor"])
+    words = [f"A_p = {_factor_words(factor)}R^2"]
+    words.append("mechanics after each event (paper step v)"
+                 if options["mechanics.coupling"] == "after_event"
+                 else f"mechanics.coupling = {options['mechanics.coupling']}")
+    if not options["drying.redistribution"]:
+        words.append("no redistribution (classic invasion percolation)")
+    if float(options["network.pore_volume"]) != 0.0:
+        words.append(f"V_p = {float(options['network.pore_volume']):g} m^3")
+    return ", ".join(words)
 
 
 def read_run(path: Path) -> Run | None:
@@ -101,7 +136,9 @@ def read_run(path: Path) -> Run | None:
                float(r.breakthrough["time_nd"]), float(r.breakthrough["rate_nd"]),
                flagged, large, open_, np.asarray(r.series["saturation"]),
                np.asarray(r.series["time_nd"]), np.asarray(r.series["rate_nd"]),
-               liquid, front, dx, dr)
+               liquid, front, dx, dr, scene_options(sc),
+               (int(sc["network"]["nx"]), int(sc["network"]["ny"]),
+                int(sc["boundary_layer"]["rows"])))
 
 
 def read_sweep(sweep_dir: str | Path) -> tuple[list[Run], dict[str, Any], list[str]]:
@@ -190,7 +227,9 @@ class Verdict:
             inside = abs(self.mean) + SIGNIFICANCE * self.sem < PLATEAU_MARGIN
             self.verdict = "reproduced" if inside else "not reproduced"
         else:
-            z = self.mean / self.sem if self.sem > 0 else math.inf * np.sign(self.mean)
+            # no spread: the sign alone decides (a zero difference is no trend)
+            z = self.mean / self.sem if self.sem > 0 else \
+                (math.inf * np.sign(self.mean) if self.mean != 0 else 0.0)
             if z * self.expected > SIGNIFICANCE:
                 self.verdict = "reproduced"
             elif z * self.expected < -SIGNIFICANCE:
@@ -232,60 +271,70 @@ def rate_at(run: Run, s_grid: np.ndarray = S_GRID) -> np.ndarray:
     return np.where(s_grid < s[-1], np.nan, out)
 
 
+def flagged(ens: Ensemble, pts) -> float:
+    """The largest mean flagged share among the points ``pts`` present in ``ens``."""
+    return max((mean_sem(ens.values(*p, "flagged_share"))[0] for p in pts if ens.get(*p)),
+               default=0.0)
+
+
+def trend(ens: Ensemble, fig, statement, attr, qty, low, high, expected,
+          alternatives=()) -> list[Verdict]:
+    """The statement between points ``low`` and ``high`` (paired over their seeds); when that
+    rests on flagged states, also between the first of ``alternatives`` (candidate low
+    points, most extreme first) that stays within validity."""
+    m, se, n = paired(ens.get(*low), ens.get(*high), lambda r: getattr(r, attr))
+    v = Verdict(fig, statement, qty, _label(*low), _label(*high), m, se, n, expected,
+                flagged(ens, [low, high])).decide()
+    out = [v]
+    if v.verdict != "outside validity" or expected == 0:
+        return out
+    for alt in alternatives:
+        if alt != high and ens.get(*alt) and flagged(ens, [alt, high]) <= FLAGGED_SHARE:
+            m, se, n = paired(ens.get(*alt), ens.get(*high), lambda r: getattr(r, attr))
+            out.append(Verdict(fig, statement + " (within validity)", qty, _label(*alt),
+                               _label(*high), m, se, n, expected,
+                               flagged(ens, [alt, high])).decide())
+            break
+    return out
+
+
 def verdicts(ens: Ensemble) -> list[Verdict]:
     """Every statement of the paper this sweep can test."""
     out: list[Verdict] = []
 
     def flag(pts) -> float:
-        """The largest mean flagged share among the points."""
-        return max((mean_sem(ens.values(*p, "flagged_share"))[0] for p in pts if ens.get(*p)),
-                   default=0.0)
+        return flagged(ens, pts)
 
     paper_pts = ens.points("paper")
     eps_at_01 = sorted({p[2] for p in paper_pts if abs(p[1] - 0.1) < 1e-12})
     lam_at = {e: sorted({p[1] for p in paper_pts if abs(p[2] - e) < 1e-12}) for e in (0.01, 0.05)}
 
-    def trend(fig, statement, attr, qty, low, high, expected, alternatives=()):
-        """The statement between the extreme points; when that rests on flagged states,
-        also between the most extreme pair of ``alternatives`` (candidate low points,
-        most extreme first) that stays within validity."""
-        m, se, n = paired(ens.get(*low), ens.get(*high), lambda r: getattr(r, attr))
-        v = Verdict(fig, statement, qty, _label(*low), _label(*high), m, se, n, expected,
-                    flag([low, high])).decide()
-        out.append(v)
-        if v.verdict != "outside validity" or expected == 0:
-            return
-        for alt in alternatives:
-            if alt != high and ens.get(*alt) and flag([alt, high]) <= FLAGGED_SHARE:
-                m, se, n = paired(ens.get(*alt), ens.get(*high), lambda r: getattr(r, attr))
-                out.append(Verdict(fig, statement + " (within validity)", qty, _label(*alt),
-                                   _label(*high), m, se, n, expected,
-                                   flag([alt, high])).decide())
-                return
+    def trend_(*args):
+        out.extend(trend(ens, *args))
 
     if len(eps_at_01) >= 2:
         lo, hi = ("paper", 0.1, eps_at_01[0]), ("paper", 0.1, eps_at_01[-1])
         alts = [("paper", 0.1, e) for e in eps_at_01[1:-1]]
-        trend("4g", "lower eps0 gives higher saturation at breakthrough", "S_BT", "S_BT",
-              lo, hi, +1, alts)
-        trend("4f", "lower eps0 gives a shorter time to breakthrough", "t_BT", "t~_BT",
-              lo, hi, -1, alts)
-        trend("4e", "lower eps0 gives a higher drying rate at breakthrough", "e_BT", "e~_BT",
-              lo, hi, +1, alts)
+        trend_("4g", "lower eps0 gives higher saturation at breakthrough", "S_BT", "S_BT",
+               lo, hi, +1, alts)
+        trend_("4f", "lower eps0 gives a shorter time to breakthrough", "t_BT", "t~_BT",
+               lo, hi, -1, alts)
+        trend_("4e", "lower eps0 gives a higher drying rate at breakthrough", "e_BT", "e~_BT",
+               lo, hi, +1, alts)
     lams = lam_at[0.05]
     if len(lams) >= 2:
         lo, hi = ("paper", lams[0], 0.05), ("paper", lams[-1], 0.05)
         alts = [("paper", lam, 0.05) for lam in lams[1:-1]]
-        trend("5g", "lower lambda gives higher saturation at breakthrough (eps0 0.05)",
-              "S_BT", "S_BT", lo, hi, +1, alts)
-        trend("5f", "lower lambda gives a shorter time to breakthrough (eps0 0.05)",
-              "t_BT", "t~_BT", lo, hi, -1, alts)
-        trend("5e", "lower lambda gives a higher drying rate at breakthrough (eps0 0.05)",
-              "e_BT", "e~_BT", lo, hi, +1, alts)
+        trend_("5g", "lower lambda gives higher saturation at breakthrough (eps0 0.05)",
+               "S_BT", "S_BT", lo, hi, +1, alts)
+        trend_("5f", "lower lambda gives a shorter time to breakthrough (eps0 0.05)",
+               "t_BT", "t~_BT", lo, hi, -1, alts)
+        trend_("5e", "lower lambda gives a higher drying rate at breakthrough (eps0 0.05)",
+               "e_BT", "e~_BT", lo, hi, +1, alts)
     if {0.01, 0.1} <= set(np.round(lam_at[0.01], 12)):
         lo, hi = ("paper", 0.01, 0.01), ("paper", 0.1, 0.01)
-        trend("5g", "at eps0 0.01, S_BT has a plateau between lambda 0.01 and 0.1",
-              "S_BT", "S_BT", lo, hi, 0)
+        trend_("5g", "at eps0 0.01, S_BT has a plateau between lambda 0.01 and 0.1",
+               "S_BT", "S_BT", lo, hi, 0)
     if len(eps_at_01) >= 2:
         lo, hi = ("paper", 0.1, eps_at_01[0]), ("paper", 0.1, eps_at_01[-1])
         s_early = 0.8
@@ -598,9 +647,18 @@ def _f(x, digits=3) -> str:
     return "" if x is None or (isinstance(x, float) and not np.isfinite(x)) else f"{x:.{digits}f}"
 
 
-def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "") -> PaperReport:
-    """Read the sweep's files, draw the figures, decide the verdicts, write the page."""
+def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "",
+                sensitivity: list[str | Path] | None = None) -> PaperReport:
+    """Read the sweep's files, draw the figures, decide the verdicts, write the page.
+
+    ``sensitivity``: further sweep folders whose runs, pooled with the main sweep's, make
+    the section on the paper's open choices (:mod:`validation.sensitivity`)."""
     runs, manifest, notes = read_sweep(sweep_dir)
+    pooled = list(runs)
+    for folder in sensitivity or []:
+        more, _, more_notes = read_sweep(folder)
+        pooled += more
+        notes += [f"{folder}: {n}" for n in more_notes]
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ens = Ensemble(runs)
@@ -609,11 +667,19 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "") -
     fp, chosen = fig_patterns(ens, out / "fig2_4_5_patterns.png")
     f6 = fig6(ens, out / "fig6_drying_curves.png")
     f7 = fig7(ens, out / "fig7_deformation.png")
-    figures = [f for f in (f4, f5, fp, f6, f7) if f is not None]
+    study = None
+    if sensitivity:
+        from .sensitivity import build_study
+
+        study = build_study(pooled, out)
+        notes += study.notes
+    figures = [f for f in (f4, f5, fp, f6, f7, study and study.figure) if f is not None]
     vs = verdicts(ens)
     table = point_table(ens)
     blob = {"sweep": str(sweep_dir), "runs": len(runs), "verdicts": [v.__dict__ for v in vs],
             "points": table, "representatives": chosen,
+            **({} if study is None else
+               {"sensitivity": {"sweeps": [str(f) for f in sensitivity], **_study_json(study)}}),
             "conventions": {"significance_se": SIGNIFICANCE, "flagged_share": FLAGGED_SHARE,
                             "plateau_margin": PLATEAU_MARGIN}}
     data_path = out / "paper.json"
@@ -622,15 +688,21 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "") -
 
     base = resolve_scene_text(manifest["base_scene"], "the sweep's base scene")
     conditions = (f"{base['network']['nx']} x {base['network']['ny']} pores, "
-                  f"{base['boundary_layer']['rows']} boundary-layer rows, A_p = R^2, "
-                  f"mechanics after each event (paper step v), stop at "
+                  f"{base['boundary_layer']['rows']} boundary-layer rows, "
+                  f"{describe_options(scene_options(base))}, stop at "
                   f"{base['stop']['at']}"
                   + (f" S = {base['stop']['saturation']:g}" if base['stop']['at'] == 'saturation'
                      else "") + f"; {len(runs)} complete runs")
-    page = _page(vs, table, figures, conditions, notes, command, chosen)
+    page = _page(vs, table, figures, conditions, notes, command, chosen, study)
     index = out / "index.html"
     atomic_text(index, page)
     return PaperReport(index, figures, [data_path], vs, notes)
+
+
+def _study_json(study) -> dict[str, Any]:
+    from .sensitivity import to_json
+
+    return to_json(study)
 
 
 def _json_default(x):
@@ -639,7 +711,7 @@ def _json_default(x):
     raise TypeError(type(x))
 
 
-def _page(vs, table, figures, conditions, notes, command, chosen) -> str:
+def _page(vs, table, figures, conditions, notes, command, chosen, study=None) -> str:
     e = html.escape
     css = ("body{font-family:sans-serif;max-width:1250px;margin:2em auto;color:#222}"
            "table{border-collapse:collapse;font-size:13px;margin:0.5em 0}"
@@ -694,7 +766,12 @@ def _page(vs, table, figures, conditions, notes, command, chosen) -> str:
             + "".join(f"<td>{_f(r[a])} +- {_f(r[a + '_sem'])}</td>" for a in ("S_BT", "t_BT", "e_BT"))
             + f"<td>{d}</td><td>{100 * r['large_share']:.1f} %</td>"
             f"<td>{100 * r['open_share']:.1f} %</td></tr>")
-    parts.append("</table><p>Numbers: <a href='paper.json'>paper.json</a>.</p></body></html>")
+    parts.append("</table>")
+    if study is not None:
+        from .sensitivity import section
+
+        parts.append(section(study))
+    parts.append("<p>Numbers: <a href='paper.json'>paper.json</a>.</p></body></html>")
     return "\n".join(parts)
 
 
