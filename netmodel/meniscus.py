@@ -56,16 +56,23 @@ def meniscus_volume_dC(curvature, radius):
 
 def _radius_parts(radius):
     """What :func:`_volume_and_slope` needs of the radii (m), computed once per solve."""
-    return radius, (np.pi / 6.0) * radius**4, radius**2
+    return 0.5 * radius, (np.pi / 6.0) * radius**4, 0.25 * radius**2
 
 
 def _volume_and_slope(curvature, parts):
     """meniscus_volume and meniscus_volume_dC in one pass at ``curvature`` (1/m), for
-    radii given as :func:`_radius_parts` (their powers hoisted out of the Newton loop)."""
-    radius, r4, r2 = parts
-    c, s = _clipped(curvature, radius)
-    shape = (2.0 + s) / (1.0 + s) ** 2
-    return r4 * c * shape, r4 * (shape + _slope_term(c, s, r2))
+    radii given as :func:`_radius_parts` (their powers hoisted out of the Newton loop).
+
+    For the curvature solve: ``curvature`` lies in [0, 2 / r] up to rounding, so only
+    x = C r / 2 is clamped (at 1), and the slope is infinite where s = 0 by the division
+    itself (call under ``np.errstate(divide="ignore")``)."""
+    half_r, r4, r2_4 = parts
+    x = np.minimum(curvature * half_r, 1.0)
+    s = np.sqrt((1.0 - x) * (1.0 + x))
+    one_s = 1.0 + s
+    shape = (2.0 + s) / (one_s * one_s)
+    slope = curvature * (3.0 + s) / (one_s * one_s * one_s) * (curvature * r2_4) / s
+    return r4 * curvature * shape, r4 * (shape + slope)
 
 
 def cluster_max_radius(owner, radius, n_clusters):
@@ -87,12 +94,17 @@ def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13,
                       guess=None):
     """Uniform curvature C_c (1/m) of every cluster, solving sum_m dV(C; r_m) = deficit_c.
 
-    The root lies in [0, 2 / max r_m]; C = 0 where deficit <= 0, and C = 2 / max r_m where
-    the deficit reaches the critical deficit. Safeguarded Newton on all clusters at once:
-    a Newton step that leaves the bracket is replaced by bisection, so convergence is
-    guaranteed; iteration stops once the bracket is below ``rtol`` of C*. ``guess``
-    (1/m per cluster, e.g. the previous event's curvatures) is used as the starting
-    point where it lies inside the bracket; it changes the cost, not the answer.
+    The root lies in [0, C*], C* = 2 / max r_m; C = 0 where deficit <= 0, and C = C* where
+    the deficit reaches the critical deficit. The unknown is the angle theta in
+    [0, pi/2] with C = C* sin(theta): in C the volume sum has a square-root singularity at
+    C* (its largest meniscus's s = cos(theta) -> 0), where clusters spend much of their
+    time (just below their invasion), and Newton in C is slow there; in theta the sum is
+    smooth on the whole bracket. Safeguarded Newton on all clusters at once: a step that
+    leaves the bracket is replaced by bisection, so convergence is guaranteed; iteration
+    stops once the volume sum matches to rounding or the bracket is below ``rtol`` (in
+    theta, so below rtol C* in C). ``guess`` (1/m per cluster, e.g. the previous event's
+    curvatures) is the starting point where it lies inside the bracket; it changes the
+    cost, not the answer.
     """
     deficit = np.asarray(deficit, dtype=float)
     if rmax is None:
@@ -120,36 +132,41 @@ def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13,
     local = np.cumsum(active) - 1  # cluster id -> place in ids (for ids only)
     o = local[owner[idx]]
     r = radius[idx]
-    ci, lo, hi = c[ids], np.zeros(ids.size), c_hi[ids]
-    d_i, tol_i, chi_i = deficit[ids], tol[ids], c_hi[ids]
+    chi_i = c_hi[ids]
+    th = np.arcsin(np.minimum(c[ids] / chi_i, 1.0))
+    lo, hi = np.zeros(ids.size), np.full(ids.size, 0.5 * np.pi)
+    d_i, tol_i = deficit[ids], tol[ids]
     r_parts = _radius_parts(r)
-    for _ in range(max_iter):
-        k = ids.size
-        v, dv = _volume_and_slope(ci[o], r_parts)
-        f = np.bincount(o, v, minlength=k) - d_i
-        going = ~(np.abs(f) <= tol_i)  # converged ones keep this c as it is
-        if going.any():
-            df = np.bincount(o, dv, minlength=k)
-            lo = np.where(going & (f <= 0), ci, lo)
-            hi = np.where(going & (f > 0), ci, hi)
-            with np.errstate(divide="ignore", invalid="ignore"):
-                step = ci - f / df
-            bad = ~np.isfinite(step) | (step <= lo) | (step >= hi)
-            c_new = np.where(bad, 0.5 * (lo + hi), step)
-            # a bracket narrower than rtol C*: its midpoint is the answer
-            narrow = going & (hi - lo <= rtol * chi_i)
-            going &= ~narrow
-            ci = np.where(going, c_new, np.where(narrow, 0.5 * (lo + hi), ci))
-        if going.all():
-            continue
-        c[ids[~going]] = ci[~going]
-        if not going.any():
-            break
-        keep = going[o]
-        renumber = np.cumsum(going) - 1
-        o, r_parts = renumber[o[keep]], tuple(part[keep] for part in r_parts)
-        ids, ci, lo, hi = ids[going], ci[going], lo[going], hi[going]
-        d_i, tol_i, chi_i = d_i[going], tol_i[going], chi_i[going]
-    else:
-        c[ids] = ci
+    ci = chi_i * np.sin(th)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        for _ in range(max_iter):
+            k = ids.size
+            v, dv = _volume_and_slope(ci[o], r_parts)
+            f = np.bincount(o, v, minlength=k) - d_i
+            going = ~(np.abs(f) <= tol_i)  # converged ones keep this C as it is
+            if going.any():
+                # dF/dtheta = dF/dC * C* cos(theta): finite at C*, where dF/dC is not
+                df = np.bincount(o, dv, minlength=k) * (chi_i * np.cos(th))
+                lo = np.where(going & (f <= 0), th, lo)
+                hi = np.where(going & (f > 0), th, hi)
+                step = th - f / df
+                bad = ~np.isfinite(step) | (step <= lo) | (step >= hi)
+                th_new = np.where(bad, 0.5 * (lo + hi), step)
+                # a bracket narrower than rtol: its midpoint is the answer
+                narrow = going & (hi - lo <= rtol)
+                going &= ~narrow
+                th = np.where(going, th_new, np.where(narrow, 0.5 * (lo + hi), th))
+                ci = np.where(going | narrow, chi_i * np.sin(th), ci)
+            if going.all():
+                continue
+            c[ids[~going]] = ci[~going]
+            if not going.any():
+                break
+            keep = going[o]
+            renumber = np.cumsum(going) - 1
+            o, r_parts = renumber[o[keep]], tuple(part[keep] for part in r_parts)
+            ids, th, ci, lo, hi = ids[going], th[going], ci[going], lo[going], hi[going]
+            d_i, tol_i, chi_i = d_i[going], tol_i[going], chi_i[going]
+        else:
+            c[ids] = ci
     return np.where(has & (deficit > 0) & (deficit < v_star), c, out)
