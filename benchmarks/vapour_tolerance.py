@@ -2,9 +2,11 @@
 
     python benchmarks/vapour_tolerance.py [--n 60] [--seeds 0 1] [--eps0 0.05]
                                           [--tolerances 0 1e-6 1e-5 1e-4 1e-3 1e-2]
+                                          [--saturation S]
 
 For each seed, runs ``mechanics.model = "paper"`` (lambda 0.1, n x n pores, n BL rows, to
-breakthrough) with the exact vapour path (tolerance 0) and with each tolerance, in this one
+breakthrough, or with ``--saturation`` on to that S, as the paper sweep's drying curves do;
+the breakthrough values are recorded on the way) with the exact vapour path (tolerance 0) and with each tolerance, in this one
 process, and prints per tolerance: wall time and its ratio to the exact run's, the
 differences of S_BT, t~_BT and e~_BT from the exact run (max over seeds), the share of events
 whose invaded pore differs from the exact sequence (position by position; the two sequences
@@ -21,11 +23,12 @@ import numpy as np
 import netmodel
 
 
-def run(n: int, seed: int, eps0: float, tol: float):
+def run(n: int, seed: int, eps0: float, tol: float, saturation: float | None = None):
     t0 = time.perf_counter()
+    stop = {} if saturation is None else {"stop__at": "saturation", "stop__saturation": saturation}
     res = netmodel.run(None, network__nx=n, network__ny=n, boundary_layer__rows=n,
                        disorder__seed=seed, mechanics__model="paper", grains__eps0=eps0,
-                       vapour__radius_tolerance=tol)
+                       vapour__radius_tolerance=tol, **stop)
     return res, time.perf_counter() - t0
 
 
@@ -36,16 +39,19 @@ def main() -> None:
     ap.add_argument("--eps0", type=float, default=0.05)
     ap.add_argument("--tolerances", type=float, nargs="+",
                     default=[0.0, 1e-6, 1e-5, 1e-4, 1e-3, 1e-2])
+    ap.add_argument("--saturation", type=float, default=None,
+                    help="run on to this saturation (default: stop at breakthrough)")
     args = ap.parse_args()
+    to = "breakthrough" if args.saturation is None else f"S = {args.saturation:g}"
     print(f"paper, {args.n} x {args.n}, lambda 0.1, eps0 {args.eps0}, seeds {args.seeds}, "
-          f"to breakthrough; differences are max over seeds against tolerance 0")
+          f"to {to}; differences are max over seeds against tolerance 0")
     print(f"{'tolerance':>10} {'wall s':>8} {'wall/exact':>11} {'|dS_BT|':>9} {'|dt~_BT|':>9} "
           f"{'|de~_BT|':>9} {'seq. diff':>10} {'fact./event':>12}")
     exact = {}
     for tol in args.tolerances:
         walls, ds, dt, de, seq, fact = 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         for seed in args.seeds:
-            res, wall = run(args.n, seed, args.eps0, tol)
+            res, wall = run(args.n, seed, args.eps0, tol, args.saturation)
             walls += wall
             bt = res.breakthrough
             fact = max(fact, res.timing["vapour_factorisations"] / res.events)
