@@ -27,12 +27,6 @@ from validation.stability import study_cases
 pytestmark = pytest.mark.skipif(not (PUBLISHED / "index.html").exists(),
                                 reason="reports/default/ not built")
 
-DEFAULT_CASES = [pytest.param(c.name, marks=pytest.mark.xfail(
-                     strict=True, reason=KNOWN_FAILURES["default"][c.name]))
-                 if c.name in KNOWN_FAILURES["default"] else c.name
-                 for c in study_cases(quick=False)]
-
-
 @pytest.fixture(scope="module")
 def published():
     m = open_input(PUBLISHED / "data" / "stability.json")
@@ -58,15 +52,24 @@ def test_published_study_is_the_default_set(published):
         "the case list changed: regenerate reports/default/"
 
 
-@pytest.mark.parametrize("name", DEFAULT_CASES)
-def test_published_case_finishes_cleanly(published, name):
-    c = published[0][name]
-    assert c.status == "finished", f"{c.status}: {c.error}\nreproduce: {c.command}"
-    s = case_summary(c.result)
-    assert s["complete"] and s["nonfinite"] == 0
-    assert s["volume_balance"] <= VOLUME_BALANCE_TOL, c.command
-    assert s["S_min"] >= -1e-12 and s["S_monotone"] and s["t_monotone"], c.command
-    assert verdict(c, s)[0] != "FAILED"
+def test_published_cases_finish_cleanly(published):
+    """One check of the committed study as a whole: every case finished with a complete,
+    finite result, volume balance within the tested bound and monotone S and t, and no
+    FAILED verdict, except the known failures, which must still fail. (The code itself is
+    run on the quick set by test_validation_all.py::test_stability_case_finishes_cleanly;
+    this only says the published files are the outcome of such runs.)"""
+    bad, known = [], KNOWN_FAILURES["default"]
+    for c in published[0].values():
+        ok = c.status == "finished"
+        if ok:
+            s = case_summary(c.result)
+            ok = (s["complete"] and s["nonfinite"] == 0
+                  and s["volume_balance"] <= VOLUME_BALANCE_TOL and s["S_min"] >= -1e-12
+                  and s["S_monotone"] and s["t_monotone"] and verdict(c, s)[0] != "FAILED")
+        if ok == (c.name in known):
+            bad.append(f"{c.name}: {'passes but is listed as a known failure' if ok else c.status}"
+                       f" (reproduce: {c.command})")
+    assert not bad, "\n".join(bad)
 
 
 def test_published_newton_2d_flags(published):
