@@ -4,7 +4,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import h5py
 import numpy as np
@@ -131,24 +130,39 @@ def test_keys_table_lists_every_key():
         assert f"`{key.path}`" in proc.stdout
 
 
+#: the run below signals itself during this event (an event count, not a wall time)
+SIGNAL_AT_EVENT = 300
+_SELF_SIGNAL = """
+import os, sys
+from netmodel import cli
+from netmodel.drying import DryingModel
+real = DryingModel.invade
+def invade(self, c, pore):
+    real(self, c, pore)
+    if len(self.state.rows) == {at}:  # rows: the events so far, this one included
+        os.kill(os.getpid(), {sig})
+DryingModel.invade = invade
+sys.exit(cli.main(sys.argv[1:]))
+"""
+
+
 @pytest.mark.parametrize("sig, code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
 def test_interrupted_run_leaves_readable_incomplete_file(tmp_path, sig, code):
+    """A signal during event 300 stops the run right after that event (the CLI's rule) and
+    writes the 300 events, marked incomplete, under the final name only."""
     out = tmp_path / "r.h5"
-    # the 100 x 100 default scene dried to the end: far longer than the wait below
-    proc = subprocess.Popen([sys.executable, "-m", "netmodel", "-v", "run", "--out", str(out),
-                             "--set", "stop.at=saturation"],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    first = proc.stderr.readline()  # -v: one line when the event loop starts
-    assert "the event loop starts" in first, first
-    time.sleep(0.5)  # a few hundred events in
-    proc.send_signal(sig)
-    _, err = proc.communicate(timeout=60)
-    assert proc.returncode == code, err
-    assert "complete = false" in err and "Traceback" not in err
+    # the 100 x 100 default scene dried to the end: thousands of events, far past 300
+    proc = subprocess.run([sys.executable, "-c",
+                           _SELF_SIGNAL.format(at=SIGNAL_AT_EVENT, sig=int(sig)),
+                           "run", "--out", str(out), "--set", "stop.at=saturation"],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == code, proc.stderr
+    assert "complete = false" in proc.stderr and "Traceback" not in proc.stderr
     with h5py.File(out) as h5:
         assert not h5.attrs["complete"]
         t = h5["series/time_nd"][()]
-        assert len(t) >= 2 and np.all(np.diff(t) >= 0)
+        assert len(t) == SIGNAL_AT_EVENT + 1  # row 0 is the initial state
+        assert np.all(np.diff(t) >= 0)
         assert len(h5["series/saturation"]) == len(t)
     assert sorted(os.listdir(tmp_path)) == ["r.h5"]
 
