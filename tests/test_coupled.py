@@ -43,15 +43,28 @@ def low_disorder_runs():
             for m in ("rigid", "paper") for seed in SEEDS}
 
 
+def _paired(a, b):
+    """mean and standard error of the per-seed differences a - b."""
+    d = np.subtract(a, b)
+    return d.mean(), d.std(ddof=1) / np.sqrt(d.size)
+
+
+#: two-sided 95 % quantile of Student's t with 3 degrees of freedom (4 paired seeds)
+T95_DF3 = 3.182
+#: two-sided 95 % quantile of Student's t with 7 degrees of freedom (8 paired seeds)
+T95_DF7 = 2.365
+
+
 def test_low_disorder_low_confinement_gives_a_dominant_finger(low_disorder_runs):
     """Paper Fig. 2 / spec §7: at lambda = 0.01, eps0 = 0.01 a thin finger reaches the
     bottom while most of the medium is wet.
 
-    Single 30 x 30 realisations scatter (S_BT gains of 0.23-0.51 over seeds 0-3), so the
-    gain of at least 0.25 over rigid is asserted for the mean over four seeds, and every
-    seed must gain at least 0.2. The finger: in the lower half of the medium the air
-    occupies at most 4 pores per row on average (a finger a few pores wide in a 30-wide
-    medium), against a broad front in the rigid run.
+    The saturation gain over rigid (paired by seed) must be significant at the 95 % level
+    over the four seeds (t-test, mean > t(0.975, 3) SE) and positive for every seed (the
+    paper shows the finger in each realisation). The finger: in the lower half of the
+    medium the air occupies at most 4 pores per row on average (a finger a few pores wide,
+    under 15 % of the 30-pore width; the paper's Fig. 2 finger is 1-3 pores wide), and the
+    rigid run's front there is at least twice as wide (a broad invasion-percolation front).
     """
     gains = []
     for seed in SEEDS:
@@ -62,15 +75,28 @@ def test_low_disorder_low_confinement_gives_a_dominant_finger(low_disorder_runs)
         assert width_paper <= 4.0, (seed, width_paper)
         assert width_rigid >= 2 * width_paper, (seed, width_rigid, width_paper)
         assert paper.series["open_contacts"].max() > 0  # eps0 = 0.01: contacts do open
-    assert np.mean(gains) >= 0.25, gains
-    assert min(gains) >= 0.2, gains
+    mean, sem = _paired(gains, np.zeros(len(gains)))
+    assert mean > T95_DF3 * sem, gains
+    assert min(gains) > 0.0, gains
 
 
 def test_moderate_disorder_stays_close_to_rigid():
-    """lambda = 0.1, eps0 = 0.05: deformations too small to beat the disorder (Fig. 4)."""
-    rigid = DryingModel(coupled("rigid", 0.1, 0.05)).run().breakthrough["saturation"]
-    paper = DryingModel(coupled("paper", 0.1, 0.05)).run().breakthrough["saturation"]
-    assert abs(paper - rigid) <= 0.05, (paper, rigid)
+    """lambda = 0.1, eps0 = 0.05: deformations too small to beat the disorder (Fig. 4).
+
+    Over 8 seeds the paired difference paper - rigid in S_BT is no effect: its 95 %
+    interval (t with 7 degrees of freedom) lies within +-0.05, half the smallest change the
+    paper draws as a trend (the report's plateau margin, validation.paper.PLATEAU_MARGIN).
+    A single seed cannot show this: the per-seed spread of the difference is ~0.1 at lambda
+    0.1 (../shared/docs/paper-trends.md)."""
+    from validation.paper import PLATEAU_MARGIN
+
+    seeds = range(8)
+    rigid = [DryingModel(coupled("rigid", 0.1, 0.05, seed=s)).run().breakthrough["saturation"]
+             for s in seeds]
+    paper = [DryingModel(coupled("paper", 0.1, 0.05, seed=s)).run().breakthrough["saturation"]
+             for s in seeds]
+    mean, sem = _paired(paper, rigid)
+    assert abs(mean) + T95_DF7 * sem < PLATEAU_MARGIN, (mean, sem, paper, rigid)
 
 
 @pytest.mark.parametrize("model", CHAIN_SOLVERS)
