@@ -575,6 +575,14 @@ def _decades(values, pad: float = 0.3):
     return [10 ** math.floor(math.log10(v.min()) - pad), 10 ** math.ceil(math.log10(v.max()) + pad)]
 
 
+def _sizes(comps: list[DemComparison]) -> str:
+    """The lattices of some DEM cases, e.g. "8 x 8 and 12 x 12 pores"."""
+    sizes = sorted({(int(c.medium()["nx"]), int(c.medium()["ny"])) for c in comps})
+    words = [f"{nx} x {ny}" for nx, ny in sizes]
+    return (", ".join(words[:-1]) + " and " + words[-1] if len(words) > 1 else words[0]) \
+        + " pores"
+
+
 def fig_error_vs_time(comps: list[DemComparison], out: Path) -> Rendered | Skipped:
     """Displacement error against run time, log-log: netmodel solvers (points) and YADE's
     tolerance sweep (lines), one chart per DEM case with a converged lattice."""
@@ -639,7 +647,8 @@ def fig_error_vs_time(comps: list[DemComparison], out: Path) -> Rendered | Skipp
                title="key", fontsize=8)
     png = sh.save(out)
     cap = (f"Largest particle-displacement error (max ‖u − u_DEM‖ / max ‖u_DEM‖) against run "
-           f"time on log-log axes for {len(usable)} DEM cases: one point per netmodel solver "
+           f"time on log-log axes for {len(usable)} DEM cases ({_sizes(usable)}; each "
+           f"panel names its case): one point per netmodel solver "
            f"(median solve time; circles against the YADE lattice, crosses against YADE's "
            f"isolated rows and columns) and YADE stopped at each convergence tolerance (error "
            f"against its tightest run; solid: total run time including setup, dashed: stepping "

@@ -7,6 +7,7 @@ One ``all --quick`` run (module fixture) feeds every test here.
 
 from __future__ import annotations
 
+import html as htmllib
 import json
 import math
 import re
@@ -89,9 +90,22 @@ def test_each_figure_has_a_caption_with_units_or_definitions(quick):
     text = (quick["out"] / "index.html").read_text(encoding="utf-8")
     caps = re.findall(r"<figcaption><b>Figure (\d+)\. [^<]*</b> ([^<]+)</figcaption>", text)
     assert len(caps) == len(html_refs(quick["out"] / "index.html")[1])
+    titles = dict(re.findall(r"<figcaption><b>Figure (\d+)\. ([^<]*)</b>", text))
     for num, cap in caps:
+        cap = htmllib.unescape(cap)
+        title = htmllib.unescape(titles[num])
         assert cap.strip().endswith("."), num
-        assert len(cap) > 80, num
+        # the conditions: the lattice it was computed on
+        assert re.search(r"\d+ ?x ?\d+|n x n", cap), (num, cap)
+        # units or the dimensionless definition of what is plotted
+        assert re.search(r"kPa|\bPa\b|/R\b|pores|t/t0|e/e0|divided by|/ max", cap), (num, cap)
+        if title.startswith(("Drying patterns", "Particle displacement", "DEM and netmodel")):
+            # a map: its axes and its length scale
+            assert "axes in pores" in cap and "scale bar in" in cap, (num, cap)
+        if title.startswith("DEM and netmodel"):
+            # the DEM state each comparison rests on, with its force residual
+            assert re.search(r"YADE lattice \((converged|buckled|unconverged)[^)]*residual "
+                             r"[0-9.]+e[+-]\d+\)", cap), (num, cap)
 
 
 def test_report_rebuilds_from_its_own_data(quick, tmp_path):
