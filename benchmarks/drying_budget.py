@@ -181,41 +181,68 @@ def summarise(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+#: what the budget figure plots against run time, one row of panels each
+PLOTTED = (("dS_BT", r"mean $|\Delta S_{BT}|$"), ("dt_BT", r"mean $|\Delta \tilde t_{BT}|$"),
+           ("de_BT", r"mean $|\Delta \tilde e_{BT}|$"),
+           ("sequence_differs", "invasion positions\nthat differ (share)"))
+FLOOR = 1e-6  #: values below are drawn at this level (log axes)
+
+
 def plot(rows: list[dict], path: Path) -> None:
-    """Mean |dS_BT| against the median time ratio, one panel per eps0 (the regimes differ:
-    the share of flagged events is in each panel's title)."""
+    """Each error of the drying outputs (rows: |dS_BT|, |dt~_BT|, |de~_BT|, the share of
+    invasion positions that differ) against the median time ratio, one column per eps0
+    (the regimes differ: the share of flagged events is in each column's title)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter, LogLocator
 
     names = list(dict.fromkeys(r["variant"] for r in rows))
     eps = sorted({r["eps0"] for r in rows})
-    fig, axes = plt.subplots(1, len(eps), figsize=(4.2 * len(eps) + 2.5, 4.2),
+    sizes = sorted({int(r["n"]) for r in rows})
+    lams = sorted({r["lambda"] for r in rows})
+    seeds = len({r["seed"] for r in rows})
+    fig, axes = plt.subplots(len(PLOTTED), len(eps), figsize=(3.9 * len(eps) + 2.6, 11.5),
                              constrained_layout=True, squeeze=False)
-    for ax, e in zip(axes[0], eps):
+    plain = FuncFormatter(lambda x, _: f"{x:g}")
+    for col, e in enumerate(eps):
         flagged = np.mean([r["flagged"] for r in rows if r["eps0"] == e
                            and r["variant"] == "paper (substeps 1)"] or [np.nan])
-        for k, name in enumerate(names):
-            sel = [r for r in rows if r["variant"] == name and r["eps0"] == e]
-            if not sel:
-                continue
-            ratio = np.median([r["time_ratio"] for r in sel])
-            value = np.nanmean([r["dS_BT"] for r in sel])
-            ax.scatter(ratio, max(value, 1e-6), marker="os^vD<>px*h"[k % 11], s=55,
-                       label=name, color=f"C{k % 10}")
-        ax.set_xscale("log")
-        ax.set_yscale("log")
-        ax.set_xlabel("wall time / reference (median over runs)")
-        ax.set_ylabel(r"mean $|\Delta S_{BT}|$ against the reference")
-        ax.set_title(rf"$\varepsilon_0$ = {e:g} (paper: {flagged:.0%} of events flagged)",
-                     fontsize=10)
-        ax.grid(True, which="both", alpha=0.3)
-    axes[0][-1].legend(fontsize=7, loc="center left", bbox_to_anchor=(1.02, 0.5))
-    fig.suptitle("Drying outputs: error against run time of each mechanics approximation "
-                 "(30 x 30 and 50 x 50, lambda 0.01 and 0.1; values < 1e-6 drawn at 1e-6)",
-                 fontsize=10)
-    fig.savefig(path, dpi=120)
+        for row, (key, label) in enumerate(PLOTTED):
+            ax = axes[row][col]
+            for k, name in enumerate(names):
+                sel = [r for r in rows if r["variant"] == name and r["eps0"] == e]
+                if not sel:
+                    continue
+                ratio = np.median([r["time_ratio"] for r in sel])
+                value = np.nanmean([r[key] for r in sel])
+                ax.scatter(ratio, max(value, FLOOR), marker="os^vD<>px*h"[k % 11], s=45,
+                           label=name, color=f"C{k % 10}")
+            ax.set_xscale("log")
+            ax.set_yscale("log")
+            ax.xaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
+            ax.xaxis.set_major_formatter(plain)
+            ax.xaxis.set_minor_formatter(FuncFormatter(lambda x, _: ""))
+            ax.grid(True, which="both", alpha=0.3)
+            if col == 0:
+                ax.set_ylabel(label + " (-)")
+            if row == len(PLOTTED) - 1:
+                ax.set_xlabel("wall time / reference (median over runs, -)")
+            if row == 0:
+                ax.set_title(rf"$\varepsilon_0$ = {e:g} (paper: {flagged:.0%} of events "
+                             "flagged)", fontsize=10)
+    seen: dict = {}
+    for ax in axes[0]:
+        for h, lab in zip(*ax.get_legend_handles_labels()):
+            seen.setdefault(lab, h)
+    fig.legend(list(seen.values()), list(seen), fontsize=8, loc="outside right center")
+    fig.suptitle("Drying outputs: error of each mechanics approximation against its run time, "
+                 f"{' and '.join(f'{n} x {n}' for n in sizes)} pores, "
+                 rf"$\lambda$ = {' and '.join(f'{v:g}' for v in lams)}, {seeds} seeds"
+                 f"\n(reference: the most exact model that converges; values below {FLOOR:g} "
+                 f"drawn at {FLOOR:g})", fontsize=10)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
 
 

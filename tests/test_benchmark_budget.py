@@ -1,0 +1,32 @@
+"""benchmarks/drying_budget.py end to end on a tiny set: every variant is compared with the
+reference of its point, once per seed, and the table and the four-row figure are written (the published budget is this script at full size)."""
+
+import csv
+import runpy
+from pathlib import Path
+
+import numpy as np
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "drying_budget.py"
+
+
+def test_budget_script_compares_every_variant_with_its_reference(tmp_path):
+    import matplotlib.image as mpimg
+
+    mod = runpy.run_path(str(SCRIPT))
+    out = tmp_path / "budget"
+    assert mod["main"](["--sizes", "8", "--lambdas", "0.1", "--eps0", "0.05", "--seeds", "2",
+                        "--newton-size", "0", "--out", str(out)]) == 0
+    with open(out / "budget.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    variants = set(mod["VARIANTS"])
+    assert {r["variant"] for r in rows} == variants
+    assert len(rows) == 2 * len(variants)  # one row per variant and seed
+    assert {r["reference"] for r in rows} == {"chain_exact + exact aperture"}
+    for r in rows:
+        assert 0.0 <= float(r["sequence_differs"]) <= 1.0
+        assert float(r["time_ratio"]) > 0.0
+        assert np.isfinite([float(r[k]) for k in ("dS_BT", "dt_BT", "de_BT")]).all()
+    assert "| paper (substeps 1) | 0.05 | 2 |" in (out / "budget.md").read_text()
+    img = mpimg.imread(out / "budget.png")
+    assert img.shape[0] > 800 and img[..., :3].std() > 0.05  # four rows of panels, drawn
