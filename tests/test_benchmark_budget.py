@@ -1,5 +1,6 @@
 """benchmarks/drying_budget.py end to end on a tiny set: every variant is compared with the
-reference of its point, once per seed, and the table and the four-row figure are written (the published budget is this script at full size)."""
+reference of its point, once per seed, and the table and the four-row figure are written
+(the published budget is this script at full size)."""
 
 import csv
 import runpy
