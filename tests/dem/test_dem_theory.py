@@ -39,7 +39,9 @@ def test_critical_size():
     # Smallest unstable n x n lattice; consistent with the spec's stable/unstable pairs.
     assert theory.critical_size(0.05) == 9       # 8 stable, 12 unstable
     assert theory.critical_size(0.01) == 20      # 16 stable, 24 unstable
-    assert 51 <= theory.critical_size(0.001) <= 100
+    # the READMEs quote 61; the loop below checks it is the first n with a negative
+    # closed-form eigenvalue
+    assert theory.critical_size(0.001) == 61
     sizes = [theory.critical_size(e) for e in (0.05, 0.02, 0.01, 0.005, 0.002, 0.001)]
     assert sizes == sorted(sizes)
     for e in (0.05, 0.01, 0.001):

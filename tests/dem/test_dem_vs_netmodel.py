@@ -53,8 +53,8 @@ def test_isolated_chains_match_chain_exact(n, eps0, load):
     # convergence separates them. Tolerance: a residual <= 1e-12 of the mean bond force f
     # leaves a force error <= 1e-12 f per particle; through at most n bonds of compliance
     # h / (1.5 f) each it moves a particle by <= n 1e-12 h / 1.5 ~ 1e-11 h0, against
-    # displacements of 0.1-1 h0: <= 1e-10 relative. 1e-8 keeps a 100x margin and is far
-    # below any modelling error (the Taylor error of "paper" is 1e-3 .. 1e-2 here).
+    # displacements of 0.1-1 h0: <= 1e-10 relative, the tolerance below (the README quotes
+    # it; far below any modelling error: the Taylor error of "paper" is 1e-3 .. 1e-2 here).
     # 16 x 16 at eps0 0.01 under the full capillary load opens contacts (the loads exceed
     # the pre-load): chain_exact's open-bond treatment is checked too.
     m, lattice, p, forces = setup(n, eps0, load)
@@ -63,10 +63,10 @@ def test_isolated_chains_match_chain_exact(n, eps0, load):
     res = solve("chain_exact", lattice, p)
     assert res.converged
     scale = dem.max_displacement
-    assert rel_max(res.displacement, dem.displacement) < 1e-8
+    assert rel_max(res.displacement, dem.displacement) < 1e-10
     for mine, theirs in ((res.overlap_horizontal, dem.overlap_horizontal),
                          (res.overlap_vertical, dem.overlap_vertical)):
-        assert np.max(np.abs(mine - theirs)) / scale < 1e-8
+        assert np.max(np.abs(mine - theirs)) / scale < 1e-10
     if (n, eps0) == (16, 0.01):
         assert res.open_contacts > 0  # the test really covers open bonds
         assert np.count_nonzero(dem.overlap_horizontal <= 0) + np.count_nonzero(
@@ -92,13 +92,18 @@ def test_paper_taylor_error_is_first_order(load):
         errors.append(rel_max(res.displacement, dem.displacement))
     errors = np.array(errors)
     order = -np.polyfit(np.log(substeps), np.log(errors), 1)[0]
-    assert 0.8 <= order <= 1.2, (order, errors)
+    # Order 1 up to the next term of the expansion, e(k) = C / k + D / k^2 with D / C of
+    # the size of the one-step error (1e-2 here), which moves the fitted slope by a few
+    # 1e-2: +-0.05 covers that and the README's quoted 0.98-0.99 for these two loads.
+    assert 0.95 <= order <= 1.05, (order, errors)
     assert np.all(np.diff(errors) < 0)
     # The smallest error is far above the DEM's own accuracy (< 1e-8, test above), so the
     # fit measures the Taylor error, not the reference.
     assert errors[-1] > 1e-5
-    # The one-step error is the number users cite: measured 1.1e-2 (finger), 8e-3 (random).
-    assert 1e-3 < errors[0] < 5e-2
+    # The one-step error is the number users cite: the README quotes 0.8-3.8 % (the study's
+    # cases without fallback, these two among them); the interval is that range at its
+    # printed digits.
+    assert 0.0075 <= errors[0] < 0.0385, errors[0]
 
 
 # ---------------------------------------------------------- 2-D lattice (newton)
@@ -227,9 +232,11 @@ def test_eq7_against_dem_apertures(n, eps0, load):
     slack = 0.5 * 1e-8 * dem.max_displacement
     assert np.all(np.abs(dr - exact) <= upper + slack)
     # Size of the effect: Eq. 7's error relative to the largest aperture change is
-    # eps-sized (dh / h0 times r'' h0 / 2 |r'|): measured 1.4e-3 (8x8 eps0 0.05 finger).
+    # eps-sized (dh / h0 times r'' h0 / 2 |r'|). The README quotes 0.08-0.24 % over the
+    # study's stable lattice states (these two among them); the interval is that range at
+    # its printed digits.
     rel = np.max(np.abs(err)) / np.max(np.abs(exact))
-    assert 1e-5 < rel < 1e-2
+    assert 7.5e-4 <= rel < 2.45e-3, rel
 
 
 # --------------------------------------------------------------- stability
