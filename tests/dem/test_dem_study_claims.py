@@ -42,7 +42,7 @@ def rounds_to(value, printed):
     if value == 0 or target == 0:
         return value == target
     exponent = math.floor(math.log10(abs(value)))
-    return round(value, -exponent + digits - 1) == pytest.approx(target, rel=1e-12)
+    return round(value, -exponent + digits - 1) == pytest.approx(target, rel=1e-12, abs=0)
 
 
 def check_range(values, low, high):

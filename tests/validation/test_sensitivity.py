@@ -62,8 +62,8 @@ def test_paired_differences_against_rigid_and_variants(tmp_path):
     for label, scale in zip((v.label for v in study.variants), (1.0, 2.0)):
         row = next(r for r in study.rows[label] if r["eps0"] == 0.01)
         # the deformable run minus the rigid run of the same seed is scale * GAIN[seed]
-        assert row["dS_BT"] == pytest.approx(scale * g.mean(), rel=1e-12)
-        assert row["dS_BT_sem"] == pytest.approx(scale * g.std(ddof=1) / 2.0, rel=1e-12)
+        assert row["dS_BT"] == pytest.approx(scale * g.mean(), rel=1e-12, abs=0)
+        assert row["dS_BT_sem"] == pytest.approx(scale * g.std(ddof=1) / 2.0, rel=1e-12, abs=0)
         assert row["pairs"] == 4
         at_005 = next(r for r in study.rows[label] if r["eps0"] == 0.05)
         assert at_005["dS_BT"] == 0.0  # the same S_BT as rigid, seed by seed
@@ -80,7 +80,7 @@ def test_trend_outside_validity_is_retried_within_it(tmp_path):
     assert [v.verdict for v in found] == ["outside validity", "reproduced"]
     g = np.array(list(GAIN.values()))
     assert found[1].low == "lambda 0.1, eps0 0.02"
-    assert found[1].mean == pytest.approx(0.5 * g.mean(), rel=1e-12)
+    assert found[1].mean == pytest.approx(0.5 * g.mean(), rel=1e-12, abs=0)
     # 0.5 * mean / (0.5 * SE) = 0.25 / 0.0645 = 3.9 SE > 2: reproduced
     assert found[1].mean / found[1].sem > 2.0
 
@@ -94,7 +94,7 @@ def test_duplicates_counted_once_and_lattices_must_match(tmp_path):
     study = _study(twice, tmp_path)
     assert any("counted once" in n for n in study.notes)
     row = next(r for r in study.rows[study.variants[0].label] if r["eps0"] == 0.01)
-    assert row["dS_BT"] == pytest.approx(np.mean(list(GAIN.values())), rel=1e-12)  # first wins
+    assert row["dS_BT"] == pytest.approx(np.mean(list(GAIN.values())), rel=1e-12, abs=0)  # first wins
     with pytest.raises(ValidationError, match="different lattices"):
         _study(runs + [_run("paper", 0.1, 0.02, 0, 0.5, size=(30, 30, 30))], tmp_path)
 
