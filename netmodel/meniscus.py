@@ -21,20 +21,16 @@ import numpy as np
 def _cap(curvature, radius):
     """(C clipped to [0, 2/r], s = sqrt(1 - (C r / 2)^2), radius) as float arrays."""
     radius = np.asarray(radius, dtype=float)
-    return (*_clipped(np.asarray(curvature, dtype=float), radius), radius)
+    x = np.clip(np.asarray(curvature, dtype=float) * radius / 2.0, 0.0, 1.0)
+    return 2.0 * x / radius, np.sqrt((1.0 - x) * (1.0 + x)), radius
 
 
-def _clipped(curvature, radius):
-    """(C clipped to [0, 2/r], s = sqrt(1 - (C r / 2)^2)) for float arrays (1/m, m)."""
-    x = np.clip(curvature * radius / 2.0, 0.0, 1.0)
-    return 2.0 * x / radius, np.sqrt((1.0 - x) * (1.0 + x))
-
-
-def _slope_term(c, s, r2):
-    """The part of d(dV)/dC that comes from s(C), for r2 = r^2 (m^2); infinite at the
-    hemisphere (s = 0)."""
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(s > 0, c * (3.0 + s) / (1.0 + s) ** 3 * (c * r2 / 4.0) / s, np.inf)
+def _slope_term(c, s, r2_4):
+    """The part of d(dV)/dC / ((pi/6) r^4) that comes from s(C), for r2_4 = r^2 / 4 (m^2);
+    infinite at the hemisphere (s = 0, by the division: call under
+    ``np.errstate(divide="ignore")``)."""
+    one_s = 1.0 + s
+    return c * (3.0 + s) / (one_s * one_s * one_s) * (c * r2_4) / s
 
 
 def meniscus_volume(curvature, radius):
@@ -50,8 +46,9 @@ def meniscus_volume(curvature, radius):
 def meniscus_volume_dC(curvature, radius):
     """d(meniscus_volume)/dC (m^4); infinite at the hemisphere C = 2/r."""
     c, s, radius = _cap(curvature, radius)
-    return (np.pi / 6.0) * radius**4 * ((2.0 + s) / (1.0 + s) ** 2
-                                       + _slope_term(c, s, radius**2))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return (np.pi / 6.0) * radius**4 * ((2.0 + s) / (1.0 + s) ** 2
+                                           + _slope_term(c, s, 0.25 * radius**2))
 
 
 def _radius_parts(radius):
@@ -69,10 +66,8 @@ def _volume_and_slope(curvature, parts):
     half_r, r4, r2_4 = parts
     x = np.minimum(curvature * half_r, 1.0)
     s = np.sqrt((1.0 - x) * (1.0 + x))
-    one_s = 1.0 + s
-    shape = (2.0 + s) / (one_s * one_s)
-    slope = curvature * (3.0 + s) / (one_s * one_s * one_s) * (curvature * r2_4) / s
-    return r4 * curvature * shape, r4 * (shape + slope)
+    shape = (2.0 + s) / (1.0 + s) ** 2
+    return r4 * curvature * shape, r4 * (shape + _slope_term(curvature, s, r2_4))
 
 
 def cluster_max_radius(owner, radius, n_clusters):
