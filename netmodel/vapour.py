@@ -453,16 +453,15 @@ class IncrementalVapour:
         """
         liquid_flat = liquid.ravel().copy()
         air = self._node_air(liquid_flat)
-        compact = np.full(self.n, -1, dtype=np.int64)
-        air_nodes = np.flatnonzero(air)
-        compact[air_nodes] = np.arange(air_nodes.size)
         values = self._lattice_values(air, radius)
         if self._kept is not None:
-            kept = self._kept_order(air, values, compact)
+            kept = self._kept_order(air, values)
             self.factor = _Factor(kept.matrix(values), "cholmod", ordering="natural")
             air_nodes = kept.order
-            compact[air_nodes] = np.arange(air_nodes.size)
+            compact = self._numbering(air_nodes)
         else:
+            air_nodes = np.flatnonzero(air)
+            compact = self._numbering(air_nodes)
             self.factor = _Factor(self._air_matrix(air, values, compact), self.backend)
         self.backend_name = self.factor.name
         self.factorisations += 1
@@ -494,12 +493,17 @@ class IncrementalVapour:
         #: D = A - A0 on S x S (position order), accumulated from each change
         self._d[:] = 0.0
 
-    def _kept_order(self, air: np.ndarray, values: np.ndarray,
-                    compact: np.ndarray) -> _KeptOrder:
+    def _numbering(self, nodes: np.ndarray) -> np.ndarray:
+        """Per unknown, its place in ``nodes`` (-1 for the unknowns not in it)."""
+        compact = np.full(self.n, -1, dtype=np.int64)
+        compact[nodes] = np.arange(nodes.size)
+        return compact
+
+    def _kept_order(self, air: np.ndarray, values: np.ndarray) -> _KeptOrder:
         """The elimination order for air set ``air``: the kept one with the unknowns that
-        became air put in front, or AMD's for this matrix (lattice ``values``, unknowns
-        numbered by ``compact``) after ORDER_RENEW_AFTER of them, before the first
-        ordering, or when an ordered unknown is no longer air."""
+        became air put in front, or AMD's for this matrix (lattice ``values``) after
+        ORDER_RENEW_AFTER of them, before the first ordering, or when an ordered unknown
+        is no longer air."""
         kept = self._kept
         if kept.order is not None:
             new = np.flatnonzero(air & (kept.rank < 0))
@@ -508,8 +512,9 @@ class IncrementalVapour:
                 return kept
         from sksparse.cholmod import analyze
 
-        amd = analyze(self._air_matrix(air, values, compact), mode="simplicial").P()
-        kept.renew(np.flatnonzero(air)[amd])
+        air_nodes = np.flatnonzero(air)
+        matrix = self._air_matrix(air, values, self._numbering(air_nodes))
+        kept.renew(air_nodes[analyze(matrix, mode="simplicial").P()])
         return kept
 
     def _build_pattern(self) -> None:
@@ -520,9 +525,10 @@ class IncrementalVapour:
         bl_r, bl_c, _ = self._bl
         keys = np.concatenate([u * n + w, w * n + u, u * n + u, w * n + w, bl_r * n + bl_c])
         unique, inverse = np.unique(keys, return_inverse=True)
-        self._pattern = (inverse, unique // n, unique % n)
+        rows = unique // n
+        self._pattern = (inverse, rows, unique % n)
         self._values = np.concatenate([np.zeros(4 * len(u)), self._bl[2]])
-        self._lattice_indptr = np.searchsorted(unique // n, np.arange(n + 1))
+        self._lattice_indptr = np.searchsorted(rows, np.arange(n + 1))
 
     def _lattice_values(self, air: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """The values of A in the lattice pattern for occupancy ``air`` and radii
