@@ -75,14 +75,14 @@ class Run:
 
 
 #: the scene keys of the paper's open choices (README, "Where the paper leaves a choice
-#: open"), with their defaults: a run's variant in a sensitivity study is its values of these
-OPTIONS = (("grains", "pressure_area_factor", 1.0), ("mechanics", "coupling", "after_event"),
-           ("drying", "redistribution", True), ("network", "pore_volume", 0.0))
+#: open"): a run's variant in a sensitivity study is its values of these
+OPTIONS = ("grains.pressure_area_factor", "mechanics.coupling", "drying.redistribution",
+           "network.pore_volume")
 
 
 def scene_options(scene: dict) -> dict[str, Any]:
     """``{"section.key": value}`` of :data:`OPTIONS` in a resolved scene."""
-    return {f"{sec}.{key}": scene[sec][key] for sec, key, _ in OPTIONS}
+    return {path: scene[path.split(".")[0]][path.split(".")[1]] for path in OPTIONS}
 
 
 def _factor_words(factor: float) -> str:
@@ -302,9 +302,6 @@ def verdicts(ens: Ensemble) -> list[Verdict]:
     """Every statement of the paper this sweep can test."""
     out: list[Verdict] = []
 
-    def flag(pts) -> float:
-        return flagged(ens, pts)
-
     paper_pts = ens.points("paper")
     eps_at_01 = sorted({p[2] for p in paper_pts if abs(p[1] - 0.1) < 1e-12})
     lam_at = {e: sorted({p[1] for p in paper_pts if abs(p[2] - e) < 1e-12}) for e in (0.01, 0.05)}
@@ -342,7 +339,7 @@ def verdicts(ens: Ensemble) -> list[Verdict]:
                           lambda r: float(rate_at(r, np.array([s_early]))[0]))
         out.append(Verdict("6a", f"lower eps0: the drying rate decreases more gradually "
                            f"(e~ at S = {s_early})", f"e~(S={s_early})", _label(*lo),
-                           _label(*hi), m, se, n, +1, flag([lo, hi])).decide())
+                           _label(*hi), m, se, n, +1, flagged(ens, [lo, hi])).decide())
     if len(lams) >= 2:
         lo, hi = ("paper", lams[0], 0.05), ("paper", lams[-1], 0.05)
         s_end = float(S_GRID[-1])
@@ -350,14 +347,14 @@ def verdicts(ens: Ensemble) -> list[Verdict]:
                           lambda r: float(time_at(r, np.array([s_end]))[0]))
         out.append(Verdict("6d", f"lower lambda gives a shorter drying time (t~ to S = "
                            f"{s_end:g}, eps0 0.05)", f"t~(S={s_end:g})", _label(*lo),
-                           _label(*hi), m, se, n, -1, flag([lo, hi])).decide())
+                           _label(*hi), m, se, n, -1, flagged(ens, [lo, hi])).decide())
     a, b = ("paper", 0.1, 0.01), ("paper", 0.01, 0.05)
     if ens.get(*a) and ens.get(*b):
         m, se, n = paired(ens.get(*a), ens.get(*b),
                           lambda r: float(np.max(np.abs(r.bt_dx_over_R))))
         out.append(Verdict("7b", "|dx/R| at breakthrough is larger for low eps0 (0.01, "
                            "lambda 0.1) than for low lambda (0.01, eps0 0.05)", "max |dx/R|",
-                           _label(*a), _label(*b), m, se, n, +1, flag([a, b])).decide())
+                           _label(*a), _label(*b), m, se, n, +1, flagged(ens, [a, b])).decide())
     return out
 
 
@@ -669,7 +666,7 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "",
     f7 = fig7(ens, out / "fig7_deformation.png")
     study = None
     if sensitivity:
-        from .sensitivity import build_study
+        from .sensitivity import build_study, to_json
 
         study = build_study(pooled, out)
         notes += study.notes
@@ -679,7 +676,7 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "",
     blob = {"sweep": str(sweep_dir), "runs": len(runs), "verdicts": [v.__dict__ for v in vs],
             "points": table, "representatives": chosen,
             **({} if study is None else
-               {"sensitivity": {"sweeps": [str(f) for f in sensitivity], **_study_json(study)}}),
+               {"sensitivity": {"sweeps": [str(f) for f in sensitivity], **to_json(study)}}),
             "conventions": {"significance_se": SIGNIFICANCE, "flagged_share": FLAGGED_SHARE,
                             "plateau_margin": PLATEAU_MARGIN}}
     data_path = out / "paper.json"
@@ -697,12 +694,6 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "",
     index = out / "index.html"
     atomic_text(index, page)
     return PaperReport(index, figures, [data_path], vs, notes)
-
-
-def _study_json(study) -> dict[str, Any]:
-    from .sensitivity import to_json
-
-    return to_json(study)
 
 
 def _json_default(x):
@@ -775,14 +766,18 @@ def _page(vs, table, figures, conditions, notes, command, chosen, study=None) ->
     return "\n".join(parts)
 
 
+def verdict_class(verdict: str) -> str:
+    """The page's CSS class of a verdict (green, amber, red)."""
+    return ("reproduced" if verdict == "reproduced" else
+            "outside" if verdict == "outside validity" else "not")
+
+
 def _verdict_table(vs) -> str:
     e = html.escape
     rows = ["<table><tr><th>Fig.</th><th>the paper says</th><th>compared</th>"
             "<th>measured</th><th>verdict</th></tr>"]
     for v in vs:
-        cls = ("reproduced" if v.verdict == "reproduced" else
-               "outside" if v.verdict == "outside validity" else "not")
-        rows.append(f"<tr class='{cls}'><td>{e(v.figure)}</td><td>{e(v.statement)}</td>"
+        rows.append(f"<tr class='{verdict_class(v.verdict)}'><td>{e(v.figure)}</td><td>{e(v.statement)}</td>"
                     f"<td>{e(v.quantity)}: {e(v.low)} minus {e(v.high)}</td>"
                     f"<td>{e(v.detail)}</td><td><b>{e(v.verdict)}</b></td></tr>")
     rows.append("</table>")

@@ -35,7 +35,7 @@ from netmodel.sweep import mean_sem
 
 from .errors import ValidationError
 from .paper import (COLOURS, FLAGGED_SHARE, Ensemble, Run, Verdict, _f, _plt,
-                    describe_options, paired, trend)
+                    describe_options, paired, trend, verdict_class)
 
 #: the study's (lambda, eps0) points: the paper's strong and weak regimes, each trend's two
 #: ends and the point between them at lambda 0.1
@@ -163,7 +163,7 @@ def build_study(runs: list[Run], out_dir: Path) -> Study:
         raise ValidationError("the sensitivity sweeps hold no complete deformable run")
     rows = {v.label: point_rows(v) for v in variants}
     vs = {v.label: trend_verdicts(v) for v in variants}
-    figure = _figure(variants, rows, out_dir / "sensitivity.png")
+    figure = _figure(variants, rows, runs[0].size, out_dir / "sensitivity.png")
     return Study(variants, rows, vs, notes, figure)
 
 
@@ -181,7 +181,8 @@ def _math(label: str) -> str:
                   + "R^2$", label)
 
 
-def _figure(variants: list[Variant], rows: dict[str, list[dict]], path: Path) -> Path | None:
+def _figure(variants: list[Variant], rows: dict[str, list[dict]], size: tuple[int, int, int],
+            path: Path) -> Path | None:
     """Paired differences against rigid per point, one series per variant; hollow markers
     where more than 5 % of the point's events are flagged."""
     if not any(rows.values()):
@@ -189,7 +190,6 @@ def _figure(variants: list[Variant], rows: dict[str, list[dict]], path: Path) ->
     plt = _plt()
     names = [f"$\\lambda$ = {lam:g}\n$\\varepsilon_0$ = {e:g}" for lam, e in POINTS]
     legend = short_labels(variants)
-    size = next(iter(next(iter(variants[0].ensemble.by_point.values())).values())).size
     fig, axes = plt.subplots(1, 3, figsize=(12, 3.4), constrained_layout=True)
     width = 0.8 / max(len(variants), 1)
     for k, v in enumerate(variants):
@@ -247,10 +247,7 @@ def section(study: Study) -> str:
             txt = "<br>".join(
                 f"{e(v.low)} minus {e(v.high)}: {e(v.detail)}: <b>{e(v.verdict)}</b>"
                 for v in found)
-            final = found[-1].verdict
-            cls = ("reproduced" if final == "reproduced" else
-                   "outside" if final == "outside validity" else "not")
-            cells.append(f"<td class='{cls}'>{txt}</td>")
+            cells.append(f"<td class='{verdict_class(found[-1].verdict)}'>{txt}</td>")
         parts.append(f"<tr><td>{e(fig)}</td><td>{e(statement)}</td>{''.join(cells)}</tr>")
     parts.append("</table>")
     if study.figure is not None:
