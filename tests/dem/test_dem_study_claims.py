@@ -17,6 +17,7 @@ tests fail and the README must be updated with them. No YADE is needed.
 """
 
 import csv
+import functools
 import math
 from pathlib import Path
 
@@ -54,8 +55,10 @@ def check_range(values, low, high):
     assert rounds_to(values.max(), high), (values.max(), high)
 
 
+@functools.lru_cache(maxsize=None)
 def study_cases():
-    """{case name: (lattice DEM status, {solver: attrs})} of the committed study."""
+    """{case name: (lattice DEM status, chain DEM status, lattice DEM attrs,
+    {solver: attrs})} of the committed study, read once."""
     out = {}
     with h5py.File(STUDY, "r") as h5:
         for name, g in h5["cases"].items():
@@ -110,7 +113,10 @@ def test_chain_exact_against_chain_dem():
     for name, (_, chains, _, s) in cases.items():
         assert chains == "converged", name
         e = s["chain_exact"]["chains_displacement_max"]
-        (good.append(e) if e < 1e-10 else bad.__setitem__(name, e))
+        if e < 1e-10:
+            good.append(e)
+        else:
+            bad[name] = e
     assert len(good) == 13
     check_range(good, "3e-13", "9e-12")
     assert sorted(bad) == ["drying_16x16_lambda0.01_eps0.01_seed0",

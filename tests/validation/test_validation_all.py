@@ -88,12 +88,10 @@ def test_every_png_is_a_real_figure(quick):
 
 def test_each_figure_has_a_caption_with_units_or_definitions(quick):
     text = (quick["out"] / "index.html").read_text(encoding="utf-8")
-    caps = re.findall(r"<figcaption><b>Figure (\d+)\. [^<]*</b> ([^<]+)</figcaption>", text)
+    caps = re.findall(r"<figcaption><b>Figure (\d+)\. ([^<]*)</b> ([^<]+)</figcaption>", text)
     assert len(caps) == len(html_refs(quick["out"] / "index.html")[1])
-    titles = dict(re.findall(r"<figcaption><b>Figure (\d+)\. ([^<]*)</b>", text))
-    for num, cap in caps:
-        cap = htmllib.unescape(cap)
-        title = htmllib.unescape(titles[num])
+    for num, title, cap in caps:
+        cap, title = htmllib.unescape(cap), htmllib.unescape(title)
         assert cap.strip().endswith("."), num
         # the conditions: the lattice it was computed on
         assert re.search(r"\d+ ?x ?\d+|n x n", cap), (num, cap)
