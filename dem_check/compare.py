@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from netmodel.mechanics import ChainIndeterminacy, chain_indeterminacy
+
 from . import theory
 from .runner import DemResult, DemSettings, reachable_tolerance, run_dem
 from .scenes import Load, Medium, dem_problems
@@ -271,24 +273,41 @@ def _max_rms(diff: np.ndarray, scale: float) -> tuple[float, float]:
 
 
 def field_errors(displacement, overlap_horizontal, overlap_vertical, ref: DemEquilibrium,
-                 medium: Medium) -> dict:
+                 medium: Medium, undetermined=None) -> dict:
     """Errors of one model state against a DEM equilibrium (names :data:`ERROR_NAMES`).
 
     All NaN when the DEM did not converge (its state is then no reference).
+    undetermined: a :class:`netmodel.mechanics.ChainIndeterminacy` of the load, for a
+    comparison with the isolated-chain DEM, whose equilibrium is not unique there. Its
+    floating particles' displacement components count as zero error, and the model's tied
+    open bonds take the DEM's overlaps where the DEM has them open too (both splits of the
+    gap are equilibria of the same chains with the same energy); the errors then measure
+    only what the chain equations determine, and a different equilibrium still shows (a
+    tied bond the DEM holds closed keeps its difference, and so do the particles beyond
+    the floating segment, which carry the sum of the tied overlaps).
     """
     if not ref.converged:
         return {k: float("nan") for k in ERROR_NAMES}
+    hh = np.asarray(overlap_horizontal, dtype=float)
+    hv = np.asarray(overlap_vertical, dtype=float)
+    u_diff = np.asarray(displacement, dtype=float) - ref.displacement
+    if undetermined is not None:
+        u_diff = np.where(undetermined.displacement, 0.0, u_diff)
+        hh = np.where(undetermined.overlap_horizontal & (ref.overlap_horizontal <= 0.0),
+                      ref.overlap_horizontal, hh)
+        hv = np.where(undetermined.overlap_vertical & (ref.overlap_vertical <= 0.0),
+                      ref.overlap_vertical, hv)
     out = {}
     scale = ref.max_displacement
-    du = np.linalg.norm(np.asarray(displacement) - ref.displacement, axis=-1).ravel()
+    du = np.linalg.norm(u_diff, axis=-1).ravel()
     out["displacement_max"], out["displacement_rms"] = _max_rms(du, scale)
-    dh = np.concatenate([np.abs(np.asarray(overlap_horizontal) - ref.overlap_horizontal).ravel(),
-                         np.abs(np.asarray(overlap_vertical) - ref.overlap_vertical).ravel()])
+    dh = np.concatenate([np.abs(hh - ref.overlap_horizontal).ravel(),
+                         np.abs(hv - ref.overlap_vertical).ravel()])
     out["overlap_max"], out["overlap_rms"] = _max_rms(dh, scale)
     dem_v, dem_h = throat_radius_change(ref.overlap_horizontal, ref.overlap_vertical, medium)
     dr_scale = float(np.max(np.abs(np.concatenate([dem_v.ravel(), dem_h.ravel()]))))
     for mode in ("eq7", "exact"):
-        mv, mh = throat_radius_change(overlap_horizontal, overlap_vertical, medium, mode)
+        mv, mh = throat_radius_change(hh, hv, medium, mode)
         diff = np.abs(np.concatenate([(mv - dem_v).ravel(), (mh - dem_h).ravel()]))
         out[f"aperture_{mode}_max"], out[f"aperture_{mode}_rms"] = _max_rms(diff, dr_scale)
     return out
@@ -438,7 +457,9 @@ def yade_tolerance_curve(ref: DemEquilibrium, newton: SolverRun | None = None) -
 class Case:
     """One medium + load, its DEM equilibria, netmodel's solvers and all errors.
 
-    errors[solver][kind]: :func:`field_errors` against ``dem[kind]``. stored: a state read
+    errors[solver][kind]: :func:`field_errors` against ``dem[kind]``. undetermined: what
+    the chain equations leave free under this load (set when the chain DEM ran; the
+    ``chains`` errors exclude it). stored: a state read
     from a netmodel result file, compared like a solver under the name ``"stored"``. stability: the
     pre-stressed eigenvalue (netmodel and closed form), rho and a_max.
     """
@@ -458,6 +479,7 @@ class Case:
     wall_time_s: float = 0.0
     dem_model: dict = field(default_factory=dict)
     kinematic: dict = field(default_factory=dict)
+    undetermined: ChainIndeterminacy | None = None
 
 
 def stability_info(medium: Medium) -> dict:
@@ -497,13 +519,17 @@ def run_case(name: str, medium: Medium, load: Load, kinds=("lattice", "chains"),
                 f"({a['steps']} steps, residual {a['residual']:.1e}, max|u|/R "
                 f"{a['max_disp_over_R']:.3g})")
     runs = run_solvers(lattice, load.pressure, solvers)
+    # the isolated-chain DEM is compared on what the chain equations determine
+    undetermined = chain_indeterminacy(lattice, load.pressure) if "chains" in dem else None
+    free = {k: undetermined if k == "chains" else None for k in dem}
     errors = {s: {k: field_errors(r.displacement, r.overlap_horizontal, r.overlap_vertical,
-                                  dem[k], medium) for k in dem} for s, r in runs.items()}
+                                  dem[k], medium, free[k]) for k in dem}
+              for s, r in runs.items()}
     if stored is not None and "displacement" in stored:
         errors["stored"] = {k: field_errors(stored["displacement"],
-                                                stored["overlap_horizontal"],
-                                                stored["overlap_vertical"], dem[k], medium)
-                                for k in dem}
+                                            stored["overlap_horizontal"],
+                                            stored["overlap_vertical"], dem[k], medium, free[k])
+                            for k in dem}
     curve = None
     if "lattice" in dem:
         curve = yade_tolerance_curve(dem["lattice"], runs.get("newton_2d"))
@@ -523,4 +549,4 @@ def run_case(name: str, medium: Medium, load: Load, kinds=("lattice", "chains"),
     return Case(name=name, medium=medium, load=load, forces=forces, dem=dem, solvers=runs,
                 errors=errors, stability=stability_info(medium), yade_curve=curve,
                 eq7_dem=eq7, scales=scales, stored=stored, wall_time_s=time.monotonic() - t0,
-                dem_model=dem_model, kinematic=kinematic)
+                dem_model=dem_model, kinematic=kinematic, undetermined=undetermined)

@@ -94,7 +94,11 @@ target folder and renamed when complete.
     /cases/<name>         one group per load, laid out like a run file's root except that
                           both DEM kinds are present, as dem_lattice/ and dem_chains/ (each
                           laid out like /dem), and netmodel errors carry both prefixes
-                          (lattice_..., chains_...); attrs name, load, origin ("synthetic"
+                          (lattice_..., chains_...; the chains_ errors leave out what the
+                          chain equations do not determine: particles floating between
+                          tied open bonds, counted in dem_chains attrs
+                          undetermined_components and tied_open_bonds, see
+                          compare.field_errors); attrs name, load, origin ("synthetic"
                           or "drying_run") and, for drying runs, lambda, seed, the drying
                           run's mechanics model and snapshot
     /error_vs_time/case, method, reference          (r,) str
@@ -151,6 +155,11 @@ def _write_dem(g: h5py.Group, dem: DemEquilibrium, case: Case) -> None:
     _attrs(g, case.scales.get(dem.kind, {}))
     _attrs(g, {f"eq7_{k}": v for k, v in case.eq7_dem.get(dem.kind, {}).items()})
     _attrs(g, case.dem_model.get(dem.kind, {}))
+    if dem.kind == "chains" and case.undetermined is not None:
+        u = case.undetermined
+        _attrs(g, dict(undetermined_components=u.components,
+                       tied_open_bonds=int(np.count_nonzero(u.overlap_horizontal)
+                                           + np.count_nonzero(u.overlap_vertical))))
     runs = g.create_group("runs")
     for name, run in dem.runs.items():
         _attrs(runs.create_group(name), run_attrs(run, dem.tolerances[name]))

@@ -403,6 +403,10 @@ def _summary(comps, records, runs) -> str:
             return int(c.solver_attrs("chain_exact").get("open_contacts", 0)) == 0
         shut = [c for c in chains_ok if "chain_exact" in c.solvers and closed(c)]
         opened = [c for c in chains_ok if "chain_exact" in c.solvers and not closed(c)]
+        floating = [c for c in opened
+                    if int(c.dem_attrs("chains").get("undetermined_components", 0)) > 0]
+        undetermined = sum(int(c.dem_attrs("chains")["undetermined_components"])
+                           for c in floating)
 
         def chains_err(cases, s):
             return [float(c.solver_attrs(s).get("chains_displacement_max", np.nan))
@@ -412,11 +416,13 @@ def _summary(comps, records, runs) -> str:
             f"where chain_exact keeps every contact closed: chain_exact "
             f"{_range_text(chains_err(shut, 'chain_exact'))}, paper with one Taylor step (its "
             f"linearisation error alone) {_range_text(chains_err(shut, 'paper_s1'))}. Cases "
-            f"with open contacts: chain_exact {_range_text(chains_err(opened, 'chain_exact'))}; "
-            f"there the chain equilibrium need not be unique (a force-free segment between two "
-            f"open contacts may sit anywhere in its gap: chain_exact centres it, YADE leaves it "
-            f"where the dynamics stopped), so this number can compare two valid equilibria "
-            f"rather than measure an error.")
+            f"with open contacts: chain_exact {_range_text(chains_err(opened, 'chain_exact'))}, "
+            f"measured on what the chain equations determine: in {len(floating)} of them "
+            f"({undetermined} displacement components in all) particles float between two or "
+            f"more tied open bonds of their chain, carrying no net load, and any split of the "
+            f"gap among those bonds is an equilibrium of equal energy (chain_exact centres "
+            f"the segments, YADE leaves them where its dynamics stopped); those components "
+            f"are left out of this error (dem_check.compare.field_errors).")
     if records:
         n = len(records)
         by = {}

@@ -32,8 +32,8 @@ from .hertz import (hertz_coefficient, hertz_energy, hertz_force, hertz_overlap,
                     hertz_stiffness)
 from .lattice import Lattice
 from .newton2d import tangent_min_eigenvalue_over_K
-from .solvers import (ChainExactSolver, MechanicsResult, MechanicsState, Newton2DSolver,
-                      PaperSolver)
+from .solvers import (ChainExactSolver, ChainIndeterminacy, MechanicsResult, MechanicsState,
+                      Newton2DSolver, PaperSolver, chain_indeterminacy)
 
 __all__ = [
     "MODELS",
@@ -43,6 +43,8 @@ __all__ = [
     "MechanicsState",
     "PaperSolver",
     "ChainExactSolver",
+    "ChainIndeterminacy",
+    "chain_indeterminacy",
     "Newton2DSolver",
     "tangent_min_eigenvalue_over_K",
     "hertz_coefficient",

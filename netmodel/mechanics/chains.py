@@ -37,6 +37,7 @@ __all__ = [
     "taylor_chain_increment",
     "chain_displacement",
     "chain_force_residual",
+    "indeterminate_particles",
 ]
 
 TAYLOR_METHODS = ("compliance", "tridiagonal")
@@ -50,15 +51,18 @@ class ChainSolution:
     chain's leftover length. wall_force: (n_chains,) compressive force f_0 of bond 0
     (N). bond_compliance: (n_chains, m) dh/df of every bond at the solution (m/N;
     0 on open chains), for a linear predictor at the next load. open_chain:
-    (n_chains,) True where some bond is open. iterations: Newton iterations used
-    (max over chains). converged: every closed chain met the tolerance within
-    max_iterations.
+    (n_chains,) True where some bond is open. tied: (n_chains, m) True on the open
+    chains' weakest bonds, which carry no force and share the leftover length (one per
+    open chain unless several tie; see :func:`indeterminate_particles`). iterations:
+    Newton iterations used (max over chains). converged: every closed chain met the
+    tolerance within max_iterations.
     """
 
     overlap: np.ndarray
     wall_force: np.ndarray
     bond_compliance: np.ndarray
     open_chain: np.ndarray
+    tied: np.ndarray
     iterations: int
     converged: bool
 
@@ -130,6 +134,7 @@ def solve_chains_exact(
     compliance = np.zeros((n_chains, m))
     weakest_force = np.zeros(n_chains)
     open_chain = np.zeros(n_chains, dtype=bool)
+    tied_bonds = np.zeros((n_chains, m), dtype=bool)
 
     maybe_open = np.flatnonzero(spread.sum(axis=1) >= m * force_h0)   # Jensen screen
     if maybe_open.size:
@@ -146,6 +151,7 @@ def solve_chains_exact(
             leftover = target - h_open.sum(axis=1)
             n_tied = tied.sum(axis=1)
             overlap[rows] = np.where(tied, (leftover / n_tied)[:, None], h_open)
+            tied_bonds[rows] = tied
 
     iterations = 0
     converged = True
@@ -217,7 +223,31 @@ def solve_chains_exact(
 
     wall_force = weakest_force - c_min
     return ChainSolution(overlap=overlap, wall_force=wall_force, bond_compliance=compliance,
-                         open_chain=open_chain, iterations=iterations, converged=converged)
+                         open_chain=open_chain, tied=tied_bonds, iterations=iterations,
+                         converged=converged)
+
+
+def indeterminate_particles(tied: np.ndarray) -> np.ndarray:
+    """Interior particles whose position the chain equilibrium does not fix, (n, m-1).
+
+    tied: (n_chains, m) the tied open bonds (:attr:`ChainSolution.tied`). With two or more
+    tied bonds t_1 < ... < t_k in a chain, the particles I with t_1 < I <= t_k (between
+    the first and the last of them; particle I lies between bonds I-1 and I) form
+    segments that carry no net load and touch the rest of the chain only through
+    force-free open bonds: any split of the leftover length among the tied bonds that
+    keeps every one of them open (h <= 0) is an equilibrium with the same energy. The
+    other particles, the other bonds' overlaps and the sum of the tied overlaps are
+    unique. A chain with one open bond is fully determined.
+    """
+    tied = np.asarray(tied, dtype=bool)
+    n_chains, m = tied.shape
+    if m < 2:
+        return np.zeros((n_chains, 0), dtype=bool)
+    index = np.arange(m)
+    first = np.where(tied, index, m).min(axis=1)
+    last = np.where(tied, index, -1).max(axis=1)
+    particle = np.arange(1, m)
+    return (particle > first[:, None]) & (particle <= last[:, None])
 
 
 def taylor_chain_increment(

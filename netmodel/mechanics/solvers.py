@@ -27,8 +27,8 @@ import numpy as np
 from scipy.sparse.linalg import splu
 import scipy.sparse as sp
 
-from .chains import (chain_displacement, chain_force_residual, solve_chains_exact,
-                     taylor_chain_increment)
+from .chains import (chain_displacement, chain_force_residual, indeterminate_particles,
+                     solve_chains_exact, taylor_chain_increment)
 from .hertz import hertz_energy, hertz_stiffness
 from .lattice import Lattice
 from .newton2d import (contact_geometry, contact_topology, force_residual, min_eigenvalue,
@@ -40,6 +40,8 @@ __all__ = [
     "MechanicsResult",
     "PaperSolver",
     "ChainExactSolver",
+    "ChainIndeterminacy",
+    "chain_indeterminacy",
     "Newton2DSolver",
 ]
 
@@ -371,6 +373,56 @@ class ChainExactSolver(_ChainSolverBase):
             iterations = max(iterations, solution.iterations)
         self._update(p, cumulative, updates)
         return self._result(fallbacks=0, converged=converged, iterations=iterations)
+
+
+@dataclass(frozen=True)
+class ChainIndeterminacy:
+    """What the decoupled-chain equilibrium under one load leaves undetermined.
+
+    displacement: (ny+1, nx+1, 2) True on the displacement components of particles that
+    float between two or more tied open bonds of their chain
+    (:func:`netmodel.mechanics.chains.indeterminate_particles`); overlap_horizontal
+    (ny+1, nx) and overlap_vertical (ny, nx+1): True on those tied bonds, whose
+    individual overlaps are free (their sum is not). Every other component of the chain
+    models' state (``paper`` falls back to the exact chains wherever a contact opens) is
+    unique, so a comparison with another equilibrium of the same chain equations (the
+    isolated-chain DEM) is an error only there.
+    """
+
+    displacement: np.ndarray
+    overlap_horizontal: np.ndarray
+    overlap_vertical: np.ndarray
+
+    @property
+    def components(self) -> int:
+        """Number of undetermined displacement components."""
+        return int(np.count_nonzero(self.displacement))
+
+    @property
+    def unique(self) -> bool:
+        return self.components == 0
+
+
+def chain_indeterminacy(lattice: Lattice, pressure) -> ChainIndeterminacy:
+    """The undetermined parts of the exact chain equilibrium under ``pressure`` (ny, nx), Pa.
+
+    Solves the chains exactly (as :class:`ChainExactSolver` does, same tie tolerance) and
+    maps the tied open bonds and the particles between them onto the lattice arrays.
+    """
+    lat = lattice
+    families = lat.chain_cumulative_loads(lat.validate_pressure(pressure))
+    masks = []
+    for cumul in families:
+        tied = solve_chains_exact(None, lat.h0, lat.R, lat.E, cumulative=cumul).tied
+        floating = indeterminate_particles(tied)
+        several = np.count_nonzero(tied, axis=1) >= 2
+        masks.append((floating, tied & several[:, None]))
+    (float_x, tied_x), (float_y, tied_y) = masks
+    displacement = np.zeros(lat.particle_shape, dtype=bool)
+    displacement[:, 1:lat.nx, 0] = float_x
+    displacement[1:lat.ny, :, 1] = float_y.T
+    return ChainIndeterminacy(displacement=displacement, overlap_horizontal=tied_x,
+                              overlap_vertical=np.ascontiguousarray(tied_y.T))
 
 
 class PaperSolver(_ChainSolverBase):

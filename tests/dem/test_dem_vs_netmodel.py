@@ -270,3 +270,43 @@ def test_stability_points_reported(n, eps0, expect):
     # The chains never buckle: their kinematics have no shear mode.
     chains = dem_equilibrium(m, forces, "chains")
     assert chains.status == "converged"
+
+
+@needs_yade
+def test_chain_dem_differs_from_chain_exact_only_where_the_chains_leave_it_free():
+    # Load: the pore pressures of a paper drying run's snapshot (16 x 16, eps0 0.01,
+    # lambda 0.1, seed 0, S = 0.53; the committed DEM study's case
+    # drying_16x16_lambda0.1_eps0.01_seed0, saved in tests/data). Air pores sit at p = 0
+    # in a row, so chains crossing them carry equal cumulative loads there and open with
+    # several tied weakest bonds: the particles between them float (no net load, no
+    # force through the open bonds) and any split of the gap is an equilibrium of equal
+    # energy. YADE's isolated chains stop somewhere in that set, chain_exact centres it.
+    from pathlib import Path
+    from dem_check.compare import field_errors
+    from netmodel.mechanics import chain_indeterminacy
+    p = np.load(Path(__file__).resolve().parents[1] / "data"
+                / "floating_segments_16x16_pressure.npy")
+    m = medium(16, 0.01)
+    lattice = m.lattice()
+    dem = dem_equilibrium(m, lattice.pressure_forces(p), "chains")
+    assert dem.status == "converged", dem.message
+    res = solve("chain_exact", lattice, p)
+    free = chain_indeterminacy(lattice, p)
+    assert free.components > 0
+    # the DEM found another member of the set: the raw difference is far above the DEM's
+    # convergence (1e-10, test_isolated_chains_match_chain_exact)...
+    raw = field_errors(res.displacement, res.overlap_horizontal, res.overlap_vertical, dem, m)
+    assert raw["displacement_max"] > 1e-3
+    # ...it holds every tied bond open too...
+    assert np.all(dem.overlap_horizontal[free.overlap_horizontal] <= 0)
+    assert np.all(dem.overlap_vertical[free.overlap_vertical] <= 0)
+    # ...and on everything the chain equations determine the two agree to that 1e-10
+    det = field_errors(res.displacement, res.overlap_horizontal, res.overlap_vertical, dem, m,
+                       free)
+    for key in ("displacement_max", "overlap_max", "aperture_exact_max"):
+        assert det[key] < 1e-10, (key, det[key])
+    # the floating particles are the ones that differ: outside them the raw difference is
+    # at the DEM's convergence, on them it is not (every floating row moved)
+    du = np.abs(np.asarray(res.displacement) - dem.displacement) / dem.max_displacement
+    assert np.max(du[~free.displacement]) < 1e-10
+    assert np.max(du[free.displacement]) > 1e-3

@@ -1,12 +1,14 @@
 """Decoupled Hertz chains: the paper's Taylor scheme and the exact chain solver (spec §4)."""
 
 import numpy as np
+import pytest
 from scipy.optimize import brentq, fsolve
 
 from mech_helpers import SEED, A, E, R, make_lattice
-from netmodel.mechanics import make_solver
-from netmodel.mechanics.chains import (cumulative_load, solve_chains_exact,
-                                       taylor_chain_increment)
+from netmodel.mechanics import chain_indeterminacy, hertz_energy, make_solver
+from netmodel.mechanics.chains import (chain_displacement, chain_force_residual,
+                                       cumulative_load, indeterminate_particles,
+                                       solve_chains_exact, taylor_chain_increment)
 
 C_HERTZ = 4.0 / 3.0 * np.sqrt(R / 2.0) * E      # f = C h^{3/2}, written out here
 
@@ -238,3 +240,84 @@ def test_a_chain_with_open_contacts_is_flagged_not_solved():
         dh, singular = taylor_chain_increment(K, dF, method=method)
         assert singular.tolist() == [True, True, False]
         assert np.all(np.isfinite(dh)) and np.all(dh[:2] == 0.0)
+
+
+# ---------------------------------------------------------------------------------------
+# tied open bonds: the floating segment between them is not determined
+# ---------------------------------------------------------------------------------------
+def _floating_chain_load(h0):
+    """Interior loads -F, +F, -F, +F on a 5-bond chain: C = (0, -F, 0, -F, 0), so bonds 1
+    and 3 tie as the weakest. F = 2 f(2.5 h0) makes the three others longer than the chain
+    (3 h(F) = 3 2^(2/3) 2.5 h0 > 5 h0): the tied bonds must open."""
+    F = 2.0 * force(2.5 * h0)
+    return np.array([-F, F, -F, F]), F
+
+
+def test_tied_open_bonds_leave_the_particles_between_them_free():
+    h0 = make_lattice(5, 0.05).h0
+    load, F = _floating_chain_load(h0)
+    sol = solve_chains_exact(load[None], h0, R, E)
+    assert sol.open_chain[0]
+    np.testing.assert_array_equal(sol.tied[0], [False, True, False, True, False])
+    floating = indeterminate_particles(sol.tied)[0]
+    # particles 2 and 3 (between bonds 1 and 3) float; 1 and 4 are held by the walls
+    np.testing.assert_array_equal(floating, [False, True, True, False])
+    # a second equilibrium: move half the gap of the last tied bond onto the first
+    h = sol.overlap[0]
+    assert np.all(h[sol.tied[0]] < 0)
+    other = h.copy()
+    other[1] += 0.5 * h[3]
+    other[3] -= 0.5 * h[3]
+    assert np.all(other[sol.tied[0]] < 0)
+    assert other.sum() == pytest.approx(5 * h0, rel=1e-14, abs=0)   # same chain length
+    f0 = force(h0)
+    for state in (h, other):                                          # both balanced
+        assert np.max(np.abs(chain_force_residual(state[None], load[None], R, E))) < 1e-12 * f0
+    u, u_other = chain_displacement(np.stack([h, other]), h0)
+    # exactly the flagged particles move (by the gap moved), the others stay
+    np.testing.assert_array_equal(np.abs(u_other - u) > 1e-6 * abs(h[3]), floating)
+    # and the two states have the same energy: elastic (tied bonds carry none) minus the
+    # work of the loads (the floating segment's loads sum to zero)
+    def energy(hb, ub):
+        return float(np.sum(hertz_energy(hb, R, E)) - load @ ub)
+    scale = float(np.sum(hertz_energy(h, R, E)))
+    assert abs(energy(other, u_other) - energy(h, u)) <= 1e-12 * scale
+
+
+def test_one_open_bond_or_none_leaves_the_chain_determined():
+    h0 = make_lattice(5, 0.05).h0
+    f0 = force(h0)
+    loads = np.array([[2.0 * f0, 0.0, 0.0, 0.0],       # C = (0, 2f0, ...): bond 0 opens
+                      [0.1 * f0, -0.2 * f0, 0.05 * f0, 0.0]])   # all closed
+    sol = solve_chains_exact(loads, h0, R, E)
+    np.testing.assert_array_equal(sol.open_chain, [True, False])
+    np.testing.assert_array_equal(sol.tied.sum(axis=1), [1, 0])
+    assert not np.any(indeterminate_particles(sol.tied))
+
+
+def test_chain_indeterminacy_marks_the_lattice_components_that_are_free():
+    # One pore row, pressures (-q, 0, -q, 0, -q) with q = F sqrt2 / A_p: both x-chains
+    # carry C = (0, -F, 0, -F, 0) (Lattice.chain_cumulative_loads); y-chains have one bond.
+    lat = make_lattice(5, 0.05, ny=1)
+    _, F = _floating_chain_load(lat.h0)
+    q = F * np.sqrt(2.0) / lat.pressure_area
+    pressure = np.array([[-q, 0.0, -q, 0.0, -q]])
+    free = chain_indeterminacy(lat, pressure)
+    expected = np.zeros(lat.particle_shape, dtype=bool)
+    expected[:, 2:4, 0] = True                          # particles 2 and 3 of each row, x
+    np.testing.assert_array_equal(free.displacement, expected)
+    np.testing.assert_array_equal(free.overlap_horizontal,
+                                  np.tile([False, True, False, True, False], (2, 1)))
+    assert not np.any(free.overlap_vertical) and free.components == 4 and not free.unique
+    # through the lattice's own kinematics: shifting the flagged components changes only
+    # tied bonds, which stay open, so the shifted state is an equilibrium too
+    state = make_solver("chain_exact", lat).solve(pressure)
+    shift = 0.4 * np.min(state.overlap_horizontal)      # < 0: opens the first tied bond more
+    moved = np.asarray(state.displacement) + np.where(free.displacement, -shift, 0.0) * [1, 0]
+    hh, hv = lat.linearised_overlaps(moved)
+    changed = ~np.isclose(hh, state.overlap_horizontal, rtol=0, atol=1e-9 * lat.h0)
+    np.testing.assert_array_equal(changed, free.overlap_horizontal)
+    assert np.all(hh[free.overlap_horizontal] < 0)
+    np.testing.assert_allclose(hv, state.overlap_vertical, rtol=0, atol=1e-12 * lat.h0)
+    # a closed lattice has nothing free
+    assert chain_indeterminacy(lat, 0.01 * pressure).unique
