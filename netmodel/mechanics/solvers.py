@@ -642,7 +642,13 @@ class Newton2DSolver(_Resumable):
 
     def _general_direction(self, tangent, residual):
         identity = None
-        for shift in (0.0,) + _SINGULAR_SHIFTS:
+        shifts = (0.0,) + _SINGULAR_SHIFTS
+        if not np.all(abs(tangent).sum(axis=1)):
+            # a particle that lost every contact leaves a zero row: the tangent is exactly
+            # singular, and SuperLU would find that out only after printing BLAS argument
+            # errors to stdout; start from the shifted matrices
+            shifts = _SINGULAR_SHIFTS
+        for shift in shifts:
             if shift == 0.0:
                 matrix = tangent
             else:

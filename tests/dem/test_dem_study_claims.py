@@ -103,27 +103,28 @@ def test_one_taylor_increment_against_chain_dem():
 
 @needs_study
 def test_chain_exact_against_chain_dem():
-    # README: chain_exact is within 1e-10 of max |u| of the isolated-chain DEM (measured
-    # 3e-13 to 9e-12) in 13 of the 16 study cases, and 3-35 % off on the three drying
-    # snapshots whose lattice buckles (16x16/0.01 both lambda, 20x20/0.005 lambda 0.01).
+    # README: chain_exact is within 1e-10 of max |u| of the isolated-chain DEM on what the
+    # chain equations determine (measured 3e-13 to 1.1e-11) in all 16 study cases; the
+    # particles floating between tied open bonds are counted, 8, 20 and 69 components in
+    # the three drying snapshots whose lattice buckles, none elsewhere.
     # 1e-10 is the bound derived in test_isolated_chains_match_chain_exact (a DEM residual
     # <= 1e-12 f over <= n bonds of compliance h / (1.5 f)).
     cases = study_cases()
-    good, bad = [], {}
-    for name, (_, chains, _, s) in cases.items():
-        assert chains == "converged", name
-        e = s["chain_exact"]["chains_displacement_max"]
-        if e < 1e-10:
-            good.append(e)
-        else:
-            bad[name] = e
-    assert len(good) == 13
-    check_range(good, "3e-13", "9e-12")
-    assert sorted(bad) == ["drying_16x16_lambda0.01_eps0.01_seed0",
-                           "drying_16x16_lambda0.1_eps0.01_seed0",
-                           "drying_20x20_lambda0.01_eps0.005_seed0"]
-    check_range(list(bad.values()), "0.03", "0.35")
-    for name in bad:
+    errs = []
+    floating = {}
+    with h5py.File(STUDY, "r") as h5:
+        for name, (_, chains, _, s) in cases.items():
+            assert chains == "converged", name
+            errs.append(s["chain_exact"]["chains_displacement_max"])
+            n = int(h5["cases"][name]["dem_chains"].attrs["undetermined_components"])
+            if n:
+                floating[name] = n
+    assert len(errs) == 16 and max(errs) < 1e-10
+    check_range(errs, "3e-13", "1.1e-11")
+    assert floating == {"drying_16x16_lambda0.01_eps0.01_seed0": 8,
+                        "drying_16x16_lambda0.1_eps0.01_seed0": 20,
+                        "drying_20x20_lambda0.01_eps0.005_seed0": 69}
+    for name in floating:
         assert cases[name][0] == "buckled"
 
 
@@ -172,10 +173,10 @@ def test_yade_stability_points():
 # --------------------------------------------------------- stability/*_dem.h5
 @pytest.mark.skipif(not (STABILITY / "E_1e+12_paper_dem.h5").is_file(),
                     reason="reports/default/ not built")
-@pytest.mark.parametrize("young, printed", [("1e+08", "2.7e-12"), ("1e+10", "1.8e-9"),
+@pytest.mark.parametrize("young, printed", [("1e+08", "1.6e-12"), ("1e+10", "1.8e-9"),
                                             ("1e+12", "2.2e-8")])
 def test_newton_2d_against_the_lattice_dem_over_stiffness(young, printed):
-    # README: "in the stability study (12 x 12, eps0 0.01) 2.7e-12 at E = 1e8 Pa, 1.8e-9 at
+    # README: "in the stability study (12 x 12, eps0 0.01) 1.6e-12 at E = 1e8 Pa, 1.8e-9 at
     # 1e10 Pa and 2.2e-8 at 1e12 Pa, where max |u| is only 1.4e-6 R".
     with h5py.File(STABILITY / f"E_{young}_paper_dem.h5", "r") as h5:
         assert h5["dem"].attrs["status"] == "converged"

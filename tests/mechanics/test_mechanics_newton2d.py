@@ -287,3 +287,32 @@ def test_continue_keeps_the_branch_newton_reaches():
                                          rel=1e-12, abs=0)
     with pytest.raises(ValueError, match="branches must be one of"):
         make_solver("newton_2d", lat, branches="all")
+
+
+def test_a_tangent_with_a_detached_particle_gives_a_direction_and_prints_nothing(capfd):
+    # A particle whose contacts all opened has a zero row and column in the tangent: the
+    # matrix is exactly singular, and SuperLU prints BLAS argument errors ("On entry to
+    # DGEMV ...") to stdout before it raises; they reached the terminal of netmodel run
+    # (40 lines in the stability study's 12 x 12, eps0 0.01, E = 1e6 Pa newton_2d case).
+    # The tangent below is one of that run's (tests/data, 286 free dofs, 28 zero rows).
+    # The general (pivoted) direction must come from the shifted tangent, silently.
+    import scipy.sparse as sp
+    from pathlib import Path
+    from netmodel.mechanics import Lattice
+    from netmodel.mechanics.solvers import _SINGULAR_SHIFTS
+    singular = sp.load_npz(Path(__file__).resolve().parents[1] / "data"
+                           / "detached_particle_tangent.npz").tocsc()
+    lat = Lattice(12, 12, 1e-6, 1e-6, 1e6, 0.01)
+    solver = make_solver("newton_2d", lat)
+    assert singular.shape[0] == np.count_nonzero(solver._topology.free_dofs)
+    assert np.count_nonzero(np.asarray(abs(singular).sum(axis=1)).ravel() == 0) == 28
+    residual = np.ones(singular.shape[0]) * lat.initial_contact_force
+    du = solver._general_direction(singular, residual)
+    assert du is not None and np.all(np.isfinite(du))
+    # it solves the first shifted system (K + s K0 I) du = r, s = _SINGULAR_SHIFTS[0], to
+    # the rounding of a direct solve (condition ~ K0 / (s K0) = 1e10: 1e-16 * 1e10 = 1e-6)
+    shifted = singular + _SINGULAR_SHIFTS[0] * lat.initial_contact_stiffness * sp.identity(
+        singular.shape[0])
+    assert np.max(np.abs(shifted @ du - residual)) <= 1e-6 * np.max(np.abs(residual))
+    out, err = capfd.readouterr()
+    assert "illegal value" not in out + err
