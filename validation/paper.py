@@ -68,6 +68,7 @@ class Run:
     #: the scene's values of the paper's open choices (:data:`OPTIONS`)
     options: dict[str, Any] = field(default_factory=dict)
     size: tuple[int, int, int] = (0, 0, 0)  #: (nx, ny, boundary-layer rows)
+    wall_time_s: float = math.nan  #: the run's own wall clock (/timing), s
 
     @property
     def point(self) -> tuple[str, float, float]:
@@ -138,7 +139,8 @@ def read_run(path: Path) -> Run | None:
                np.asarray(r.series["time_nd"]), np.asarray(r.series["rate_nd"]),
                liquid, front, dx, dr, scene_options(sc),
                (int(sc["network"]["nx"]), int(sc["network"]["ny"]),
-                int(sc["boundary_layer"]["rows"])))
+                int(sc["boundary_layer"]["rows"])),
+               float(r.timing.get("wall_time_s", math.nan)))
 
 
 def read_sweep(sweep_dir: str | Path) -> tuple[list[Run], dict[str, Any], list[str]]:
@@ -673,7 +675,8 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "",
     figures = [f for f in (f4, f5, fp, f6, f7, study and study.figure) if f is not None]
     vs = verdicts(ens)
     table = point_table(ens)
-    blob = {"sweep": str(sweep_dir), "runs": len(runs), "verdicts": [v.__dict__ for v in vs],
+    blob = {"sweep": str(sweep_dir), "runs": len(runs), "run_time_s": run_times(runs),
+            "verdicts": [v.__dict__ for v in vs],
             "points": table, "representatives": chosen,
             **({} if study is None else
                {"sensitivity": {"sweeps": [str(f) for f in sensitivity], **to_json(study)}}),
@@ -689,11 +692,41 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "",
                   f"{describe_options(scene_options(base))}, stop at "
                   f"{base['stop']['at']}"
                   + (f" S = {base['stop']['saturation']:g}" if base['stop']['at'] == 'saturation'
-                     else "") + f"; {len(runs)} complete runs")
+                     else "") + f"; {len(runs)} complete runs"
+                  + run_time_text(run_times(runs)))
     page = _page(vs, table, figures, conditions, notes, command, chosen, study)
     index = out / "index.html"
     atomic_text(index, page)
     return PaperReport(index, figures, [data_path], vs, notes)
+
+
+def run_times(runs: list[Run]) -> dict[str, Any]:
+    """The runs' own wall clocks (/timing, s): {"total": sum, "runs": how many had one,
+    "median": {model: median}}."""
+    times: dict[str, list[float]] = {}
+    for r in runs:
+        if np.isfinite(r.wall_time_s):
+            times.setdefault(r.model, []).append(r.wall_time_s)
+    return {"total": float(sum(sum(v) for v in times.values())),
+            "runs": sum(len(v) for v in times.values()),
+            "median": {m: float(np.median(v)) for m, v in sorted(times.items())}}
+
+
+def _duration(seconds: float) -> str:
+    if seconds >= 3600:
+        return f"{seconds / 3600:.1f} h"
+    return f"{seconds / 60:.1f} min" if seconds >= 60 else f"{seconds:.1f} s"
+
+
+def run_time_text(times: dict[str, Any]) -> str:
+    """e.g. "; run time 7.9 h summed over the runs (median paper run 97 s, rigid 19 s)";
+    "" when no run recorded its time."""
+    if not times["runs"]:
+        return ""
+    medians = ", ".join(f"{model} {_duration(t)}" for model, t in
+                        sorted(times["median"].items(), key=lambda kv: kv[0] != "paper"))
+    return (f"; run time {_duration(times['total'])} summed over the {times['runs']} runs "
+            f"(median per run: {medians})")
 
 
 def _json_default(x):

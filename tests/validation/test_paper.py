@@ -170,3 +170,21 @@ def test_published_paper_report_matches_its_published_summary():
         assert v["detail"] in html and v["verdict"] in html
         checked += 1
     assert checked >= 9
+
+
+def test_run_time_is_the_sum_of_the_runs_own_clocks(paper_report):
+    # the page's run time is read from the result files (/timing wall_time_s), not timed
+    sweep, out = paper_report
+    total, per_model = 0.0, {}
+    for path in sorted((sweep / "runs").glob("*.h5")):
+        with h5py.File(path, "r") as h5:
+            t = float(h5["timing"].attrs["wall_time_s"])
+        total += t
+        per_model.setdefault("rigid" if "model=rigid" in path.name else "paper", []).append(t)
+    blob = json.loads((out / "paper.json").read_text())["run_time_s"]
+    assert blob["runs"] == 3 * 10
+    assert blob["total"] == pytest.approx(total, rel=1e-12, abs=0)
+    for model, times in per_model.items():
+        assert blob["median"][model] == pytest.approx(float(np.median(times)), rel=1e-12, abs=0)
+    from validation.paper import _duration
+    assert f"run time {_duration(total)} summed over the 30 runs" in (out / "index.html").read_text()
