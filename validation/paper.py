@@ -69,6 +69,7 @@ class Run:
     options: dict[str, Any] = field(default_factory=dict)
     size: tuple[int, int, int] = (0, 0, 0)  #: (nx, ny, boundary-layer rows)
     wall_time_s: float = math.nan  #: the run's own wall clock (/timing), s
+    spacing_over_R: float = 2.0  #: lattice spacing 2a over the grain radius R (-)
 
     @property
     def point(self) -> tuple[str, float, float]:
@@ -140,7 +141,8 @@ def read_run(path: Path) -> Run | None:
                liquid, front, dx, dr, scene_options(sc),
                (int(sc["network"]["nx"]), int(sc["network"]["ny"]),
                 int(sc["boundary_layer"]["rows"])),
-               float(r.timing.get("wall_time_s", math.nan)))
+               float(r.timing.get("wall_time_s", math.nan)),
+               float(sc["network"]["lattice_spacing"]) / float(sc["grains"]["radius"]))
 
 
 def read_sweep(sweep_dir: str | Path) -> tuple[list[Run], dict[str, Any], list[str]]:
@@ -282,20 +284,27 @@ def flagged(ens: Ensemble, pts) -> float:
 def trend(ens: Ensemble, fig, statement, attr, qty, low, high, expected,
           alternatives=()) -> list[Verdict]:
     """The statement between points ``low`` and ``high`` (paired over their seeds); when that
-    rests on flagged states, also between the first of ``alternatives`` (candidate low
-    points, most extreme first) that stays within validity."""
-    m, se, n = paired(ens.get(*low), ens.get(*high), lambda r: getattr(r, attr))
+    rests on flagged states, also over the widest span of the series low, *alternatives,
+    high (``alternatives``: the points between them, in order from ``low``) whose two ends
+    both stay within validity: either end moves inwards, the span that keeps more of the
+    series first and, between spans of equal width, the one nearer ``low``. ``attr``: the
+    Run attribute compared, or a function of a Run giving the value."""
+    value = attr if callable(attr) else (lambda r: getattr(r, attr))
+    m, se, n = paired(ens.get(*low), ens.get(*high), value)
     v = Verdict(fig, statement, qty, _label(*low), _label(*high), m, se, n, expected,
                 flagged(ens, [low, high])).decide()
     out = [v]
     if v.verdict != "outside validity" or expected == 0:
         return out
-    for alt in alternatives:
-        if alt != high and ens.get(*alt) and flagged(ens, [alt, high]) <= FLAGGED_SHARE:
-            m, se, n = paired(ens.get(*alt), ens.get(*high), lambda r: getattr(r, attr))
-            out.append(Verdict(fig, statement + " (within validity)", qty, _label(*alt),
-                               _label(*high), m, se, n, expected,
-                               flagged(ens, [alt, high])).decide())
+    series = [low, *alternatives, high]
+    spans = sorted(((i, j) for i in range(len(series)) for j in range(i + 1, len(series))
+                    if (i, j) != (0, len(series) - 1)), key=lambda ij: (ij[0] - ij[1], ij[0]))
+    for i, j in spans:
+        a, b = series[i], series[j]
+        if ens.get(*a) and ens.get(*b) and flagged(ens, [a, b]) <= FLAGGED_SHARE:
+            m, se, n = paired(ens.get(*a), ens.get(*b), value)
+            out.append(Verdict(fig, statement + " (within validity)", qty, _label(*a),
+                               _label(*b), m, se, n, expected, flagged(ens, [a, b])).decide())
             break
     return out
 
@@ -336,20 +345,18 @@ def verdicts(ens: Ensemble) -> list[Verdict]:
                "S_BT", "S_BT", lo, hi, 0)
     if len(eps_at_01) >= 2:
         lo, hi = ("paper", 0.1, eps_at_01[0]), ("paper", 0.1, eps_at_01[-1])
+        alts = [("paper", 0.1, e) for e in eps_at_01[1:-1]]
         s_early = 0.8
-        m, se, n = paired(ens.get(*lo), ens.get(*hi),
-                          lambda r: float(rate_at(r, np.array([s_early]))[0]))
-        out.append(Verdict("6a", f"lower eps0: the drying rate decreases more gradually "
-                           f"(e~ at S = {s_early})", f"e~(S={s_early})", _label(*lo),
-                           _label(*hi), m, se, n, +1, flagged(ens, [lo, hi])).decide())
+        trend_("6a", f"lower eps0: the drying rate decreases more gradually (e~ at S = "
+               f"{s_early})", lambda r: float(rate_at(r, np.array([s_early]))[0]),
+               f"e~(S={s_early})", lo, hi, +1, alts)
     if len(lams) >= 2:
         lo, hi = ("paper", lams[0], 0.05), ("paper", lams[-1], 0.05)
+        alts = [("paper", lam, 0.05) for lam in lams[1:-1]]
         s_end = float(S_GRID[-1])
-        m, se, n = paired(ens.get(*lo), ens.get(*hi),
-                          lambda r: float(time_at(r, np.array([s_end]))[0]))
-        out.append(Verdict("6d", f"lower lambda gives a shorter drying time (t~ to S = "
-                           f"{s_end:g}, eps0 0.05)", f"t~(S={s_end:g})", _label(*lo),
-                           _label(*hi), m, se, n, -1, flagged(ens, [lo, hi])).decide())
+        trend_("6d", f"lower lambda gives a shorter drying time (t~ to S = {s_end:g}, eps0 "
+               f"0.05)", lambda r: float(time_at(r, np.array([s_end]))[0]),
+               f"t~(S={s_end:g})", lo, hi, -1, alts)
     a, b = ("paper", 0.1, 0.01), ("paper", 0.01, 0.05)
     if ens.get(*a) and ens.get(*b):
         m, se, n = paired(ens.get(*a), ens.get(*b),
@@ -418,12 +425,14 @@ def _rigid_band(ax, ens, lam, attr):
     runs = ens.get("rigid", lam)
     m, s, n = mean_sem([getattr(r, attr) for r in runs.values()])
     if n:
-        ax.axhline(m, color="0.3", ls="--", lw=1, label=f"rigid, lambda {lam:g}")
+        ax.axhline(m, color="0.3", ls="--", lw=1, label=f"rigid, $\\lambda$ = {lam:g}")
         if np.isfinite(s):
             ax.axhspan(m - s, m + s, color="0.3", alpha=0.12, lw=0)
 
 
-QTY = (("S_BT", "S_BT"), ("t_BT", "t~_BT"), ("e_BT", "e~_BT"))
+QTY = (("S_BT", "saturation at breakthrough $S_{BT}$ (–)"),
+       ("t_BT", "time to breakthrough $\\tilde t_{BT} = t_{BT}/t_0$ (–)"),
+       ("e_BT", "drying rate at breakthrough $\\tilde e_{BT} = e_{BT}/e_0$ (–)"))
 
 
 def fig4(ens: Ensemble, path: Path) -> Path | None:
@@ -436,13 +445,14 @@ def fig4(ens: Ensemble, path: Path) -> Path | None:
     for ax, (attr, name) in zip(axes, QTY):
         _rigid_band(ax, ens, 0.1, attr)
         _errorbar(ax, eps, [ens.get("paper", 0.1, e) for e in eps], attr, COLOURS[0],
-                  "paper model, lambda 0.1")
+                  "paper model, $\\lambda$ = 0.1")
         ax.set_xscale("log")
-        ax.set_xlabel("eps0")
-        ax.set_ylabel(name)
+        ax.set_xlabel("pre-compression strain $\\varepsilon_0$ (–)")
+        ax.set_ylabel(name, fontsize=8)
     axes[0].legend(fontsize=7, loc="best")
-    fig.suptitle("Fig. 4e-g: breakthrough against eps0 (mean +- SE; hollow: > 5 % flagged events)",
-                 fontsize=9)
+    fig.suptitle(f"Fig. 4e-g: breakthrough against $\\varepsilon_0$ at $\\lambda$ = 0.1, "
+                 f"{_lattice(ens)} (mean ± SE over the realisations; hollow: > 5 % flagged "
+                 f"events)", fontsize=9)
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -462,16 +472,16 @@ def fig5(ens: Ensemble, path: Path) -> Path | None:
             if len(lams) >= 2:
                 drawn = True
                 _errorbar(ax, lams, [ens.get("paper", lam, e) for lam in lams], attr, c,
-                          f"paper, eps0 {e:g}")
+                          f"paper, $\\varepsilon_0$ = {e:g}")
         ax.set_xscale("log")
-        ax.set_xlabel("lambda")
-        ax.set_ylabel(name)
+        ax.set_xlabel("disorder $\\lambda$ (–)")
+        ax.set_ylabel(name, fontsize=8)
     if not drawn:
         plt.close(fig)
         return None
     axes[0].legend(fontsize=7, loc="best")
-    fig.suptitle("Fig. 5e-g: breakthrough against lambda (mean +- SE; hollow: > 5 % flagged "
-                 "events)", fontsize=9)
+    fig.suptitle(f"Fig. 5e-g: breakthrough against $\\lambda$, {_lattice(ens)} (mean ± SE over "
+                 f"the realisations; hollow: > 5 % flagged events)", fontsize=9)
     fig.savefig(path)
     plt.close(fig)
     return path
@@ -505,13 +515,13 @@ def _curves(ax_rate, ax_time, groups, title):
         ax_time.plot(tm[ok], S_GRID[ok], color=c, lw=1.2, ls=style, label=label)
         ax_time.fill_betweenx(S_GRID[ok], (tm - tse)[ok], (tm + tse)[ok], color=c, alpha=0.2,
                               lw=0)
-    ax_rate.set_xlabel("S")
-    ax_rate.set_ylabel("e~")
+    ax_rate.set_xlabel("saturation $S$ (–)")
+    ax_rate.set_ylabel("drying rate $\\tilde e = e/e_0$ (–)")
     ax_rate.invert_xaxis()
-    ax_rate.set_title(title + ": e~(S)", fontsize=9)
-    ax_time.set_xlabel("t~")
-    ax_time.set_ylabel("S")
-    ax_time.set_title(title + ": S(t~)", fontsize=9)
+    ax_rate.set_title(title + ": $\\tilde e(S)$", fontsize=9)
+    ax_time.set_xlabel("time $\\tilde t = t/t_0$ (–)")
+    ax_time.set_ylabel("saturation $S$ (–)")
+    ax_time.set_title(title + ": $S(\\tilde t)$", fontsize=9)
     ax_rate.legend(fontsize=7)
 
 
@@ -523,26 +533,72 @@ def fig6(ens: Ensemble, path: Path) -> Path | None:
     if not eps and not lams:
         return None
     fig, axes = plt.subplots(1, 4, figsize=(13, 3.3), constrained_layout=True)
-    _curves(axes[0], axes[1], [(f"eps0 {e:g}", ens.get("paper", 0.1, e)) for e in eps]
-            + [("rigid", ens.get("rigid", 0.1))], "(a-b) lambda 0.1")
-    _curves(axes[2], axes[3], [(f"lambda {lam:g}", ens.get("paper", lam, 0.05)) for lam in lams],
-            "(c-d) eps0 0.05")
-    return _finish(fig, path, "Fig. 6: drying curves, mean with a +- SE band over the "
-                   "realisations (dashed: > 5 % of the events flagged)")
+    _curves(axes[0], axes[1], [(f"$\\varepsilon_0$ = {e:g}", ens.get("paper", 0.1, e))
+                               for e in eps] + [("rigid", ens.get("rigid", 0.1))],
+            "(a-b) $\\lambda$ = 0.1")
+    _curves(axes[2], axes[3], [(f"$\\lambda$ = {lam:g}", ens.get("paper", lam, 0.05))
+                               for lam in lams], "(c-d) $\\varepsilon_0$ = 0.05")
+    return _finish(fig, path, f"Fig. 6: drying curves, {_lattice(ens)}, mean with a ± SE band "
+                   "over the realisations (dashed: > 5 % of the events flagged)")
 
 
 def _pattern(ax, run: Run, title: str):
     from matplotlib.colors import ListedColormap
 
+    ny, nx = run.bt_liquid.shape
     ax.imshow(run.bt_liquid.astype(float), cmap=ListedColormap(["#ffffff", "#2b6cb0"]),
-              vmin=0, vmax=1, interpolation="nearest", aspect="equal")
+              vmin=0, vmax=1, interpolation="nearest", aspect="equal",
+              extent=_extent(run.bt_liquid.shape, nx, ny))
     front = run.bt_front
-    if front is not None:
-        ax.step(np.arange(len(front)), front + 0.5, where="mid", color="#D55E00", lw=0.8)
+    if front is not None:   # the bottom edge of each column's deepest connected air pore
+        ax.step(np.arange(len(front)) + 0.5, front + 1.0, where="mid", color="#D55E00",
+                lw=0.8)
     ax.set_title(title, fontsize=8)
-    ax.set_xticks([])
-    ax.set_yticks([])
+    _map_axes(ax, run)
+
+
+def _map_axes(ax, run: Run, bar: bool = True):
+    """Axes in pores (ticks at 0, half and the full size) and a scale bar in grain radii
+    R on a map of ``run``'s lattice (pore (i, j) drawn at x = i, depth j)."""
+    from .figures import scale_bar
+
+    nx, ny = run.size[0], run.size[1]
+    x0, x1, y1, y0 = ax.images[0].get_extent() if ax.images else (0, nx, ny, 0)
+    ax.set_xticks([0, nx // 2, nx])
+    ax.set_yticks([0, ny // 2, ny])
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y1, y0)
+    ax.tick_params(labelsize=7, length=2, pad=1)
     ax.grid(False)
+    if bar:
+        length, _ = scale_bar(nx, run.spacing_over_R / 2.0, 1.0)
+        x0, y0 = 0.06 * nx, 0.92 * ny
+        for colour, width in (("white", 4.5), ("black", 2.5)):
+            ax.plot([x0, x0 + length], [y0, y0], color=colour, lw=width,
+                    solid_capstyle="butt")
+        ax.text(x0 + length / 2, y0 - 0.03 * ny, f"{length * run.spacing_over_R:g} R",
+                ha="center", va="bottom", fontsize=7,
+                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
+
+
+def _extent(shape, nx: int, ny: int) -> tuple[float, float, float, float]:
+    """imshow extent in pore units: a pore array (ny, nx) fills [0, nx] x [0, ny], pore
+    (i, j) the unit square from (i, j); a particle array (ny + 1, nx + 1) puts particle
+    (I, J) at the pore corner (I, J)."""
+    if tuple(shape) == (ny + 1, nx + 1):
+        return (-0.5, nx + 0.5, ny + 0.5, -0.5)
+    return (0.0, float(nx), float(ny), 0.0)
+
+
+def _math(label: str) -> str:
+    """A point's label typeset: "lambda 0.1, eps0 0.01" -> "$\\lambda$ = 0.1, ..."."""
+    return label.replace("lambda ", "$\\lambda$ = ").replace("eps0 ", "$\\varepsilon_0$ = ")
+
+
+def _lattice(ens: Ensemble) -> str:
+    """e.g. "100 x 100 pores" (the lattice of the ensemble's runs)."""
+    sizes = {r.size[:2] for runs in ens.by_point.values() for r in runs.values()}
+    return ", ".join(f"{nx} x {ny} pores" for nx, ny in sorted(sizes))
 
 
 def fig_patterns(ens: Ensemble, path: Path) -> tuple[Path | None, list[str]]:
@@ -573,11 +629,12 @@ def fig_patterns(ens: Ensemble, path: Path) -> tuple[Path | None, list[str]]:
                 ax.axis("off")
                 continue
             label = _label(*ps[j])
-            _pattern(ax, rep, f"{label}\nseed {rep.seed}, S_BT {rep.S_BT:.2f}")
+            _pattern(ax, rep, f"{_math(label)}\nseed {rep.seed}, $S_{{BT}}$ = {rep.S_BT:.2f}")
             chosen.append(f"{label}: seed {rep.seed}")
-        axes[i][0].set_ylabel(title, fontsize=8)
-    fig.suptitle("Figs. 2, 4a-d, 5a-d: representative patterns at breakthrough (liquid blue, "
-                 "air white, drying front orange)", fontsize=9)
+        axes[i][0].set_ylabel(_math(title), fontsize=8)
+    fig.suptitle(f"Figs. 2, 4a-d, 5a-d: representative patterns at breakthrough, "
+                 f"{_lattice(ens)} (liquid blue, air white, drying front orange)\n"
+                 f"axes in pores, scale bar in grain radii R", fontsize=9)
     fig.savefig(path)
     plt.close(fig)
     return path, chosen
@@ -585,8 +642,8 @@ def fig_patterns(ens: Ensemble, path: Path) -> tuple[Path | None, list[str]]:
 
 def fig7(ens: Ensemble, path: Path) -> Path | None:
     plt = _plt()
-    cases = [("low eps0: lambda 0.1, eps0 0.01", ("paper", 0.1, 0.01)),
-             ("low lambda: lambda 0.01, eps0 0.05", ("paper", 0.01, 0.05))]
+    cases = [("low $\\varepsilon_0$: " + _math("lambda 0.1, eps0 0.01"), ("paper", 0.1, 0.01)),
+             ("low $\\lambda$: " + _math("lambda 0.01, eps0 0.05"), ("paper", 0.01, 0.05))]
     reps = [(t, representative(ens.get(*p))) for t, p in cases]
     reps = [(t, r) for t, r in reps if r is not None and r.bt_dx_over_R is not None]
     if not reps:
@@ -597,21 +654,23 @@ def fig7(ens: Ensemble, path: Path) -> Path | None:
         _pattern(axes[i][0], r, f"{title}\n(a) pattern, seed {r.seed}; flagged events "
                                 f"{100 * r.flagged_share:.0f} %")
         dx = np.abs(r.bt_dx_over_R)
-        im = axes[i][1].imshow(dx, cmap="viridis", interpolation="nearest")
-        axes[i][1].set_title(f"(b) |dx/R| (max {dx.max():.3f})", fontsize=8)
+        nx, ny = r.size[0], r.size[1]
+        im = axes[i][1].imshow(dx, cmap="viridis", interpolation="nearest",
+                               extent=_extent(dx.shape, nx, ny))
+        axes[i][1].set_title(f"(b) $|\\Delta x|/R$ (max {dx.max():.3f})", fontsize=8)
         fig.colorbar(im, ax=axes[i][1], shrink=0.8)
         lim = float(np.max(np.abs(r.bt_dr_over_R))) or 1.0
         im = axes[i][2].imshow(r.bt_dr_over_R, cmap="RdBu_r", vmin=-lim, vmax=lim,
-                               interpolation="nearest")
-        axes[i][2].set_title(f"(c) dr/R, vertical throats (max |dr/R| {lim:.3f})", fontsize=8)
+                               interpolation="nearest",
+                               extent=_extent(r.bt_dr_over_R.shape, nx, ny))
+        axes[i][2].set_title(f"(c) $\\Delta r/R$, vertical throats (max {lim:.3f})", fontsize=8)
         fig.colorbar(im, ax=axes[i][2], shrink=0.8)
         for ax in axes[i][1:]:
-            ax.set_xticks([])
-            ax.set_yticks([])
-            ax.grid(False)
-    return _finish(fig, path, "Fig. 7: deformation at breakthrough (representative "
-                   "realisations; each panel its own colour scale; titles give the share of "
-                   "flagged events)")
+            _map_axes(ax, r)
+    return _finish(fig, path, f"Fig. 7: deformation at breakthrough, {_lattice(ens)}, "
+                   "representative realisations (titles give the share of flagged events)\n"
+                   "each panel its own colour scale, dimensionless; axes in pores, scale bar "
+                   "in grain radii R")
 
 
 # ------------------------------------------------------------------------ page

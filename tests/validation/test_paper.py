@@ -137,16 +137,21 @@ def test_verdict_rules(mean, sem, expected, flagged, verdict):
     assert v.verdict == verdict
 
 
-def test_published_paper_report_matches_its_published_summary():
-    """reports/paper_50: every breakthrough verdict's paired mean and SE follow from the
-    per-run rows of the summary.csv published beside it (the page and its data agree)."""
+@pytest.mark.parametrize("report", ["paper", "paper_50"])
+def test_published_paper_report_matches_its_published_summary(report):
+    """reports/paper (100 x 100) and reports/paper_50: every breakthrough verdict's paired
+    mean and SE follow from the per-run rows of the summary.csv published beside it (the
+    page and its data agree)."""
     import csv
     from pathlib import Path
 
-    folder = Path(__file__).resolve().parents[2] / "reports" / "paper_50"
+    folder = Path(__file__).resolve().parents[2] / "reports" / report
     blob = json.loads((folder / "paper.json").read_text())
     with open(folder / "summary.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
+    # the published sweeps are complete: 380 runs (sweeps/paper*.toml), none missing
+    assert len(rows) == 380 and all(r["complete"] == "true" for r in rows)
+    assert blob["runs"] == 380
 
     def label(r):
         if r["mechanics.model"] == "rigid":
@@ -188,3 +193,42 @@ def test_run_time_is_the_sum_of_the_runs_own_clocks(paper_report):
         assert blob["median"][model] == pytest.approx(float(np.median(times)), rel=1e-12, abs=0)
     from validation.paper import _duration
     assert f"run time {_duration(total)} summed over the 30 runs" in (out / "index.html").read_text()
+
+
+def _hand_run(lam, eps0, seed, s_bt, flagged=0.0):
+    from validation.paper import Run
+
+    empty = np.zeros(1)
+    options = {"grains.pressure_area_factor": 1.0, "mechanics.coupling": "after_event",
+               "drying.redistribution": True, "network.pore_volume": 0.0}
+    return Run("paper", lam, eps0, seed, s_bt, 1.0, 1.0, flagged, flagged, 0.0, empty, empty,
+               empty, None, None, None, None, options, (20, 20, 20))
+
+
+@pytest.mark.parametrize("flagged_end, expected_span", [
+    ("high", ("lambda 0.01, eps0 0.05", "lambda 0.3, eps0 0.05")),   # the high end moves in
+    ("low", ("lambda 0.03, eps0 0.05", "lambda 0.5, eps0 0.05")),    # the low end moves in
+    ("both", ("lambda 0.03, eps0 0.05", "lambda 0.3, eps0 0.05")),
+])
+def test_a_trend_on_flagged_ends_is_retried_on_the_widest_valid_span(flagged_end, expected_span):
+    # lambda series 0.01 .. 0.5 at eps0 0.05, S_BT falling with lambda in every seed; the
+    # flagged point(s) carry 10 % flagged events (> the 5 % rule). The retry must take the
+    # widest span whose ends are both valid, and compute its paired difference from the
+    # runs of those two points.
+    from validation.paper import Ensemble, trend
+
+    lams = [0.01, 0.03, 0.1, 0.3, 0.5]
+    bad = {"high": {0.5}, "low": {0.01}, "both": {0.01, 0.5}}[flagged_end]
+    runs = [_hand_run(lam, 0.05, s, 0.9 - lam + 0.01 * s, 0.1 if lam in bad else 0.0)
+            for lam in lams for s in range(4)]
+    ens = Ensemble(runs)
+    pts = [("paper", lam, 0.05) for lam in lams]
+    out = trend(ens, "5g", "lower lambda gives higher S_BT", "S_BT", "S_BT", pts[0], pts[-1],
+                +1, pts[1:-1])
+    assert [v.verdict for v in out] == ["outside validity", "reproduced"]
+    retry = out[1]
+    assert (retry.low, retry.high) == expected_span
+    lo, hi = (float(x.split(",")[0].split()[1]) for x in expected_span)
+    assert retry.mean == pytest.approx(hi - lo, rel=1e-12, abs=0) and retry.pairs == 4
+    # a plateau statement (expected 0) is never retried: its span is the paper's
+    assert len(trend(ens, "5g", "plateau", "S_BT", "S_BT", pts[0], pts[-1], 0, pts[1:-1])) == 1
