@@ -788,6 +788,17 @@ def run_time_text(times: dict[str, Any]) -> str:
             f"(median per run: {medians})")
 
 
+def verdict_markdown(verdicts: list[dict[str, Any]]) -> str:
+    """The verdicts of a ``paper.json`` as the README's Markdown table (one row each)."""
+    lines = ["| Fig. | the paper says | compared | paired difference (pairs) | flagged | verdict |",
+             "|---|---|---|---|---|---|"]
+    for v in verdicts:
+        lines.append(f"| {v['figure']} | {v['statement']} | {v['quantity']}: {v['low']} minus "
+                     f"{v['high']} | {v['mean']:+.3f} +- {v['sem']:.3f} ({v['pairs']}) | "
+                     f"{100 * v['flagged']:.0f} % | {v['verdict']} |")
+    return "\n".join(lines)
+
+
 def _json_default(x):
     if isinstance(x, (np.floating, np.integer)):
         return x.item()

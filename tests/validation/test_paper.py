@@ -232,3 +232,15 @@ def test_a_trend_on_flagged_ends_is_retried_on_the_widest_valid_span(flagged_end
     assert retry.mean == pytest.approx(hi - lo, rel=1e-12, abs=0) and retry.pairs == 4
     # a plateau statement (expected 0) is never retried: its span is the paper's
     assert len(trend(ens, "5g", "plateau", "S_BT", "S_BT", pts[0], pts[-1], 0, pts[1:-1])) == 1
+
+
+@pytest.mark.parametrize("report", ["paper", "paper_50"])
+def test_readme_verdict_tables_are_the_published_ones(report):
+    # README "Reproducing the paper" prints each published report's verdicts; they must be
+    # the report's paper.json as validation.paper.verdict_markdown renders it, row for row
+    from pathlib import Path
+    from validation.paper import verdict_markdown
+
+    root = Path(__file__).resolve().parents[2]
+    blob = json.loads((root / "reports" / report / "paper.json").read_text())
+    assert verdict_markdown(blob["verdicts"]) in (root / "README.md").read_text()
