@@ -717,6 +717,8 @@ def build_paper(sweep_dir: str | Path, out_dir: str | Path, command: str = "",
         more, _, more_notes = read_sweep(folder)
         pooled += more
         notes += [f"{folder}: {n}" for n in more_notes]
+        notes.append(f"--sensitivity {folder}: {len(more)} complete runs"
+                     + run_time_text(run_times(more)))
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     ens = Ensemble(runs)

@@ -210,10 +210,11 @@ def _figure(variants: list[Variant], rows: dict[str, list[dict]], size: tuple[in
     for ax, (_, name) in zip(axes, QUANTITIES):
         ax.axhline(0.0, color="0.3", lw=0.8)
         ax.set_xticks(range(len(POINTS)), names, fontsize=7)
-        ax.set_ylabel(symbols[name] + " (deformable - rigid, same seed)")
+        ax.set_ylabel(symbols[name] + " (–), deformable minus rigid, same seed", fontsize=8)
     axes[0].legend(fontsize=7, loc="best")
     fig.suptitle(f"Sensitivity to the paper's open choices, {size[0]} x {size[1]} pores: paired "
-                 "differences against rigid, mean +- SE (hollow: > 5 % of the events flagged)",
+                 "differences against rigid, mean ± SE (hollow: > 5 % of the events flagged; "
+                 "$\\tilde t = t/t_0$, $\\tilde e = e/e_0$)",
                  fontsize=9)
     fig.savefig(path)
     plt.close(fig)
@@ -276,3 +277,24 @@ def to_json(study: Study) -> dict[str, Any]:
             "notes": study.notes,
             "points": [list(p) for p in POINTS]}
 
+
+
+def trends_markdown(sensitivity: dict[str, Any]) -> str:
+    """The trend table of a ``paper.json`` sensitivity section as Markdown: one row per
+    trend (a "within validity" retry in its own row), one column per variant; each cell the
+    paired difference (mean +- SE), its verdict and, outside validity, the flagged share."""
+    variants = sensitivity["variants"]
+    heads = [v["label"].split(", ")[0] for v in variants]
+    rows: dict[tuple[str, str], dict[int, str]] = {}
+    for k, v in enumerate(variants):
+        for t in v["trends"]:
+            cell = f"{t['mean']:+.3f} +- {t['sem']:.3f}: {t['verdict']}"
+            if t["verdict"] == "outside validity":
+                cell += f" ({100 * t['flagged']:.0f} %)"
+            rows.setdefault((t["figure"], t["statement"]), {})[k] = cell
+    lines = ["| Fig. | trend | " + " | ".join(heads) + " |",
+             "|---|---|" + "---|" * len(heads)]
+    for (fig, statement), cells in rows.items():
+        lines.append(f"| {fig} | {statement} | "
+                     + " | ".join(cells.get(k, "") for k in range(len(heads))) + " |")
+    return "\n".join(lines)

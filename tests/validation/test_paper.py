@@ -244,3 +244,18 @@ def test_readme_verdict_tables_are_the_published_ones(report):
     root = Path(__file__).resolve().parents[2]
     blob = json.loads((root / "reports" / report / "paper.json").read_text())
     assert verdict_markdown(blob["verdicts"]) in (root / "README.md").read_text()
+
+
+def test_readme_sensitivity_table_is_the_published_one():
+    # README "Sensitivity to the pressure area at 100 x 100" prints the trend table of
+    # reports/paper's sensitivity section as validation.sensitivity.trends_markdown renders it
+    from pathlib import Path
+    from validation.sensitivity import trends_markdown
+
+    root = Path(__file__).resolve().parents[2]
+    blob = json.loads((root / "reports" / "paper" / "paper.json").read_text())
+    labels = [v["label"].split(", ")[0] for v in blob["sensitivity"]["variants"]]
+    assert labels == ["A_p = R^2", "A_p = 1.5 R^2", "A_p = 2 R^2", "A_p = pi R^2"]
+    for v in blob["sensitivity"]["variants"]:       # 20 realisations at every study point
+        assert [p["n"] for p in v["points"]] == [20] * 5
+    assert trends_markdown(blob["sensitivity"]) in (root / "README.md").read_text()
