@@ -156,10 +156,8 @@ def _write_dem(g: h5py.Group, dem: DemEquilibrium, case: Case) -> None:
     _attrs(g, {f"eq7_{k}": v for k, v in case.eq7_dem.get(dem.kind, {}).items()})
     _attrs(g, case.dem_model.get(dem.kind, {}))
     if dem.kind == "chains" and case.undetermined is not None:
-        u = case.undetermined
-        _attrs(g, dict(undetermined_components=u.components,
-                       tied_open_bonds=int(np.count_nonzero(u.overlap_horizontal)
-                                           + np.count_nonzero(u.overlap_vertical))))
+        _attrs(g, dict(undetermined_components=case.undetermined.components,
+                       tied_open_bonds=case.undetermined.tied_bonds))
     runs = g.create_group("runs")
     for name, run in dem.runs.items():
         _attrs(runs.create_group(name), run_attrs(run, dem.tolerances[name]))

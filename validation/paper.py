@@ -557,10 +557,11 @@ def _pattern(ax, run: Run, title: str):
     _map_axes(ax, run)
 
 
-def _map_axes(ax, run: Run, bar: bool = True):
+def _map_axes(ax, run: Run):
     """Axes in pores (ticks at 0, half and the full size) and a scale bar in grain radii
     R on a map of ``run``'s lattice (pore (i, j) drawn at x = i, depth j)."""
     from .figures import scale_bar
+    from .render import draw_scale_bar
 
     nx, ny = run.size[0], run.size[1]
     x0, x1, y1, y0 = ax.images[0].get_extent() if ax.images else (0, nx, ny, 0)
@@ -570,15 +571,7 @@ def _map_axes(ax, run: Run, bar: bool = True):
     ax.set_ylim(y1, y0)
     ax.tick_params(labelsize=7, length=2, pad=1)
     ax.grid(False)
-    if bar:
-        length, _ = scale_bar(nx, run.spacing_over_R / 2.0, 1.0)
-        x0, y0 = 0.06 * nx, 0.92 * ny
-        for colour, width in (("white", 4.5), ("black", 2.5)):
-            ax.plot([x0, x0 + length], [y0, y0], color=colour, lw=width,
-                    solid_capstyle="butt")
-        ax.text(x0 + length / 2, y0 - 0.03 * ny, f"{length * run.spacing_over_R:g} R",
-                ha="center", va="bottom", fontsize=7,
-                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
+    draw_scale_bar(ax, (0.0, 0.0, nx, ny), *scale_bar(nx, run.spacing_over_R / 2.0, 1.0))
 
 
 def _extent(shape, nx: int, ny: int) -> tuple[float, float, float, float]:

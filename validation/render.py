@@ -155,6 +155,21 @@ def render_field(mesh, cmap, norm, extent, arrows=None, lines=(), nan_colour="#e
     return img
 
 
+def draw_scale_bar(ax, extent, length, text):
+    """A scale bar of ``length`` (data units) labelled ``text`` in the lower left of a map
+    drawn over ``extent`` = (x0, y0, width, height) with depth downwards; returns its
+    artists."""
+    x0, y0, w, h = extent
+    xs = x0 + 0.06 * w
+    yb = -(y0 - h) - 0.06 * h
+    a1, = ax.plot([xs, xs + length], [yb, yb], color="white", lw=4.5, solid_capstyle="butt")
+    a2, = ax.plot([xs, xs + length], [yb, yb], color="black", lw=2.5, solid_capstyle="butt")
+    a3 = ax.text(xs + length / 2.0, yb - 0.025 * h, text, ha="center", va="bottom",
+                 fontsize=8, color="black",
+                 bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
+    return [a1, a2, a3]
+
+
 @dataclass
 class Panel:
     name: str
@@ -235,7 +250,7 @@ class Sheet:
         ax.xaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
         ax.yaxis.set_major_locator(MaxNLocator(nbins=5, integer=True))
         ax.set_title(title)
-        overlays = self._scalebar(ax, extent, *scale) if scale is not None else []
+        overlays = draw_scale_bar(ax, extent, *scale) if scale is not None else []
         p = Panel(name, "field", title, group, tuple(norm_limits(norm)), ax)
         p.overlays = overlays
         v = np.asarray(mesh.cell_data["v"], dtype=float)
@@ -254,17 +269,6 @@ class Sheet:
         self.panels.append(p)
         return p
 
-    @staticmethod
-    def _scalebar(ax, extent, length, text):
-        x0, y0, w, h = extent
-        xs = x0 + 0.06 * w
-        yb = -(y0 - h) - 0.06 * h
-        a1, = ax.plot([xs, xs + length], [yb, yb], color="white", lw=4.5, solid_capstyle="butt")
-        a2, = ax.plot([xs, xs + length], [yb, yb], color="black", lw=2.5, solid_capstyle="butt")
-        a3 = ax.text(xs + length / 2.0, yb - 0.025 * h, text, ha="center", va="bottom",
-                fontsize=8, color="black",
-                bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="none", alpha=0.8))
-        return [a1, a2, a3]
 
     def pattern(self, row, col, liquid, front_depth, title, name, scale=None):
         """Air (black) and liquid (white) pores with the drying-front line (red)."""

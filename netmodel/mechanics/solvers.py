@@ -399,6 +399,12 @@ class ChainIndeterminacy:
         return int(np.count_nonzero(self.displacement))
 
     @property
+    def tied_bonds(self) -> int:
+        """Number of tied open bonds whose individual overlaps are free."""
+        return int(np.count_nonzero(self.overlap_horizontal)
+                   + np.count_nonzero(self.overlap_vertical))
+
+    @property
     def unique(self) -> bool:
         return self.components == 0
 

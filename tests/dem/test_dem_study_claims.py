@@ -57,14 +57,13 @@ def check_range(values, low, high):
 
 @functools.lru_cache(maxsize=None)
 def study_cases():
-    """{case name: (lattice DEM status, chain DEM status, lattice DEM attrs,
+    """{case name: (lattice DEM status, chain DEM attrs, lattice DEM attrs,
     {solver: attrs})} of the committed study, read once."""
     out = {}
     with h5py.File(STUDY, "r") as h5:
         for name, g in h5["cases"].items():
             solvers = {s: dict(g["netmodel"][s].attrs) for s in g["netmodel"]}
-            out[name] = (str(g["dem_lattice"].attrs["status"]),
-                         str(g["dem_chains"].attrs["status"]),
+            out[name] = (str(g["dem_lattice"].attrs["status"]), dict(g["dem_chains"].attrs),
                          dict(g["dem_lattice"].attrs), solvers)
     return out
 
@@ -89,7 +88,7 @@ def test_one_taylor_increment_against_chain_dem():
     one, orders = [], []
     for _, chains, _, s in cases.values():
         keys = ("paper_s1", "paper_s4", "paper_s16")
-        if chains != "converged" or not all(k in s for k in keys):
+        if str(chains["status"]) != "converged" or not all(k in s for k in keys):
             continue
         if any(s[k]["fallbacks"] for k in keys):
             continue
@@ -112,13 +111,11 @@ def test_chain_exact_against_chain_dem():
     cases = study_cases()
     errs = []
     floating = {}
-    with h5py.File(STUDY, "r") as h5:
-        for name, (_, chains, _, s) in cases.items():
-            assert chains == "converged", name
-            errs.append(s["chain_exact"]["chains_displacement_max"])
-            n = int(h5["cases"][name]["dem_chains"].attrs["undetermined_components"])
-            if n:
-                floating[name] = n
+    for name, (_, chains, _, s) in cases.items():
+        assert str(chains["status"]) == "converged", name
+        errs.append(s["chain_exact"]["chains_displacement_max"])
+        if int(chains["undetermined_components"]):
+            floating[name] = int(chains["undetermined_components"])
     assert len(errs) == 16 and max(errs) < 1e-10
     check_range(errs, "3e-13", "1.1e-11")
     assert floating == {"drying_16x16_lambda0.01_eps0.01_seed0": 8,
