@@ -587,8 +587,11 @@ class DryingModel:
         ids 0); ``guess`` is the Newton warm start. The state is untouched."""
         s = self.state
         rmax = cluster_max_radius(owner, radius, s.n_ids)
-        c = cluster_curvature(deficit, owner, radius, s.n_ids, rmax=rmax, guess=guess)
         single = (s.n_pores == 1) & (rmax > 0)
+        # a single pore's curvature is set below: no solve for it (a zero deficit is no
+        # solve; each cluster's solve is independent of the others')
+        c = cluster_curvature(np.where(single, 0.0, deficit), owner, radius, s.n_ids,
+                              rmax=rmax, guess=guess)
         c = np.where(single, 2.0 / np.where(rmax > 0, rmax, 1.0), c)
         return np.where(s.alive, c, 0.0)
 

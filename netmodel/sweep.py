@@ -36,6 +36,7 @@ import io
 import itertools
 import json
 import math
+import os
 import re
 import subprocess
 import sys
@@ -299,10 +300,29 @@ def run_command(scene_path: str, out_path: str) -> list[str]:
             "--overwrite"]
 
 
+#: thread-pool sizes of the numerical libraries (OpenBLAS, OpenMP, MKL) that a run is
+#: given unless the environment already sets them: the runs of a sweep go in parallel, one
+#: per core, and a run's own BLAS threads would only compete with the other runs (two
+#: concurrent 100 x 100 rigid runs on 2 cores: 0.95x the wall time with one thread each,
+#: median of 8 pairs, benchmarks/sweep_threads.py; 60 x 60 `paper` runs: no difference)
+RUN_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
+
+def run_environment(environ=None) -> dict[str, str]:
+    """The environment of one run: ``environ`` (default this process's) with each of
+    RUN_THREAD_VARIABLES set to 1 where it is not set (a value the user set is kept)."""
+    env = dict(os.environ if environ is None else environ)
+    for name in RUN_THREAD_VARIABLES:
+        env.setdefault(name, "1")
+    return env
+
+
 def run_task(command: list[str]) -> tuple[int, str, str]:
     """Run one command in its own process: (exit code, stdout, stderr). This is what a Dask
-    worker executes, so a run that crashes takes no worker state with it."""
-    proc = subprocess.run(command, capture_output=True, text=True, check=False)
+    worker executes, so a run that crashes takes no worker state with it; the run gets
+    the worker's environment with single-threaded numerical libraries (run_environment)."""
+    proc = subprocess.run(command, capture_output=True, text=True, check=False,
+                          env=run_environment())
     return proc.returncode, proc.stdout, proc.stderr
 
 
@@ -328,7 +348,7 @@ class LocalPool:
             if self._stopping:
                 return Outcome(name, -1, "", "not started")
             proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                    text=True, start_new_session=True)
+                                    text=True, start_new_session=True, env=run_environment())
             self._procs[name] = proc
         out, err = proc.communicate()
         with self._lock:

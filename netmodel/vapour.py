@@ -341,11 +341,21 @@ class _KeptOrder:
 
     def matrix(self, lattice_data: np.ndarray) -> sp.csc_matrix:
         """The lower triangle of A in the kept order, values from ``lattice_data``."""
+        return self.csc(lattice_data[self.entry[self.start:]])
+
+    def csc(self, data: np.ndarray) -> sp.csc_matrix:
+        """The lower triangle of A in the kept order with ``data`` per stored entry."""
         n_air = 2 * self.n - self.first
-        indptr = self.column_start[self.first:2 * self.n + 1] - self.start
-        return sp.csc_matrix((lattice_data[self.entry[self.start:]],
-                              self.rows[self.start:] - self.first, indptr),
+        return sp.csc_matrix((data, self.rows[self.start:] - self.first, self.indptr()),
                              shape=(n_air, n_air))
+
+    def indptr(self) -> np.ndarray:
+        """Column pointers of the stored entries (the kept order's CSC ``indptr``)."""
+        return self.column_start[self.first:2 * self.n + 1] - self.start
+
+    def stored_entries(self) -> np.ndarray:
+        """The lattice-pattern entry of every stored entry, in CSC order."""
+        return self.entry[self.start:]
 
 
 class IncrementalVapour:
@@ -407,6 +417,8 @@ class IncrementalVapour:
         #: CHOLMOD's kept elimination order (None: SuperLU)
         self._kept = _KeptOrder(self._lattice_indptr, self._pattern[2], n) \
             if uses_cholmod(backend) else None
+        if self._kept is not None:
+            self._build_direct_values()
         #: exact deformable runs: the radii move every event and each set_radii renews the
         #: factor, so an emptied pore only marks it stale (set by the first set_radii)
         self._radii_renew = False
@@ -427,12 +439,16 @@ class IncrementalVapour:
         (l = a) on its air side's diagonal.
         """
         u, w = self.t_u[throats], self.t_w[throats]
-        g = self.prefactor * np.pi * radius[throats] ** 2 / (2.0 * self.network.a)
+        g = self._link_conductance(radius[throats])
         au, aw = air[u], air[w]
         if liquid_node >= 0:
             au &= u != liquid_node
             aw &= w != liquid_node
         return u, w, g, au & aw, au & ~aw, ~au & aw
+
+    def _link_conductance(self, radius: np.ndarray) -> np.ndarray:
+        """g = rho_v_sat D pi r^2 / (2a) (kg/s per unit psi) of throats of radius r (m)."""
+        return self.prefactor * np.pi * radius ** 2 / (2.0 * self.network.a)
 
     def _contributions(self, throats, air, radius, liquid_node: int = -1):
         """The non-zero matrix entries (rows, cols, values) of ``throats`` (see
@@ -453,16 +469,17 @@ class IncrementalVapour:
         """
         liquid_flat = liquid.ravel().copy()
         air = self._node_air(liquid_flat)
-        values = self._lattice_values(air, radius)
         if self._kept is not None:
-            kept = self._kept_order(air, values)
-            self.factor = _Factor(kept.matrix(values), "cholmod", ordering="natural")
+            kept = self._kept_order(air, radius)
+            self.factor = _Factor(kept.csc(self._kept_values(air, radius)), "cholmod",
+                                  ordering="natural")
             air_nodes = kept.order
             compact = self._numbering(air_nodes)
         else:
             air_nodes = np.flatnonzero(air)
             compact = self._numbering(air_nodes)
-            self.factor = _Factor(self._air_matrix(air, values, compact), self.backend)
+            self.factor = _Factor(self._air_matrix(air, self._lattice_values(air, radius),
+                                                   compact), self.backend)
         self.backend_name = self.factor.name
         self.factorisations += 1
         self._compact, self._air_nodes = compact, air_nodes
@@ -499,9 +516,9 @@ class IncrementalVapour:
         compact[nodes] = np.arange(nodes.size)
         return compact
 
-    def _kept_order(self, air: np.ndarray, values: np.ndarray) -> _KeptOrder:
+    def _kept_order(self, air: np.ndarray, radius: np.ndarray) -> _KeptOrder:
         """The elimination order for air set ``air``: the kept one with the unknowns that
-        became air put in front, or AMD's for this matrix (lattice ``values``) after
+        became air put in front, or AMD's for this matrix (radii ``radius``, m) after
         ORDER_RENEW_AFTER of them, before the first ordering, or when an ordered unknown
         is no longer air."""
         kept = self._kept
@@ -513,7 +530,8 @@ class IncrementalVapour:
         from sksparse.cholmod import analyze
 
         air_nodes = np.flatnonzero(air)
-        matrix = self._air_matrix(air, values, self._numbering(air_nodes))
+        matrix = self._air_matrix(air, self._lattice_values(air, radius),
+                                  self._numbering(air_nodes))
         kept.renew(air_nodes[analyze(matrix, mode="simplicial").P()])
         return kept
 
@@ -529,6 +547,64 @@ class IncrementalVapour:
         self._pattern = (inverse, rows, unique % n)
         self._values = np.concatenate([np.zeros(4 * len(u)), self._bl[2]])
         self._lattice_indptr = np.searchsorted(rows, np.arange(n + 1))
+
+    def _build_direct_values(self) -> None:
+        """Tables for :meth:`_kept_values`: each unknown's throats in the order in which
+        the lattice pattern sums its diagonal (those it is the first end of, by throat
+        number, then those it is the second end of; padded with a throat number past the
+        last, whose conductance is 0; (4, n), slot by unknown), the unknown at each one's
+        other end, the condensed
+        BL block's diagonal, and per lattice-pattern entry where an off-diagonal value
+        comes from: throat t (-g_t), BL entry b (its constant), or nothing (a diagonal)."""
+        n, u, w = self.n, self.t_u, self.t_w
+        n_throats = len(u)
+        ends, others = np.concatenate([u, w]), np.concatenate([w, u])
+        throats = np.concatenate([np.arange(n_throats)] * 2)
+        order = np.argsort(ends, kind="stable")
+        ends, others, throats = ends[order], others[order], throats[order]
+        slot = np.arange(ends.size) - np.searchsorted(ends, ends)
+        self._diag_throat = np.full((4, n), n_throats, dtype=np.int64)
+        self._diag_other = np.zeros((4, n), dtype=np.int64)
+        self._diag_throat[slot, ends] = throats
+        self._diag_other[slot, ends] = others
+        bl_r, bl_c, bl_v = self._bl
+        self._bl_diagonal = np.zeros(n)
+        self._bl_diagonal[bl_r[bl_r == bl_c]] = bl_v[bl_r == bl_c]
+        inverse, rows, _ = self._pattern
+        n_bl = len(bl_v)
+        self._no_source = n_throats + n_bl  #: a zero at the end of the sources
+        source = np.full(len(rows), self._no_source, dtype=np.int64)
+        source[inverse[:n_throats]] = np.arange(n_throats)
+        source[inverse[n_throats:2 * n_throats]] = np.arange(n_throats)
+        off = bl_r != bl_c
+        source[inverse[4 * n_throats:][off]] = n_throats + np.flatnonzero(off)
+        self._entry_source = source
+
+    def _kept_values(self, air: np.ndarray, radius: np.ndarray) -> np.ndarray:
+        """The kept factor's stored entries (CHOLMOD, in its CSC order) for occupancy
+        ``air`` and radii ``radius`` (m), written straight from the throat conductances.
+
+        The same numbers as :meth:`_lattice_values` gathered through the kept order, bit
+        for bit (the diagonal summed in the same order; tested), at the cost of the air
+        unknowns instead of every lattice entry. A stored entry joins two air unknowns,
+        so an off-diagonal one is -g of its throat (or a BL constant); a diagonal one sums
+        g per throat to an air neighbour and 2g per meniscus (l = a).
+        """
+        kept = self._kept
+        g = self._link_conductance(radius)
+        sources = np.concatenate([-g, self._bl[2], [0.0]])
+        data = sources.take(self._entry_source.take(kept.stored_entries()))
+        # the diagonal of every unknown (contiguous gathers beat a gather of table rows):
+        # per throat g (air neighbour) or 2g (meniscus), exactly as 2 - air is 1 or 2
+        c = np.append(g, 0.0).take(self._diag_throat)
+        c *= 2.0 - air.take(self._diag_other)
+        diagonal = c[0] + c[1]
+        diagonal += c[2]
+        diagonal += c[3]
+        diagonal += self._bl_diagonal
+        # a column's first stored entry is its diagonal
+        data[kept.indptr()[:-1]] = diagonal.take(kept.order)
+        return data
 
     def _lattice_values(self, air: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """The values of A in the lattice pattern for occupancy ``air`` and radii

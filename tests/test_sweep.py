@@ -313,3 +313,24 @@ def test_a_file_written_before_a_key_existed_still_counts_as_complete(tmp_path):
                                                       "pressure_area_factor = 2.0\n")
     proc = run_cli("sweep", str(path), "--out", str(out), timeout=300)
     assert proc.returncode == 0 and "(1 run now, 3 already done" in proc.stdout, proc.stdout
+
+
+# ------------------------------------------------------------ run environment
+_PRINT_THREADS = [sys.executable, "-c", "import os; print(' '.join(os.environ.get(n, '-') "
+                  "for n in ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')))"]
+
+
+def test_a_run_gets_single_threaded_libraries_unless_the_user_set_them(monkeypatch):
+    """Runs of a sweep go in parallel, one per core: each run's environment pins the BLAS /
+    OpenMP / MKL thread pools to 1 (their threads would compete with the other runs), but
+    a value the user exported is passed on as it is. Both ways a run starts (the local
+    pool and the Dask task) read it from the environment of the process that starts it."""
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    monkeypatch.setenv("OMP_NUM_THREADS", "3")
+    outcomes = []
+    sw.LocalPool(1).run([("probe", _PRINT_THREADS)], outcomes.append)
+    assert [(o.code, o.stdout.split()) for o in outcomes] == [(0, ["1", "3", "1"])]
+    code, out, _ = sw.run_task(_PRINT_THREADS)
+    assert (code, out.split()) == (0, ["1", "3", "1"])
+    assert sw.run_environment({"OPENBLAS_NUM_THREADS": "2"})["OPENBLAS_NUM_THREADS"] == "2"
