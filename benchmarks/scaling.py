@@ -5,7 +5,10 @@
 Runs ``python -m netmodel run`` (n x n pores, n BL rows, lambda 0.1, seed 0, to
 breakthrough) for each size and model as a separate process, and prints the whole-command
 wall time, the events, the peak resident memory of the process (``ru_maxrss`` of the child)
-and the exponent of a least-squares fit of log(time) against log(pores), per model.
+and the exponent of a least-squares fit of log(time) against log(pores), per model: over
+all sizes, and over the sizes of 100 x 100 and more, where start-up (about 0.5 s) no longer
+dominates. The number of events to breakthrough depends on the realisation (seed 0 here),
+so the time per event is printed too, with its own fit.
 """
 
 from __future__ import annotations
@@ -41,19 +44,29 @@ def main() -> None:
     args = ap.parse_args()
     import netmodel
 
-    print(f"{'model':>8} {'pores':>11} {'events':>7} {'wall s':>8} {'peak RSS MB':>12}")
+    print(f"{'model':>8} {'pores':>11} {'events':>7} {'wall s':>8} {'ms/event':>9} "
+          f"{'peak RSS MB':>12}")
     with tempfile.TemporaryDirectory() as tmp:
         for model in args.models:
-            pores, walls = [], []
+            pores, walls, per_event = [], [], []
             for n in args.sizes:
                 out = os.path.join(tmp, f"{model}_{n}.h5")
                 wall, rss = run(n, model, out)
                 events = netmodel.load(out).events
                 pores.append(n * n)
                 walls.append(wall)
-                print(f"{model:>8} {n:>5} x {n:<4} {events:>7d} {wall:>8.2f} {rss:>12.0f}")
-            slope = np.polyfit(np.log(pores), np.log(walls), 1)[0]
-            print(f"{model:>8} time ~ pores^{slope:.2f} over {args.sizes}")
+                per_event.append(wall / max(events, 1))
+                print(f"{model:>8} {n:>5} x {n:<4} {events:>7d} {wall:>8.2f} "
+                      f"{1e3 * per_event[-1]:>9.3f} {rss:>12.0f}")
+            for label, keep in (("all sizes", [True] * len(pores)),
+                                (">= 100 x 100", [p >= 100 * 100 for p in pores])):
+                if sum(keep) < 2:
+                    continue
+                x = np.log(np.array(pores)[keep])
+                fit_time = np.polyfit(x, np.log(np.array(walls)[keep]), 1)[0]
+                fit_event = np.polyfit(x, np.log(np.array(per_event)[keep]), 1)[0]
+                print(f"{model:>8} {label}: time ~ pores^{fit_time:.2f}, "
+                      f"time per event ~ pores^{fit_event:.2f}")
 
 
 if __name__ == "__main__":

@@ -219,3 +219,32 @@ def test_kept_elimination_order_equals_its_rebuild_and_is_renewed():
     # were put in front (one per event here; besides the rebuild per record of this test)
     amd = checked["renewals"] - checked["events"]
     assert amd == res.events // (vapour.ORDER_RENEW_AFTER + 1) >= 1
+
+
+def test_kept_factor_entries_are_the_lattice_sums_bit_for_bit():
+    """CHOLMOD's factorised entries are written straight from the throat conductances
+    (IncrementalVapour._kept_values) instead of being summed over the lattice pattern and
+    gathered through the kept order: the two must be the same numbers bit for bit (the same
+    terms summed in the same order), at every event of a deformable run (radii moving,
+    menisci on both sides of throats, the BL block, single and renewed orders)."""
+    scene = small_scene(nx=20, ny=20, rows=20, seed=4, lam=0.3, mechanics__model="paper",
+                        grains__eps0=0.05, vapour__factorisation="cholmod")
+    model = DryingModel(scene)
+    checked = []
+
+    class Compare:
+        def on_advance(self, *a):
+            pass
+
+        def on_record(self, m, record):
+            v = m.vapour
+            v.psi(np.array([v.n - 1]))  # factorise this state
+            summed = v._kept.matrix(v._lattice_values(v.base_air, v.base_radius)).data
+            direct = v._kept_values(v.base_air, v.base_radius)
+            np.testing.assert_array_equal(direct, summed)
+            checked.append(int(np.count_nonzero(~v.base_air[:v.n_pores])))
+
+    model.observers.append(Compare())
+    res = model.run()
+    assert len(checked) == res.events + 1
+    assert checked[0] == 400 and checked[-1] < 400  # from saturated to partly dry
