@@ -171,8 +171,11 @@ def test_kept_elimination_order_equals_its_rebuild_and_is_renewed():
     """CHOLMOD's kept order: the lower triangle built by putting each new air unknown in
     front equals, array for array, the one rebuilt from scratch for the same order (what a
     resumed run factorises, so resume stays bitwise); the order is renewed by AMD after
-    ORDER_RENEW_AFTER unknowns; and the matrix it hands to CHOLMOD is the lower triangle
-    of A, permuted: the same entries as the full symmetric air matrix."""
+    ORDER_RENEW_AFTER unknowns; the matrix it hands to CHOLMOD is the lower triangle of A,
+    permuted: the same entries as the full symmetric air matrix; and the entries the engine
+    writes straight from the throat conductances (IncrementalVapour._kept_values) are the
+    lattice sums bit for bit, at every event of this deformable run (radii moving, menisci
+    on both sides of throats, the BL block, kept and renewed orders)."""
     import netmodel.vapour as vapour
 
     scene = small_scene(nx=20, ny=20, rows=20, seed=4, lam=0.3, mechanics__model="paper",
@@ -199,6 +202,9 @@ def test_kept_elimination_order_equals_its_rebuild_and_is_renewed():
             a, b = kept.matrix(values), rebuilt.matrix(values)
             for name in ("indptr", "indices", "data"):
                 np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+            # the entries the engine factorises, written straight from the conductances:
+            # the same terms summed in the same order as the lattice sums, bit for bit
+            np.testing.assert_array_equal(v._kept_values(v.base_air, v.base_radius), a.data)
             # A on the air unknowns, numbered as in the factor, from the lattice entries
             _, rows, cols = v._pattern
             air = v.base_air[rows] & v.base_air[cols]
@@ -220,31 +226,3 @@ def test_kept_elimination_order_equals_its_rebuild_and_is_renewed():
     amd = checked["renewals"] - checked["events"]
     assert amd == res.events // (vapour.ORDER_RENEW_AFTER + 1) >= 1
 
-
-def test_kept_factor_entries_are_the_lattice_sums_bit_for_bit():
-    """CHOLMOD's factorised entries are written straight from the throat conductances
-    (IncrementalVapour._kept_values) instead of being summed over the lattice pattern and
-    gathered through the kept order: the two must be the same numbers bit for bit (the same
-    terms summed in the same order), at every event of a deformable run (radii moving,
-    menisci on both sides of throats, the BL block, single and renewed orders)."""
-    scene = small_scene(nx=20, ny=20, rows=20, seed=4, lam=0.3, mechanics__model="paper",
-                        grains__eps0=0.05, vapour__factorisation="cholmod")
-    model = DryingModel(scene)
-    checked = []
-
-    class Compare:
-        def on_advance(self, *a):
-            pass
-
-        def on_record(self, m, record):
-            v = m.vapour
-            v.psi(np.array([v.n - 1]))  # factorise this state
-            summed = v._kept.matrix(v._lattice_values(v.base_air, v.base_radius)).data
-            direct = v._kept_values(v.base_air, v.base_radius)
-            np.testing.assert_array_equal(direct, summed)
-            checked.append(int(np.count_nonzero(~v.base_air[:v.n_pores])))
-
-    model.observers.append(Compare())
-    res = model.run()
-    assert len(checked) == res.events + 1
-    assert checked[0] == 400 and checked[-1] < 400  # from saturated to partly dry
