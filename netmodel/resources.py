@@ -3,7 +3,8 @@
 ``python -m netmodel run`` refuses a scene whose estimate exceeds the machine's memory
 (or ``--max-memory``) with one line that gives the estimate. The estimate is an upper
 bound measured on this code (peak resident memory, Python 3.11, numpy 2, CHOLMOD):
-1.3-1.4x the peak of whole 100 x 100 and 200 x 200 runs; its terms were fitted to model
+1.2x the peak of whole 100 x 100 and 200 x 200 rigid runs, 1.1x that of a 100 x 100
+`paper` run; its terms were fitted to model
 builds and all-air factorisations of 10^4 .. 3.6 x 10^5 pores and of boundary layers up to
 6000 cells wide.
 
@@ -11,8 +12,8 @@ Its terms (bytes), for n = nx * ny pores:
 
 - :data:`BASE`: the interpreter and the imported libraries;
 - :data:`PER_PORE`: the engine's arrays (topologies, radii, occupancy, clusters, interface);
-- drying runs: the vapour solver's low-rank update columns (8 bytes x 192 per unknown),
-  its sparse Cholesky factor (~ 60 log2(n) bytes per unknown for the 2-D lattice), the
+- drying runs: the vapour solver's sparse Cholesky factor (~ 60 log2(n) bytes per unknown
+  for the 2-D lattice; its low-rank update keeps only two 192 x 192 blocks), the
   dense condensed boundary layer (:data:`PER_BL_CELL_PAIR` x nx^2), the event records
   (:data:`PER_EVENT`, at most n events) and the snapshots;
 - mechanics: :data:`MECHANICS_PER_PORE` per model (newton_2d keeps a sparse 2-D tangent
@@ -33,8 +34,6 @@ KiB, MiB, GiB, TiB = 1 << 10, 1 << 20, 1 << 30, 1 << 40
 
 BASE = 100 * MiB
 PER_PORE = 420
-#: the Woodbury columns W of :class:`netmodel.vapour.IncrementalVapour`: MAX_UPDATE doubles
-PER_UNKNOWN_UPDATE = 8 * 192
 #: bytes per unknown and log2(unknowns) of the sparse Cholesky factor
 FACTOR_PER_UNKNOWN_LOG = 60
 #: the condensed boundary layer: a dense nx x nx block, its index arrays, its factor
@@ -115,8 +114,7 @@ def estimate_memory(scene: dict) -> int:
     per_snapshot = SNAPSHOT_PER_PORE + (SNAPSHOT_MECHANICS_PER_PORE if deformable else 0)
     per_pore = (PER_PORE + mechanics + PER_EVENT + WRITE_PER_PORE
                 + snapshots * 2 * per_snapshot)  # kept, and again while written
-    vapour = unknowns * (PER_UNKNOWN_UPDATE + FACTOR_PER_UNKNOWN_LOG
-                         * max(1.0, math.log2(unknowns)))
+    vapour = unknowns * FACTOR_PER_UNKNOWN_LOG * max(1.0, math.log2(unknowns))
     return int(BASE + n * per_pore + vapour + PER_BL_CELL_PAIR * nx * nx)
 
 

@@ -372,9 +372,13 @@ class IncrementalVapour:
 
     where the column of W of an unknown that was a liquid pore in A0 is simply its unit
     vector (its row of A0 is the identity), so only unknowns that were already air need a
-    solve with the kept factor. psi is evaluated only where rates are needed (in front of
-    the menisci). The factor is renewed every ``refactor_every`` events, when S grows past
-    ``max_update`` unknowns, or when throat radii change (``set_radii``).
+    solve with the kept factor. W itself is not stored: each unknown's solve, when it joins
+    S, gives its column (and by symmetry its row) of G, and W z is one more solve per
+    evaluation (storing W, n x 192 doubles, cost more in strided writes and clearing than
+    that solve: 100 x 100 rigid to S = 0.05, 0.93x the wall time). psi is evaluated only
+    where rates are needed (in front of the menisci). The factor is renewed every
+    ``refactor_every`` events, when S grows past ``max_update`` unknowns, or when throat
+    radii change (``set_radii``).
 
     The answer equals a direct solve up to rounding (tested to 1e-12 relative on the
     meniscus rates of whole runs).
@@ -498,17 +502,19 @@ class IncrementalVapour:
         self.update_nodes: list[int] = []
         self.position = np.full(self.n, -1, dtype=np.int64)
         self._changes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
-        if not hasattr(self, "columns"):  #: W, column k for the k-th unknown of S; stored by
-            # rows, so that W at the front nodes (a gather of rows) reads contiguous memory.
-            # Columns past the update set are kept zero, so a new column only writes its
-            # non-zeros (clearing one strided column cost more than the solve that fills it)
-            self.columns = np.zeros((self.n, self.max_update))
+        if not hasattr(self, "_g"):
+            #: G = W[S] = E_S^T A0^-1 E_S (k x k, symmetric) in position order. W itself is
+            # never stored: a new unknown's solve gives its column of G at the unknowns
+            # already in S and, by symmetry, its row; W z is one more solve (see psi).
+            # Every entry of G that is read was written since the factorisation
+            self._g = np.zeros((self.max_update, self.max_update))
             self._d = np.zeros((self.max_update, self.max_update))
-        else:
-            self.columns[:, :self._columns_used] = 0.0
-        self._columns_used = 0
-        #: D = A - A0 on S x S (position order), accumulated from each change
-        self._d[:] = 0.0
+        else:  #: D = A - A0 on S x S (position order), accumulated from each change
+            self._d[:self._used, :self._used] = 0.0
+        self._used = 0
+        #: per unknown of S (position order), its row in the factor, or -1 for an unknown
+        #: that is liquid in A0 (whose column of W is its unit vector / liquid_diagonal)
+        self._s_row: list[int] = []
 
     def _numbering(self, nodes: np.ndarray) -> np.ndarray:
         """Per unknown, its place in ``nodes`` (-1 for the unknowns not in it)."""
@@ -644,21 +650,32 @@ class IncrementalVapour:
 
     # --------------------------------------------------------------- changes
     def _touch(self, nodes) -> None:
-        """Add unknowns to the update set S (with their column of W = A0^-1 E_S)."""
+        """Add unknowns to the update set S, with their row and column of G = W[S]
+        (W = A0^-1 E_S: one solve with the kept factor for an unknown that was air in A0;
+        the unit vector / liquid_diagonal for one that was a liquid row)."""
         for node in nodes:
             if self.position[node] >= 0:
                 continue
             k = len(self.update_nodes)
             self.position[node] = k
             self.update_nodes.append(int(node))
-            self._columns_used = k + 1
+            self._used = k + 1
+            g = self._g
             if self.base_air[node]:
+                row = int(self._compact[node])
                 e = np.zeros(self._air_nodes.size)
-                e[self._compact[node]] = 1.0
-                self.columns[self._air_nodes, k] = self.factor.solve(e)
+                e[row] = 1.0
+                solution = self.factor.solve(e)
                 self.solves += 1
+                self._s_row.append(row)
+                rows = np.asarray(self._s_row)
+                column = np.where(rows >= 0, solution[np.maximum(rows, 0)], 0.0)
             else:  # a liquid row of A0: A0^-1 e = e / liquid_diagonal
-                self.columns[node, k] = 1.0 / self.liquid_diagonal
+                self._s_row.append(-1)
+                column = np.zeros(k + 1)
+                column[k] = 1.0 / self.liquid_diagonal
+            g[:k + 1, k] = column
+            g[k, :k] = column[:k]
 
     def _due(self, extra: int) -> bool:
         """Is a refactorisation due (age, or the update would grow past max_update)?"""
@@ -755,7 +772,7 @@ class IncrementalVapour:
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
         """Rebuild the state of :meth:`checkpoint`: the same factor (the same matrix
-        factorised), the same columns of W and D, so later answers are identical bit for
+        factorised), the same G and D, so later answers are identical bit for
         bit to those of the solver that was saved."""
         net = self.network
         counters = dict(zip(self._COUNTERS, state["counters"].tolist()))
@@ -798,9 +815,26 @@ class IncrementalVapour:
             return base
         S = np.asarray(self.update_nodes)
         d = self._d[:k, :k]
-        w = self.columns[:, :k]
-        z = np.linalg.solve(np.eye(k) + d @ w[S], d @ self.psi0[S])
-        return base - w[nodes] @ z
+        z = np.linalg.solve(np.eye(k) + d @ self._g[:k, :k], d @ self.psi0[S])
+        # W z = A0^-1 E_S z at the nodes: one solve for the unknowns of S that were air in
+        # A0, z_j / liquid_diagonal at those that were liquid rows
+        rows = np.asarray(self._s_row)
+        air = rows >= 0
+        correction = np.zeros(len(nodes))
+        if air.any():
+            rhs = np.zeros(self._air_nodes.size)
+            rhs[rows[air]] = z[air]
+            solution = self.factor.solve(rhs)
+            self.solves += 1
+            at = self._compact[nodes]
+            found = at >= 0
+            correction[found] = solution[at[found]]
+        if not air.all():
+            at = self.position[nodes]
+            liquid_member = at >= 0
+            liquid_member[liquid_member] = ~air[at[liquid_member]]
+            correction[liquid_member] += z[at[liquid_member]] / self.liquid_diagonal
+        return base - correction
 
     def front_psi(self, menisci: Menisci) -> np.ndarray:
         """psi in front of every meniscus (the air pore or BL cell it faces)."""
