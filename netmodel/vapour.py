@@ -701,10 +701,40 @@ class IncrementalVapour:
             self._stale = True
             return
         self._pending.extend([pore, *others.tolist()])
-        # the pore's throats with the pore liquid (before) and air (after), and its liquid
-        # row (liquid_diagonal * identity) gone
-        self._record_change(throats, self.radius, pore,
-                            (np.array([pore]), np.array([pore]), np.array([-self.liquid_diagonal])))
+        self._changes.append(self._emptied_change(pore, throats))
+
+    def _emptied_change(self, pore: int, throats: np.ndarray):
+        """The change of A when liquid pore ``pore`` empties, its ``throats`` keeping the
+        radii of the current matrix: the pore's throats with it air (after) minus with it
+        liquid (before), and its liquid row (liquid_diagonal * identity) gone.
+
+        (rows, cols, values) in the order in which :meth:`_record_change` lists them
+        (every term of one throat kind, throat by throat, then the next kind), so that D
+        sums each entry's terms in the same order, bit for bit (tested); built in plain
+        Python, because numpy's per-call cost dominates on <= 4 throats.
+        """
+        us, ws = self.t_u[throats].tolist(), self.t_w[throats].tolist()
+        gs = self._link_conductance(self.radius[throats]).tolist()
+        air = self.air  # the pore is air already
+        link = [k for k in range(len(us)) if air[us[k]] and air[ws[k]]]
+        # after: a meniscus on the pore's side where the other end is liquid; before (the
+        # pore liquid): a meniscus on the other end's side where that end is air
+        after_u = [k for k in range(len(us)) if air[us[k]] and not air[ws[k]]]
+        after_w = [k for k in range(len(us)) if not air[us[k]] and air[ws[k]]]
+        before_u = [k for k in range(len(us)) if us[k] != pore and air[us[k]]]
+        before_w = [k for k in range(len(us)) if ws[k] != pore and air[ws[k]]]
+        rows = ([us[k] for k in link] + [ws[k] for k in link] + [us[k] for k in link]
+                + [ws[k] for k in link] + [us[k] for k in after_u] + [ws[k] for k in after_w]
+                + [us[k] for k in before_u] + [ws[k] for k in before_w] + [pore])
+        cols = ([us[k] for k in link] + [ws[k] for k in link] + [ws[k] for k in link]
+                + [us[k] for k in link] + [us[k] for k in after_u] + [ws[k] for k in after_w]
+                + [us[k] for k in before_u] + [ws[k] for k in before_w] + [pore])
+        values = ([gs[k] for k in link] * 2 + [-gs[k] for k in link] * 2
+                  + [2.0 * gs[k] for k in after_u] + [2.0 * gs[k] for k in after_w]
+                  + [-(2.0 * gs[k]) for k in before_u] + [-(2.0 * gs[k]) for k in before_w]
+                  + [-self.liquid_diagonal])
+        return (np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64),
+                np.array(values))
 
     def _record_change(self, throats, radius_before, liquid_before: int = -1,
                        extra=None) -> None:

@@ -226,3 +226,36 @@ def test_kept_elimination_order_equals_its_rebuild_and_is_renewed():
     amd = checked["renewals"] - checked["events"]
     assert amd == res.events // (vapour.ORDER_RENEW_AFTER + 1) >= 1
 
+
+
+def test_an_emptied_pore_changes_D_as_the_general_rule_does_bit_for_bit(monkeypatch):
+    """An emptying pore's change of A is listed in plain Python (_emptied_change) rather
+    than by the general throat rule (_record_change with the pore liquid before): the two
+    must give the same entries in the same order, so that D sums every entry's terms
+    identically, at every event of a run (pores beside the BL, walls, air and liquid
+    neighbours)."""
+    import netmodel.vapour as vapour
+
+    scene = small_scene(nx=20, ny=20, rows=20, seed=2, lam=0.3,
+                        vapour__factorisation="cholmod")
+    model = DryingModel(scene)
+    listed = vapour.IncrementalVapour._emptied_change
+    compared = []
+
+    def both(self, pore, throats):
+        fast = listed(self, pore, throats)
+        self._record_change(throats, self.radius, pore,
+                            (np.array([pore]), np.array([pore]),
+                             np.array([-self.liquid_diagonal])))
+        general = self._changes.pop()
+        for a, b in zip(fast, general):
+            assert a.dtype == b.dtype
+            np.testing.assert_array_equal(a, b)
+        compared.append(len(throats))
+        return fast
+
+    monkeypatch.setattr(vapour.IncrementalVapour, "_emptied_change", both)
+    res = model.run()
+    # most events build an update (the others fall on a refactorisation); pores with 2, 3
+    # and 4 throats (corners, edges, interior) all occur
+    assert len(compared) > res.events // 2 and {3, 4} <= set(compared)
