@@ -559,9 +559,9 @@ class IncrementalVapour:
         the lattice pattern sums its diagonal (those it is the first end of, by throat
         number, then those it is the second end of; padded with a throat number past the
         last, whose conductance is 0; (4, n), slot by unknown), the unknown at each one's
-        other end, the condensed
-        BL block's diagonal, and per lattice-pattern entry where an off-diagonal value
-        comes from: throat t (-g_t), BL entry b (its constant), or nothing (a diagonal)."""
+        other end, the condensed BL block's diagonal, and per lattice-pattern entry where
+        an off-diagonal value comes from: throat t (-g_t), BL entry b (its constant), or
+        nothing (a diagonal)."""
         n, u, w = self.n, self.t_u, self.t_w
         n_throats = len(u)
         ends, others = np.concatenate([u, w]), np.concatenate([w, u])
@@ -578,8 +578,8 @@ class IncrementalVapour:
         self._bl_diagonal[bl_r[bl_r == bl_c]] = bl_v[bl_r == bl_c]
         inverse, rows, _ = self._pattern
         n_bl = len(bl_v)
-        self._no_source = n_throats + n_bl  #: a zero at the end of the sources
-        source = np.full(len(rows), self._no_source, dtype=np.int64)
+        no_source = n_throats + n_bl  # the zero at the end of the sources
+        source = np.full(len(rows), no_source, dtype=np.int64)
         source[inverse[:n_throats]] = np.arange(n_throats)
         source[inverse[n_throats:2 * n_throats]] = np.arange(n_throats)
         off = bl_r != bl_c
@@ -591,8 +591,10 @@ class IncrementalVapour:
         ``air`` and radii ``radius`` (m), written straight from the throat conductances.
 
         The same numbers as :meth:`_lattice_values` gathered through the kept order, bit
-        for bit (the diagonal summed in the same order; tested), at the cost of the air
-        unknowns instead of every lattice entry. A stored entry joins two air unknowns,
+        for bit (the diagonal summed in the same order; tested), from a few contiguous
+        gathers over the unknowns instead of a bincount over every lattice entry (0.27
+        against 0.38 ms at 100 x 100, benchmarks/factorisation_parts.py). A stored entry
+        joins two air unknowns,
         so an off-diagonal one is -g of its throat (or a BL constant); a diagonal one sums
         g per throat to an air neighbour and 2g per meniscus (l = a).
         """
