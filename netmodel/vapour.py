@@ -27,7 +27,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
 
 from .errors import SolverError
 from .network import Network, Topology
@@ -233,8 +232,10 @@ class _Factor:
                 self.name = "cholmod"
                 self._f = cholesky(matrix, mode="simplicial", ordering_method=ordering)
             else:
+                from scipy.sparse.linalg import splu  # not imported where CHOLMOD runs
+
                 self.name = "superlu"
-                self._f = spla.splu(matrix, permc_spec="MMD_AT_PLUS_A")
+                self._f = splu(matrix, permc_spec="MMD_AT_PLUS_A")
         except failures as exc:
             raise VapourFailure(f"the vapour system cannot be factorised ({self.name}: "
                                 f"{' '.join(str(exc).split())}; {_radius_hint(matrix)})") \
