@@ -433,12 +433,11 @@ class IncrementalVapour:
     def _node_air(self, liquid_flat: np.ndarray) -> np.ndarray:
         return np.concatenate([~liquid_flat, np.ones(self.network.nx, dtype=bool)])
 
-    def _throat_terms(self, throats, air, radius, liquid_node: int = -1):
+    def _throat_terms(self, throats, air, radius):
         """What each of ``throats`` contributes to A for occupancy ``air`` (per node) and
-        radii ``radius`` (m, per throat), with ``liquid_node`` (if >= 0) taken as liquid
-        whatever ``air`` says: (u, w, g, both, menisci_u, menisci_w) = its two ends as
-        unknowns, its conductance g (l = 2a), whether it links two air nodes, and whether
-        it holds a meniscus with the air on the u or on the w side.
+        radii ``radius`` (m, per throat): (u, w, g, both, menisci_u, menisci_w) = its two
+        ends as unknowns, its conductance g (l = 2a), whether it links two air nodes, and
+        whether it holds a meniscus with the air on the u or on the w side.
 
         An air-air link puts g on both diagonals and -g off them; a meniscus puts 2g
         (l = a) on its air side's diagonal.
@@ -446,20 +445,16 @@ class IncrementalVapour:
         u, w = self.t_u[throats], self.t_w[throats]
         g = self._link_conductance(radius[throats])
         au, aw = air[u], air[w]
-        if liquid_node >= 0:
-            au &= u != liquid_node
-            aw &= w != liquid_node
         return u, w, g, au & aw, au & ~aw, ~au & aw
 
     def _link_conductance(self, radius: np.ndarray) -> np.ndarray:
         """g = rho_v_sat D pi r^2 / (2a) (kg/s per unit psi) of throats of radius r (m)."""
         return self.prefactor * np.pi * radius ** 2 / (2.0 * self.network.a)
 
-    def _contributions(self, throats, air, radius, liquid_node: int = -1):
+    def _contributions(self, throats, air, radius):
         """The non-zero matrix entries (rows, cols, values) of ``throats`` (see
         :meth:`_throat_terms` for the arguments and the rule)."""
-        u, w, g, both, menisci_u, menisci_w = self._throat_terms(throats, air, radius,
-                                                                 liquid_node)
+        u, w, g, both, menisci_u, menisci_w = self._throat_terms(throats, air, radius)
         gb = g[both]
         rows = np.concatenate([u[both], w[both], u[both], w[both], u[menisci_u], w[menisci_w]])
         cols = np.concatenate([u[both], w[both], w[both], u[both], u[menisci_u], w[menisci_w]])
@@ -595,9 +590,9 @@ class IncrementalVapour:
         for bit (the diagonal summed in the same order; tested), from a few contiguous
         gathers over the unknowns instead of a bincount over every lattice entry (0.27
         against 0.38 ms at 100 x 100, benchmarks/factorisation_parts.py). A stored entry
-        joins two air unknowns,
-        so an off-diagonal one is -g of its throat (or a BL constant); a diagonal one sums
-        g per throat to an air neighbour and 2g per meniscus (l = a).
+        joins two air unknowns, so an off-diagonal one is -g of its throat (or a BL
+        constant); a diagonal one sums g per throat to an air neighbour and 2g per
+        meniscus (l = a).
         """
         kept = self._kept
         g = self._link_conductance(radius)
@@ -711,9 +706,10 @@ class IncrementalVapour:
         radii of the current matrix: the pore's throats with it air (after) minus with it
         liquid (before), and its liquid row (liquid_diagonal * identity) gone.
 
-        (rows, cols, values) in the order in which :meth:`_record_change` lists them
-        (every term of one throat kind, throat by throat, then the next kind), so that D
-        sums each entry's terms in the same order, bit for bit (tested); built in plain
+        (rows, cols, values) in the order of the general rule (:meth:`_contributions`
+        with the pore air, then minus those with it liquid, then the liquid row: every
+        term of one throat kind, throat by throat, then the next kind), so that D sums
+        each entry's terms as that rule would, bit for bit (tested); built in plain
         Python, because numpy's per-call cost dominates on <= 4 throats.
         """
         us, ws = self.t_u[throats].tolist(), self.t_w[throats].tolist()
@@ -739,15 +735,13 @@ class IncrementalVapour:
         return (np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64),
                 np.array(values))
 
-    def _record_change(self, throats, radius_before, liquid_before: int = -1,
-                       extra=None) -> None:
+    def _record_change(self, throats, radius_before) -> None:
         """Queue the change of A on ``throats`` (their entries now minus their entries for
-        ``radius_before`` with node ``liquid_before`` still liquid), plus ``extra`` (rows,
-        cols, values), to be added to D at the next evaluation (see :meth:`psi`)."""
+        ``radius_before``), to be added to D at the next evaluation (see :meth:`psi`)."""
         r1, c1, v1 = self._contributions(throats, self.air, self.radius)
-        r0, c0, v0 = self._contributions(throats, self.air, radius_before, liquid_before)
-        parts = [(r1, c1, v1), (r0, c0, -v0)] + ([extra] if extra is not None else [])
-        self._changes.append(tuple(np.concatenate(x) for x in zip(*parts)))
+        r0, c0, v0 = self._contributions(throats, self.air, radius_before)
+        self._changes.append((np.concatenate([r1, r0]), np.concatenate([c1, c0]),
+                              np.concatenate([v1, -v0])))
 
     def set_radii(self, r_v: np.ndarray, r_h: np.ndarray) -> None:
         """Throat radii changed (deformation).

@@ -230,10 +230,10 @@ def test_kept_elimination_order_equals_its_rebuild_and_is_renewed():
 
 def test_an_emptied_pore_changes_D_as_the_general_rule_does_bit_for_bit(monkeypatch):
     """An emptying pore's change of A is listed in plain Python (_emptied_change) rather
-    than by the general throat rule (_record_change with the pore liquid before): the two
-    must give the same entries in the same order, so that D sums every entry's terms
-    identically, at every event of a run (pores beside the BL, walls, air and liquid
-    neighbours)."""
+    than by the general throat rule (_contributions with the pore air, minus
+    _contributions with it liquid, then its liquid row removed): the two must give the
+    same entries in the same order, so that D sums every entry's terms identically, at
+    every event of a run (pores beside the BL, walls, air and liquid neighbours)."""
     import netmodel.vapour as vapour
 
     scene = small_scene(nx=20, ny=20, rows=20, seed=2, lam=0.3,
@@ -244,10 +244,12 @@ def test_an_emptied_pore_changes_D_as_the_general_rule_does_bit_for_bit(monkeypa
 
     def both(self, pore, throats):
         fast = listed(self, pore, throats)
-        self._record_change(throats, self.radius, pore,
-                            (np.array([pore]), np.array([pore]),
-                             np.array([-self.liquid_diagonal])))
-        general = self._changes.pop()
+        before = self.air.copy()
+        before[pore] = False
+        r1, c1, v1 = self._contributions(throats, self.air, self.radius)
+        r0, c0, v0 = self._contributions(throats, before, self.radius)
+        general = (np.concatenate([r1, r0, [pore]]), np.concatenate([c1, c0, [pore]]),
+                   np.concatenate([v1, -v0, [-self.liquid_diagonal]]))
         for a, b in zip(fast, general):
             assert a.dtype == b.dtype
             np.testing.assert_array_equal(a, b)
