@@ -52,6 +52,8 @@ def solver_from_scene(scene: dict, lattice: Lattice):
     mech = scene["mechanics"]
     model = mech["model"]
     options: dict = {}
+    if model in ("paper", "chain_exact"):
+        options["kernel"] = mech["kernels"]
     if model == "paper":
         options["substeps"] = mech["substeps"]
         options["linear_range"] = mech["linear_range"]
@@ -80,6 +82,9 @@ class MechanicsCoupling:
         self.scene = scene
         self.lattice = lattice_from_scene(scene)
         self.solver = solver_from_scene(scene, self.lattice)
+        #: the compiled kernels the solver runs (:mod:`netmodel.kernels`), also used for
+        #: the aperture rule and the engine's curvatures; None: NumPy throughout
+        self.kernels = getattr(self.solver, "kernels", None)
         self.name = self.model_name = scene["mechanics"]["model"]
         self.aperture = scene["mechanics"]["aperture"]
         self.min_radius = scene["mechanics"]["min_throat_radius"]
@@ -161,9 +166,19 @@ class MechanicsCoupling:
         self.large_displacement_events += int(res.max_displacement_over_R > LARGE_DISPLACEMENT
                                               or self._invasion_large)
         self._invasion_large = False
-        clipped = update_throat_radii(
-            model.state.throat_radius_vertical, model.state.throat_radius_horizontal,
-            res.overlap_horizontal, res.overlap_vertical, **self.aperture_args(model))
+        kernels = self.kernels
+        if kernels is not None and self.aperture == "eq7":  # the same arithmetic, compiled
+            s = model.state
+            clipped = kernels.eq7_update(s.throat_radius_vertical, res.overlap_horizontal[:-1],
+                                         self.overlap_horizontal[:-1], self.lattice.a,
+                                         self.min_radius) \
+                + kernels.eq7_update(s.throat_radius_horizontal, res.overlap_vertical[:, 1:-1],
+                                     self.overlap_vertical[:, 1:-1], self.lattice.a,
+                                     self.min_radius)
+        else:
+            clipped = update_throat_radii(
+                model.state.throat_radius_vertical, model.state.throat_radius_horizontal,
+                res.overlap_horizontal, res.overlap_vertical, **self.aperture_args(model))
         self.overlap_horizontal = res.overlap_horizontal
         self.overlap_vertical = res.overlap_vertical
         self.displacement = res.displacement

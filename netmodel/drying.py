@@ -57,6 +57,9 @@ if TYPE_CHECKING:
 
 #: a cluster whose deficit is within this fraction of its critical deficit is critical
 CRITICAL_RTOL = 1e-12
+#: the cluster curvature solve's bracket tolerance (in theta, rad) and iteration limit
+#: (:func:`netmodel.meniscus.cluster_curvature`'s defaults)
+CURVATURE_RTOL, CURVATURE_MAX_ITERATIONS = 1e-13, 100
 
 
 def critical_clusters(alive: np.ndarray, deficit: np.ndarray,
@@ -361,7 +364,8 @@ class DryingModel:
                                   s.throat_radius_horizontal, self.scene["vapour"]["solver"],
                                   self.scene["vapour"]["refactor_every"],
                                   self.scene["vapour"]["radius_tolerance"],
-                                  self.scene["vapour"]["factorisation"])
+                                  self.scene["vapour"]["factorisation"],
+                                  getattr(self.coupling, "kernels", None))
 
     # ------------------------------------------------------- views of the state
     @property
@@ -590,8 +594,15 @@ class DryingModel:
         single = (s.n_pores == 1) & (rmax > 0)
         # a single pore's curvature is set below: no solve for it (a zero deficit is no
         # solve; each cluster's solve is independent of the others')
-        c = cluster_curvature(np.where(single, 0.0, deficit), owner, radius, s.n_ids,
-                              rmax=rmax, guess=guess)
+        kernels = getattr(self.coupling, "kernels", None)
+        if kernels is not None:  # deformable runs: the same iteration, compiled
+            c = kernels.cluster_curvature(np.where(single, 0.0, deficit), owner, radius, rmax,
+                                          np.zeros(s.n_ids) if guess is None else guess,
+                                          CURVATURE_RTOL, CURVATURE_MAX_ITERATIONS)
+        else:
+            c = cluster_curvature(np.where(single, 0.0, deficit), owner, radius, s.n_ids,
+                                  rmax=rmax, guess=guess, rtol=CURVATURE_RTOL,
+                                  max_iter=CURVATURE_MAX_ITERATIONS)
         c = np.where(single, 2.0 / np.where(rmax > 0, rmax, 1.0), c)
         return np.where(s.alive, c, 0.0)
 
@@ -602,8 +613,8 @@ class DryingModel:
     def pressures_of(self, curvature: np.ndarray) -> np.ndarray:
         """Gauge pressure of every pore (Pa, (ny, nx)) for cluster curvatures ``curvature``
         (1/m per cluster id): -gamma C_c in liquid, 0 in air."""
-        p = -self.surface_tension * curvature[np.maximum(self.state.cluster, 0)]
-        return np.where(self.state.liquid, p, 0.0)
+        # a liquid pore holds its cluster's id, an air pore -1: the appended 0 Pa
+        return np.append(-self.surface_tension * curvature, 0.0)[self.state.cluster]
 
     # ------------------------------------------------ (v) mechanics, radii
     def deform(self, pressure: np.ndarray) -> None:
@@ -804,6 +815,8 @@ class DryingModel:
             result.mechanics = Record(self.coupling.fields())
             result.mechanics_flags = Record(self.coupling.flags())
             result.timing["mechanics_solve_s"] = s.mechanics_seconds
+            result.timing["mechanics_kernels"] = \
+                "numpy" if getattr(self.coupling, "kernels", None) is None else "numba"
         if s.stop_reason == "interrupted":  # stopped after a recorded event: resumable
             result.resume_state = self.checkpoint()
         return result

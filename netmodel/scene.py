@@ -130,6 +130,15 @@ KEYS: tuple[Key, ...] = (
         "re-solved per trial, about 10-16 solves per event; 'paper' and 'chain_exact' "
         "only)",
         choices=("after_event", "quasi_static")),
+    Key("mechanics", "kernels", "str", "auto", "-", "auto, numba, numpy",
+        "'paper' and 'chain_exact': where their per-event arithmetic runs (the chain steps, "
+        "the Eq. 7 aperture rule, the cluster curvatures, the vapour factor's entries); "
+        "'numba' = compiled kernels (numba compiles them at a machine's first deformable "
+        "run, about 5 s here, and caches them), 'numpy' = the same arithmetic in NumPy (the "
+        "two agree to rounding, tested), 'auto' = numba from 64 x 64 pores up when it is "
+        "installed (below, loading it costs more than it saves); /timing@mechanics_kernels "
+        "records which ran",
+        choices=("auto", "numba", "numpy")),
     Key("mechanics", "substeps", "int", 1, "-", ">= 1 and <= 1024",
         "'paper' only: split each event's load increment into this many Taylor steps",
         lambda v: 1 <= v <= 1024),

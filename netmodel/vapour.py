@@ -260,13 +260,14 @@ def _radius_hint(matrix) -> str:
 
 def make_vapour(network: Network, prefactor: float, liquid, r_v, r_h, solver: str = "incremental",
                 refactor_every: int = REFACTOR_EVERY, radius_tolerance: float = 0.0,
-                factorisation: str = "auto"):
-    """The vapour solver a scene names (``vapour.*``), bound to the pattern arrays."""
+                factorisation: str = "auto", kernels=None):
+    """The vapour solver a scene names (``vapour.*``), bound to the pattern arrays;
+    ``kernels``: :mod:`netmodel.kernels` for a deformable run, or None."""
     if solver == "direct":
         return DirectVapour(network, prefactor, liquid, r_v, r_h)
     return IncrementalVapour(network, prefactor, liquid, r_v, r_h,
                              refactor_every=refactor_every, radius_tolerance=radius_tolerance,
-                             backend=factorisation)
+                             backend=factorisation, kernels=kernels)
 
 
 
@@ -291,9 +292,13 @@ class _KeptOrder:
     def __init__(self, lattice_indptr: np.ndarray, entry_col: np.ndarray, n: int):
         self.lattice_indptr, self.entry_col, self.n = lattice_indptr, entry_col, n
         size = len(entry_col)
-        self.rows = np.zeros(size, dtype=np.int64)  #: absolute rank of each stored entry
+        # the CSC index arrays are kept as 32-bit integers, the width SciPy stores them in
+        # (int64 ones are checked and narrowed at every construction)
+        if 2 * n + 2 > np.iinfo(np.int32).max or size > np.iinfo(np.int32).max:
+            raise ValueError("the vapour system is too large for 32-bit sparse indices")
+        self.rows = np.zeros(size, dtype=np.int32)  #: absolute rank of each stored entry
         self.entry = np.zeros(size, dtype=np.int64)  #: its lattice-pattern entry
-        self.column_start = np.zeros(2 * n + 2, dtype=np.int64)  #: per absolute rank
+        self.column_start = np.zeros(2 * n + 2, dtype=np.int32)  #: per absolute rank
         self.rank = np.full(n, -1, dtype=np.int64)  #: absolute rank per unknown, -1 = liquid
         self.order: np.ndarray | None = None  #: unknowns in elimination order (None: none yet)
         self.prepended = 0  #: unknowns put in front since the last renewal
@@ -347,12 +352,14 @@ class _KeptOrder:
     def csc(self, data: np.ndarray) -> sp.csc_matrix:
         """The lower triangle of A in the kept order with ``data`` per stored entry."""
         n_air = 2 * self.n - self.first
-        return sp.csc_matrix((data, self.rows[self.start:] - self.first, self.indptr()),
-                             shape=(n_air, n_air))
+        matrix = sp.csc_matrix((data, self.rows[self.start:] - np.int32(self.first),
+                                self.indptr()), shape=(n_air, n_air))
+        matrix.has_sorted_indices = True  # by construction (see renew, _put_in_front)
+        return matrix
 
     def indptr(self) -> np.ndarray:
         """Column pointers of the stored entries (the kept order's CSC ``indptr``)."""
-        return self.column_start[self.first:2 * self.n + 1] - self.start
+        return self.column_start[self.first:2 * self.n + 1] - np.int32(self.start)
 
     def stored_entries(self) -> np.ndarray:
         """The lattice-pattern entry of every stored entry, in CSC order."""
@@ -388,8 +395,11 @@ class IncrementalVapour:
     def __init__(self, network: Network, prefactor: float, liquid: np.ndarray,
                  r_v: np.ndarray, r_h: np.ndarray, *, refactor_every: int = REFACTOR_EVERY,
                  max_update: int = MAX_UPDATE, backend: str = "auto",
-                 radius_tolerance: float = 0.0):
+                 radius_tolerance: float = 0.0, kernels=None):
         self.network = net = network
+        #: compiled kernels (:mod:`netmodel.kernels`) for the refactorisations of a
+        #: deformable run, or None (NumPy; the same numbers)
+        self.kernels = kernels
         self.prefactor = prefactor
         self.refactor_every = refactor_every
         self.radius_tolerance = radius_tolerance
@@ -595,6 +605,11 @@ class IncrementalVapour:
         meniscus (l = a).
         """
         kept = self._kept
+        if self.kernels is not None:  # the same numbers, one compiled pass
+            return self.kernels.kept_values(
+                radius, self.prefactor * np.pi, 2.0 * self.network.a, self._bl[2],
+                self._entry_source, kept.stored_entries(), self._diag_throat,
+                self._diag_other, air, self._bl_diagonal, kept.indptr()[:-1], kept.order)
         g = self._link_conductance(radius)
         sources = np.concatenate([-g, self._bl[2], [0.0]])
         data = sources.take(self._entry_source.take(kept.stored_entries()))

@@ -71,8 +71,8 @@ MODELS = {
 }
 
 _OPTIONS = {
-    "paper": ("substeps", "linear_range"),
-    "chain_exact": ("tolerance", "max_iterations"),
+    "paper": ("substeps", "linear_range", "kernel"),
+    "chain_exact": ("tolerance", "max_iterations", "kernel"),
     "newton_2d": ("tolerance", "max_iterations", "stability", "branches"),
 }
 

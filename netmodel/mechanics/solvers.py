@@ -29,7 +29,7 @@ import scipy.sparse as sp
 
 from .chains import (chain_displacement, chain_force_residual, indeterminate_particles,
                      solve_chains_exact, taylor_chain_increment)
-from .hertz import hertz_energy, hertz_stiffness
+from .hertz import hertz_coefficient, hertz_energy, hertz_stiffness
 from .lattice import Lattice
 from .newton2d import (contact_geometry, contact_topology, force_residual, min_eigenvalue,
                        softest_modes, spd_factor, split_overlaps, tangent_inertia,
@@ -155,6 +155,32 @@ def finite_state(*arrays) -> bool:
     return all(bool(np.all(np.isfinite(a))) for a in arrays)
 
 
+#: where the chain models' per-event arithmetic runs: "numba" (the compiled kernels of
+#: :mod:`netmodel.kernels`), "numpy" (the reference path; the two agree to rounding,
+#: tested), "auto" (numba for lattices of at least KERNEL_MIN_PORES pores when importable)
+KERNELS = ("auto", "numba", "numpy")
+#: "auto" uses the kernels from this many pores up (64 x 64): loading numba and its cached
+#: kernels takes ~0.5 s a process, which smaller lattices do not win back (the break-even
+#: of a `paper` run to breakthrough lies near 50 x 50, benchmarks/kernels.py)
+KERNEL_MIN_PORES = 64 * 64
+
+
+def _kernels(kernel: str, pores: int):
+    """The module of compiled kernels ``kernel`` names for a lattice of ``pores`` pores,
+    or None for NumPy."""
+    if kernel not in KERNELS:
+        raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
+    if kernel == "numpy" or (kernel == "auto" and pores < KERNEL_MIN_PORES):
+        return None
+    try:
+        from .. import kernels
+    except ImportError:
+        if kernel == "numba":
+            raise
+        return None
+    return kernels
+
+
 def _frozen(array: np.ndarray) -> np.ndarray:
     array.setflags(write=False)
     return array
@@ -212,10 +238,13 @@ class _ChainSolverBase(_Resumable):
     model = ""
     _RESUME = ("_cumulative", "_overlap", "_u", "_chain_residual")
 
-    def __init__(self, lattice: Lattice) -> None:
+    def __init__(self, lattice: Lattice, kernel: str = "auto") -> None:
         if not isinstance(lattice, Lattice):
             raise ValueError(f"lattice must be a netmodel.mechanics.Lattice, got {type(lattice)!r}")
         self.lattice = lattice
+        #: the compiled kernels (:mod:`netmodel.kernels`), or None: NumPy
+        self.kernels = _kernels(kernel, lattice.nx * lattice.ny)
+        self.kernel = "numpy" if self.kernels is None else "numba"
         nx, ny = lattice.nx, lattice.ny
         n_x, n_y = ny + 1, nx + 1           # number of x- and y-chains
         if nx == ny:
@@ -226,13 +255,24 @@ class _ChainSolverBase(_Resumable):
             sizes = [(n_x, nx), (n_y, ny)]
         # per block: cumulative loads (N), overlaps (m), displacements (m), residual (N)
         self._cumulative = [np.zeros(size) for size in sizes]
+        self._all_chains = [np.arange(n) for n, _ in sizes]
         self._overlap = [np.full(size, lattice.h0) for size in sizes]
         self._u = [np.zeros((n, m - 1)) for n, m in sizes]
         self._chain_residual = [np.zeros(n) for n, _ in sizes]
         self._publish(np.zeros(lattice.pore_shape))
 
     def _block_cumulative(self, pressure: np.ndarray) -> list[np.ndarray]:
-        families = self.lattice.chain_cumulative_loads(pressure)
+        lat = self.lattice
+        if self.kernels is not None:
+            n_x, n_y = lat.ny + 1, lat.nx + 1
+            x_chains, y_chains = np.empty((n_x, lat.nx)), np.empty((n_y, lat.ny))
+            if len(self._blocks) == 1:
+                block = np.empty((n_x + n_y, lat.nx))
+                x_chains, y_chains = block[:n_x], block[n_x:]
+            self.kernels.chain_loads(pressure, lat.pressure_area / np.sqrt(2.0),
+                                     x_chains, y_chains)
+            return [block] if len(self._blocks) == 1 else [x_chains, y_chains]
+        families = lat.chain_cumulative_loads(pressure)
         if len(self._blocks) == 1:
             return [np.concatenate(families)]
         return list(families)
@@ -246,6 +286,15 @@ class _ChainSolverBase(_Resumable):
 
     def _publish(self, pressure: np.ndarray) -> None:
         lat = self.lattice
+        if self.kernels is not None:
+            displacement, horizontal, vertical, *self._summary = self.kernels.publish(
+                self._family(self._u, 0), self._family(self._u, 1),
+                self._family(self._overlap, 0), self._family(self._overlap, 1))
+            self.state = MechanicsState(
+                displacement=_frozen(displacement), overlap_horizontal=_frozen(horizontal),
+                overlap_vertical=_frozen(vertical),
+                pressure=_frozen(np.array(pressure, dtype=float)))
+            return
         displacement = np.zeros(lat.particle_shape)
         displacement[:, 1:lat.nx, 0] = self._family(self._u, 0)
         displacement[1:lat.ny, :, 1] = self._family(self._u, 1).T
@@ -267,11 +316,15 @@ class _ChainSolverBase(_Resumable):
                 continue
             n_chains = self._overlap[block].shape[0]
             every = rows.size == n_chains
-            u = chain_displacement(overlap, lat.h0)
             loads = cumulative[block] if every else cumulative[block][rows]
-            residual = np.max(np.abs(chain_force_residual(overlap, None, lat.R, lat.E,
-                                                          cumulative=loads)),
-                              axis=1, initial=0.0)
+            if self.kernels is not None:
+                u, residual = self.kernels.chain_state(overlap, loads, lat.h0,
+                                                       hertz_coefficient(lat.R, lat.E))
+            else:
+                u = chain_displacement(overlap, lat.h0)
+                residual = np.max(np.abs(chain_force_residual(overlap, None, lat.R, lat.E,
+                                                              cumulative=loads)),
+                                  axis=1, initial=0.0)
             if every:
                 self._overlap[block] = overlap
                 self._u[block] = u
@@ -287,20 +340,29 @@ class _ChainSolverBase(_Resumable):
 
     def _result(self, *, fallbacks: int, converged: bool, iterations: int) -> MechanicsResult:
         state = self.state
-        u = state.displacement.reshape(-1, 2)
-        open_contacts = sum(int(np.count_nonzero(h <= 0.0)) for h in self._overlap)
-        max_u = _max_norm(u) / self.lattice.R
         worst = max(float(r.max(initial=0.0)) for r in self._chain_residual)
         residual = worst / self.lattice.initial_contact_force
+        if self.kernels is not None:  # the summary the compiled _publish took
+            open_contacts, largest, finite = self._summary
+            max_u = float(np.sqrt(largest)) if np.isfinite(largest) else \
+                _max_norm(state.displacement)  # |u|^2 overflowed, or a non-finite state
+            max_u /= self.lattice.R
+        else:
+            open_contacts = sum(int(np.count_nonzero(h <= 0.0)) for h in self._overlap)
+            max_u = _max_norm(state.displacement) / self.lattice.R
+            finite = finite_state(state.displacement, state.overlap_horizontal,
+                                  state.overlap_vertical)
         # a non-finite state is never converged
-        converged = converged and np.isfinite(max_u) and np.isfinite(residual) and \
-            finite_state(state.displacement, state.overlap_horizontal, state.overlap_vertical)
+        converged = converged and np.isfinite(max_u) and np.isfinite(residual) and finite
         return MechanicsResult(
             displacement=state.displacement, overlap_horizontal=state.overlap_horizontal,
             overlap_vertical=state.overlap_vertical, open_contacts=open_contacts,
             max_displacement_over_R=max_u, fallbacks=int(fallbacks), converged=bool(converged),
             residual=residual, iterations=int(iterations),
             min_tangent_eigenvalue_over_K=float("nan"), stable=True)
+
+
+_NONE = np.zeros(0, dtype=np.int64)
 
 
 def _changed_rows(new: np.ndarray, old: np.ndarray) -> np.ndarray:
@@ -325,8 +387,8 @@ class ChainExactSolver(_ChainSolverBase):
     _RESUME = _ChainSolverBase._RESUME + ("_wall_force", "_compliance")
 
     def __init__(self, lattice: Lattice, *, tolerance: float = 1e-14,
-                 max_iterations: int = 60) -> None:
-        super().__init__(lattice)
+                 max_iterations: int = 60, kernel: str = "auto") -> None:
+        super().__init__(lattice, kernel)
         self.tolerance = _validate_positive_float("tolerance", tolerance, upper=1e-3)
         self.max_iterations = _validate_positive_int("max_iterations", max_iterations)
         compliance_h0 = 1.0 / lattice.initial_contact_stiffness
@@ -458,8 +520,8 @@ class PaperSolver(_ChainSolverBase):
     model = "paper"
 
     def __init__(self, lattice: Lattice, *, substeps: int = 1,
-                 linear_range: float = 0.25) -> None:
-        super().__init__(lattice)
+                 linear_range: float = 0.25, kernel: str = "auto") -> None:
+        super().__init__(lattice, kernel)
         self.substeps = _validate_positive_int("substeps", substeps)
         self.linear_range = _validate_positive_float("linear_range", linear_range, upper=1.0)
 
@@ -468,6 +530,8 @@ class PaperSolver(_ChainSolverBase):
         lat = self.lattice
         p = lat.validate_pressure(pressure)
         cumulative = self._block_cumulative(p)
+        if self.kernels is not None:
+            return self._solve_compiled(p, cumulative)
         updates = []
         fallbacks = 0
         converged = True
@@ -495,6 +559,31 @@ class PaperSolver(_ChainSolverBase):
                 converged &= exact.converged
                 fallbacks += int(chains.size)
             updates.append((rows, h))
+        self._update(p, cumulative, updates)
+        return self._result(fallbacks=fallbacks, converged=converged,
+                            iterations=self.substeps)
+
+    def _solve_compiled(self, p: np.ndarray, cumulative: list[np.ndarray]) -> MechanicsResult:
+        """:meth:`solve` with the Taylor steps of every chain in one compiled pass
+        (:func:`netmodel.kernels.paper_steps`); the fallback as there."""
+        lat = self.lattice
+        updates = []
+        fallbacks = 0
+        converged = True
+        for block, cumul in enumerate(cumulative):
+            after, changed, flagged = self.kernels.paper_steps(
+                self._overlap[block], cumul, self._cumulative[block], self.substeps,
+                self.linear_range, lat.E, lat.R)
+            if flagged.any():
+                chains = np.flatnonzero(flagged)
+                exact = solve_chains_exact(None, lat.h0, lat.R, lat.E,
+                                           cumulative=cumul[chains])
+                after[chains] = exact.overlap
+                converged &= exact.converged
+                fallbacks += int(chains.size)
+            # every chain is stored afresh: an unchanged one's overlaps are copied exactly,
+            # and its displacements and residual, recomputed from them, are its old ones
+            updates.append((self._all_chains[block] if changed.any() else _NONE, after))
         self._update(p, cumulative, updates)
         return self._result(fallbacks=fallbacks, converged=converged,
                             iterations=self.substeps)

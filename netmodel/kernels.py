@@ -1,0 +1,336 @@
+"""Compiled per-event kernels of the deformable models (numba).
+
+A deformable drying event solves the ~2 n chains of an n x n lattice, moves all its
+throats, solves every cluster's curvature and writes the vapour factor's entries anew. In
+NumPy that is about a hundred whole-lattice array passes and Python-level loops over the
+clusters per event, each cheap but each paying its own call and memory traffic. The
+kernels below do the same arithmetic element by element, chain by chain and cluster by
+cluster, in one or two passes each.
+
+They compute what the NumPy functions they stand for compute, in the same order of
+operations, so that most give the same numbers bit for bit (tested): the closed-form chain
+loads, the displacements and residuals, the published state, the Eq. 7 aperture rule and
+the vapour factor's entries. Two places differ by rounding only: the Taylor step's two
+sums per chain, sum_b dC_b / K_b and sum_b 1 / K_b, are accumulated left to right here and
+in NumPy's blocked order there; and the curvature solve's sin, cos and arcsin come from the
+C library here and from NumPy's own implementations there (an ulp apart).
+
+numba compiles each kernel at its first call and caches the machine code next to this file
+(``cache=True``), so only a machine's first deformable run pays the compilation (about
+5 s here); this module is imported only where ``mechanics.kernels`` selects it, so rigid runs
+never load numba. ``error_model="numpy"``: a division by zero gives inf or nan as in NumPy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+__all__ = ["chain_loads", "paper_steps", "chain_state", "publish", "eq7_update",
+           "cluster_curvature", "kept_values"]
+
+
+@njit(cache=True, error_model="numpy")
+def chain_loads(pressure, scale, out_x, out_y):
+    """Cumulative chain loads (N) of pore pressures ``pressure`` (ny, nx) Pa, written into
+    ``out_x`` (ny+1, nx) and ``out_y`` (nx+1, ny); ``scale`` = A_p / sqrt 2 (m^2).
+
+    The closed form of :meth:`netmodel.mechanics.Lattice.chain_cumulative_loads`: for
+    x-chain J, C_b = scale ((P[J-1, 0] - P[J-1, b]) + (P[J, 0] - P[J, b])) with P = 0 off
+    the lattice; the y-chains likewise with rows and columns swapped.
+    """
+    ny, nx = pressure.shape
+    for J in range(ny + 1):
+        for b in range(nx):
+            above = pressure[J - 1, 0] - pressure[J - 1, b] if J >= 1 else 0.0
+            below = pressure[J, 0] - pressure[J, b] if J < ny else 0.0
+            out_x[J, b] = scale * (above + below)
+    for I in range(nx + 1):
+        for b in range(ny):
+            left = pressure[0, I - 1] - pressure[b, I - 1] if I >= 1 else 0.0
+            right = pressure[0, I] - pressure[b, I] if I < nx else 0.0
+            out_y[I, b] = scale * (left + right)
+
+
+@njit(cache=True, error_model="numpy")
+def paper_steps(overlap, new, old, substeps, linear_range, E, R):
+    """The paper's Taylor steps (Eqs. 5-6) of every chain whose cumulative loads changed.
+
+    overlap: (n, m) bond overlaps before (m); new, old: (n, m) cumulative loads (N) now and
+    at the last solve; E, R: Hertz modulus (Pa) and radius (m). Each of ``substeps`` steps
+    takes K = 2 E sqrt(h R / 2) at the current overlaps and the compliance solution
+    df_0 = -sum(dC / K) / sum(1 / K), dh = (dC + df_0) / K of the step's share dC of the
+    increment. A chain is *flagged* (its overlaps frozen at the step before) when a bond
+    has K <= 0 (an open contact) or a step moves a bond by |dh| >= linear_range h.
+
+    Returns (overlap after (n, m), changed (n,), flagged (n,)); unchanged chains keep
+    their overlaps exactly.
+    """
+    n, m = overlap.shape
+    after = overlap.copy()
+    changed = np.zeros(n, dtype=np.bool_)
+    flagged = np.zeros(n, dtype=np.bool_)
+    compliance = np.empty(m)
+    step = np.empty(m)
+    half_R = R / 2.0
+    for i in range(n):
+        for b in range(m):
+            if new[i, b] != old[i, b]:
+                changed[i] = True
+                break
+        if not changed[i]:
+            continue
+        for b in range(m):
+            step[b] = (new[i, b] - old[i, b]) / substeps
+        for _ in range(substeps):
+            weighted = 0.0
+            total = 0.0
+            for b in range(m):
+                K = 2.0 * E * np.sqrt(max(after[i, b], 0.0) * half_R)
+                if not K > 0.0:
+                    flagged[i] = True
+                    break
+                compliance[b] = 1.0 / K
+                weighted += step[b] * compliance[b]
+                total += compliance[b]
+            if flagged[i]:
+                break
+            df0 = -weighted / total
+            for b in range(m):
+                dh = (step[b] + df0) * compliance[b]
+                if abs(dh) >= linear_range * after[i, b]:
+                    flagged[i] = True
+                    break
+            if flagged[i]:
+                break
+            for b in range(m):
+                after[i, b] = after[i, b] + (step[b] + df0) * compliance[b]
+    return after, changed, flagged
+
+
+@njit(cache=True, error_model="numpy")
+def chain_state(overlap, cumulative, h0, coefficient):
+    """Interior displacements (n, m-1) in m and the largest exact-Hertz force residual
+    per chain (n,) in N of overlaps ``overlap`` (n, m) under cumulative loads
+    ``cumulative`` (n, m): u_I = sum_{b<I} (h0 - h_b) (as
+    :func:`netmodel.mechanics.chains.chain_displacement`) and
+    max_I |(f - C)_{I-1} - (f - C)_I| with f = coefficient h^{3/2} for h > 0, else 0
+    (:func:`netmodel.mechanics.chains.chain_force_residual`)."""
+    n, m = overlap.shape
+    u = np.empty((n, m - 1))
+    residual = np.zeros(n)
+    for i in range(n):
+        total = 0.0
+        for b in range(m - 1):
+            total += h0 - overlap[i, b]
+            u[i, b] = total
+        worst = 0.0
+        previous = 0.0
+        for b in range(m):
+            h = max(overlap[i, b], 0.0)
+            free = coefficient * h * np.sqrt(h) - cumulative[i, b]
+            if b > 0:
+                r = abs(previous - free)
+                if r > worst or r != r:
+                    worst = r
+            previous = free
+        residual[i] = worst
+    return u, residual
+
+
+@njit(cache=True, error_model="numpy")
+def publish(u_x, u_y, h_x, h_y):
+    """A chain-model state from its chains, with its summary.
+
+    u_x (ny+1, nx-1), h_x (ny+1, nx): interior displacements and overlaps (m) of the
+    x-chains (particle rows, horizontal contacts); u_y (nx+1, ny-1), h_y (nx+1, ny): those
+    of the y-chains. Returns (displacement (ny+1, nx+1, 2), overlap_horizontal (ny+1, nx),
+    overlap_vertical (ny, nx+1), open contacts (h <= 0), max particle |u|^2 (m^2; it may
+    overflow to inf for a diverged state, the caller then takes the exact norm), every
+    value finite).
+    """
+    n_x, nx = h_x.shape
+    n_y, ny = h_y.shape
+    displacement = np.zeros((n_x, n_y, 2))
+    for J in range(n_x):
+        for I in range(1, nx):
+            displacement[J, I, 0] = u_x[J, I - 1]
+    for I in range(n_y):
+        for J in range(1, ny):
+            displacement[J, I, 1] = u_y[I, J - 1]
+    finite = True
+    largest = 0.0
+    for J in range(n_x):
+        for I in range(n_y):
+            ux = displacement[J, I, 0]
+            uy = displacement[J, I, 1]
+            if not (np.isfinite(ux) and np.isfinite(uy)):
+                finite = False
+            square = ux * ux + uy * uy
+            if square > largest or square != square:
+                largest = square
+    open_contacts = 0
+    horizontal = np.empty((n_x, nx))
+    for J in range(n_x):
+        for I in range(nx):
+            h = h_x[J, I]
+            horizontal[J, I] = h
+            open_contacts += h <= 0.0
+            finite = finite and np.isfinite(h)
+    vertical = np.empty((ny, n_y))
+    for I in range(n_y):
+        for J in range(ny):
+            h = h_y[I, J]
+            vertical[J, I] = h
+            open_contacts += h <= 0.0
+            finite = finite and np.isfinite(h)
+    return displacement, horizontal, vertical, open_contacts, largest, finite
+
+
+@njit(cache=True, error_model="numpy")
+def eq7_update(radius, after, before, a, min_radius):
+    """Eq. 7 in place: radius += -dh (1 - eps) / (2 sqrt(1 + (1 - eps)^2)), eps = h / 2a,
+    for the contact overlaps ``before`` -> ``after`` (m) of each throat, then radii below
+    ``min_radius`` (m) raised to it; returns how many were. All arrays of one shape (m);
+    as :func:`netmodel.mechanics.aperture.updated_throat_radii` with mode "eq7"."""
+    clipped = 0
+    rows, cols = radius.shape
+    for j in range(rows):
+        for i in range(cols):
+            one_minus_eps = 1.0 - before[j, i] / (2.0 * a)
+            r = radius[j, i] + (-(after[j, i] - before[j, i]) * one_minus_eps
+                                / (2.0 * np.sqrt(1.0 + one_minus_eps * one_minus_eps)))
+            if r < min_radius:
+                r = min_radius
+                clipped += 1
+            radius[j, i] = r
+    return clipped
+
+
+@njit(cache=True, error_model="numpy")
+def _cap_volume(curvature, r):
+    """:func:`netmodel.meniscus.meniscus_volume` of one meniscus (m^3; C in 1/m, r in m)."""
+    x = min(max(curvature * r / 2.0, 0.0), 1.0)
+    c = 2.0 * x / r
+    s = np.sqrt((1.0 - x) * (1.0 + x))
+    return (np.pi / 6.0) * c * r ** 4.0 * (2.0 + s) / ((1.0 + s) * (1.0 + s))
+
+
+@njit(cache=True, error_model="numpy")
+def cluster_curvature(deficit, owner, radius, rmax, guess, rtol, max_iter):
+    """:func:`netmodel.meniscus.cluster_curvature` (``rmax`` given, per cluster id, m;
+    ``guess`` per cluster id, 1/m, 0 for none), cluster by cluster: the same safeguarded
+    Newton iteration in theta (C = C* sin theta) with the same start, steps, bisection and
+    stopping rules, and each cluster's sums over its menisci taken in meniscus order, as
+    the NumPy version's bincounts take them. Returns C (1/m) per cluster id."""
+    n = rmax.size
+    m = owner.size
+    # the menisci of each cluster, in meniscus order (a stable counting sort)
+    start = np.zeros(n + 1, dtype=np.int64)
+    for k in range(m):
+        start[owner[k] + 1] += 1
+    for c in range(n):
+        start[c + 1] += start[c]
+    fill = start[:n].copy()
+    order = np.empty(m, dtype=np.int64)
+    for k in range(m):
+        order[fill[owner[k]]] = k
+        fill[owner[k]] += 1
+    out = np.zeros(n)
+    half_pi = 0.5 * np.pi
+    for c in range(n):
+        if not rmax[c] > 0.0:
+            continue
+        c_hi = 2.0 / rmax[c]
+        v_star = 0.0
+        r4_sum = 0.0
+        for j in range(start[c], start[c + 1]):
+            r = radius[order[j]]
+            v_star += _cap_volume(c_hi, r)
+            r4_sum += r ** 4.0
+        d = deficit[c]
+        if d >= v_star:
+            out[c] = c_hi
+            continue
+        if not d > 0.0:
+            continue
+        # the small-curvature law (a lower bound), or the warm start inside the bracket
+        ci = min(8.0 * d / (np.pi * (r4_sum if r4_sum > 0.0 else 1.0)), c_hi)
+        g = guess[c]
+        if g > 0.0 and g < c_hi:
+            ci = g
+        tol = 4e-16 * d * max(start[c + 1] - start[c], 1)
+        th = np.arcsin(min(ci / c_hi, 1.0))
+        lo, hi = 0.0, half_pi
+        ci = c_hi * np.sin(th)
+        for _ in range(max_iter):
+            v = 0.0
+            dv = 0.0
+            for j in range(start[c], start[c + 1]):
+                r = radius[order[j]]
+                r4 = (np.pi / 6.0) * r ** 4.0
+                x = min(ci * (0.5 * r), 1.0)
+                s = np.sqrt((1.0 - x) * (1.0 + x))
+                one_s = 1.0 + s
+                shape = (2.0 + s) / (one_s * one_s)
+                v += r4 * ci * shape
+                dv += r4 * (shape + ci * (3.0 + s) / (one_s * one_s * one_s)
+                            * (ci * (0.25 * (r * r))) / s)
+            f = v - d
+            if abs(f) <= tol:
+                break
+            df = dv * (c_hi * np.cos(th))
+            if f <= 0.0:
+                lo = th
+            elif f > 0.0:
+                hi = th
+            step = th - f / df
+            if not np.isfinite(step) or step <= lo or step >= hi:
+                step = 0.5 * (lo + hi)
+            if hi - lo <= rtol:  # a bracket narrower than rtol: its midpoint
+                th = 0.5 * (lo + hi)
+                ci = c_hi * np.sin(th)
+                break
+            th = step
+            ci = c_hi * np.sin(th)
+        out[c] = ci
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_entries,
+                diag_throat, diag_other, air, bl_diagonal, column_first, order):
+    """:meth:`netmodel.vapour.IncrementalVapour._kept_values` in one pass: the kept
+    factor's stored entries for throat radii ``radius`` (m) and occupancy ``air`` (per
+    unknown), with g = prefactor_pi r^2 / length per throat (prefactor_pi = rho_v_sat D pi
+    in kg/(m s), length = 2a in m, multiplied and divided in the NumPy version's order).
+
+    An off-diagonal entry is -g of its throat or a constant of the condensed boundary
+    layer (``bl_values``), as ``entry_source`` of its lattice-pattern entry
+    (``stored_entries``) names; the diagonal of the unknown ``order[k]``, the first entry
+    of column k (at ``column_first[k]``), sums g (air neighbour) or 2 g (meniscus) over
+    its four throat slots in slot order and then its BL diagonal, as the NumPy version
+    sums them, so the two give the same numbers bit for bit."""
+    n_throats = radius.size
+    n_bl = bl_values.size
+    data = np.empty(stored_entries.size)
+    for k in range(stored_entries.size):
+        source = entry_source[stored_entries[k]]
+        if source < n_throats:
+            r = radius[source]
+            data[k] = -(prefactor_pi * (r * r) / length)
+        elif source < n_throats + n_bl:
+            data[k] = bl_values[source - n_throats]
+        else:
+            data[k] = 0.0
+    for k in range(order.size):
+        u = order[k]
+        terms = np.zeros(4)
+        for slot in range(4):
+            t = diag_throat[slot, u]
+            if t < n_throats:
+                r = radius[t]
+                terms[slot] = (prefactor_pi * (r * r) / length) \
+                    * (1.0 if air[diag_other[slot, u]] else 2.0)
+        data[column_first[k]] = ((terms[0] + terms[1]) + terms[2]) + terms[3] + bl_diagonal[u]
+    return data
