@@ -1,6 +1,7 @@
 """Where an event's time goes: a per-stage profile of one run, in ms per event.
 
     python benchmarks/profile_event.py [--n 100] [--models rigid paper] [--factorisation auto]
+                                       [--kernels auto]
 
 Runs the default scene at n x n pores and n BL rows to breakthrough in this process, with
 each stage of the engine wrapped in a timer (the wrappers cost ~1 us a call, well below the
@@ -16,7 +17,9 @@ stages they time):
 - mechanics: the coupling's deformation and the throat radii (v).
 
 "other" is the loop's own bookkeeping (records, observers). The shares add up to the
-run's wall time (start-up excluded).
+run's wall time (start-up excluded). ``--kernels`` is ``mechanics.kernels`` of the
+deformable models (``auto``: the compiled kernels at this size; ``numpy`` for the NumPy
+path); a model name may carry its own as ``paper:numpy``.
 """
 
 from __future__ import annotations
@@ -29,13 +32,15 @@ STAGES = (("vapour update", "rates"), ("menisci", "pattern"), ("advance", "advan
           ("invade / split", "invade"), ("curvatures", "pressures"), ("mechanics", "deform"))
 
 
-def profile(n: int, model: str, factorisation: str) -> tuple[dict[str, float], int, str]:
+def profile(n: int, model: str, factorisation: str,
+            kernels: str) -> tuple[dict[str, float], int, str]:
     from netmodel.drying import DryingModel
     from netmodel.scene import resolve_scene
 
     scene = resolve_scene(None, [f"network.nx={n}", f"network.ny={n}",
                                  f"boundary_layer.rows={n}", f"mechanics.model={model}",
-                                 f"vapour.factorisation={factorisation}"])
+                                 f"vapour.factorisation={factorisation}",
+                                 f"mechanics.kernels={kernels}"])
     dm = DryingModel(scene)
     spent = {name: 0.0 for name, _ in STAGES}
     spent["refactorisation"] = 0.0
@@ -61,7 +66,10 @@ def profile(n: int, model: str, factorisation: str) -> tuple[dict[str, float], i
     spent["vapour update"] -= spent["refactorisation"]  # _set_base runs inside rates
     spent["other"] = total - sum(spent.values())
     spent["total"] = total
-    return spent, res.events, res.timing["vapour_backend"]
+    backend = res.timing["vapour_backend"]
+    if model != "rigid":
+        backend += ", " + res.timing["mechanics_kernels"]
+    return spent, res.events, backend
 
 
 def main() -> None:
@@ -69,10 +77,12 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--models", nargs="+", default=["rigid", "paper"])
     ap.add_argument("--factorisation", default="auto", choices=("auto", "cholmod", "superlu"))
+    ap.add_argument("--kernels", default="auto", choices=("auto", "numba", "numpy"))
     args = ap.parse_args()
     rows = {}
-    for model in args.models:
-        rows[model] = profile(args.n, model, args.factorisation)
+    for name in args.models:
+        model, _, kernels = name.partition(":")
+        rows[name] = profile(args.n, model, args.factorisation, kernels or args.kernels)
     names = [name for name, _ in STAGES] + ["refactorisation", "other", "total"]
     head = " ".join(f"{m + ' (' + str(rows[m][1]) + ' events, ' + rows[m][2] + ')':>34}"
                     for m in rows)

@@ -169,12 +169,10 @@ class MechanicsCoupling:
         kernels = self.kernels
         if kernels is not None and self.aperture == "eq7":  # the same arithmetic, compiled
             s = model.state
-            clipped = kernels.eq7_update(s.throat_radius_vertical, res.overlap_horizontal[:-1],
-                                         self.overlap_horizontal[:-1], self.lattice.a,
-                                         self.min_radius) \
-                + kernels.eq7_update(s.throat_radius_horizontal, res.overlap_vertical[:, 1:-1],
-                                     self.overlap_vertical[:, 1:-1], self.lattice.a,
-                                     self.min_radius)
+            clipped = kernels.eq7_update_throats(
+                s.throat_radius_vertical, res.overlap_horizontal, self.overlap_horizontal,
+                s.throat_radius_horizontal, res.overlap_vertical, self.overlap_vertical,
+                self.lattice.a, self.min_radius)
         else:
             clipped = update_throat_radii(
                 model.state.throat_radius_vertical, model.state.throat_radius_horizontal,

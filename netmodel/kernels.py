@@ -27,7 +27,7 @@ import numpy as np
 from numba import njit
 
 __all__ = ["chain_loads", "paper_steps", "chain_state", "publish", "eq7_update",
-           "cluster_curvature", "kept_values"]
+           "eq7_update_throats", "cluster_curvature", "kept_values"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -334,3 +334,15 @@ def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_en
                     * (1.0 if air[diag_other[slot, u]] else 2.0)
         data[column_first[k]] = ((terms[0] + terms[1]) + terms[2]) + terms[3] + bl_diagonal[u]
     return data
+
+
+@njit(cache=True, error_model="numpy")
+def eq7_update_throats(radius_vertical, overlap_horizontal, previous_horizontal,
+                       radius_horizontal, overlap_vertical, previous_vertical, a, min_radius):
+    """:func:`eq7_update` of both throat families in one call (vertical throats cross the
+    horizontal contacts [:-1], horizontal throats the vertical contacts [:, 1:-1]);
+    returns the number of clipped throats."""
+    return eq7_update(radius_vertical, overlap_horizontal[:-1], previous_horizontal[:-1],
+                      a, min_radius) \
+        + eq7_update(radius_horizontal, overlap_vertical[:, 1:-1], previous_vertical[:, 1:-1],
+                     a, min_radius)

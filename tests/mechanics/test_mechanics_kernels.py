@@ -182,6 +182,12 @@ def test_eq7_update_is_the_numpy_rule_bit_for_bit():
     np.testing.assert_array_equal(r_v, ref.vertical)
     np.testing.assert_array_equal(r_h, ref.horizontal)
     assert clipped == ref.clipped == 1
+    # both families in one call, as the coupling makes it
+    r_v, r_h = radius.copy(), v_radius.copy()
+    assert kernels.eq7_update_throats(r_v, after, before, r_h, v_after, v_before, A,
+                                      1e-9) == 1
+    np.testing.assert_array_equal(r_v, ref.vertical)
+    np.testing.assert_array_equal(r_h, ref.horizontal)
 
 
 def test_cluster_curvature_kernel_solves_the_same_equation():
