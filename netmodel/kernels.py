@@ -1,7 +1,8 @@
 """Compiled per-event kernels of the deformable models (numba).
 
-A deformable drying event solves the ~2 n chains of an n x n lattice, moves all its
-throats, solves every cluster's curvature and writes the vapour factor's entries anew. In
+A deformable drying event solves the ~2 n chains of an n x n lattice (a Taylor step, or an
+exact root-find per chain for ``chain_exact``), moves all its throats, solves every
+cluster's curvature and writes the vapour factor's entries anew. In
 NumPy that is about a hundred whole-lattice array passes and Python-level loops over the
 clusters per event, each cheap but each paying its own call and memory traffic. The
 kernels below do the same arithmetic element by element, chain by chain and cluster by
@@ -10,10 +11,11 @@ cluster, in one or two passes each.
 They compute what the NumPy functions they stand for compute, in the same order of
 operations, so that most give the same numbers bit for bit (tested): the closed-form chain
 loads, the displacements and residuals, the published state, the Eq. 7 aperture rule and
-the vapour factor's entries. Two places differ by rounding only: the Taylor step's two
-sums per chain, sum_b dC_b / K_b and sum_b 1 / K_b, are accumulated left to right here and
-in NumPy's blocked order there; and the curvature solve's sin, cos and arcsin come from the
-C library here and from NumPy's own implementations there (an ulp apart).
+the vapour factor's entries. Three places differ by rounding only: the Taylor step's two
+sums per chain, sum_b dC_b / K_b and sum_b 1 / K_b, and the exact chain solve's sums over
+its bonds are accumulated left to right here and in NumPy's blocked order there; and the
+curvature solve's sin, cos and arcsin come from the C library here and from NumPy's own
+implementations there (an ulp apart).
 
 numba compiles each kernel at its first call and caches the machine code next to this file
 (``cache=True``), so only a machine's first deformable run pays the compilation (about
@@ -27,7 +29,8 @@ import numpy as np
 from numba import njit
 
 __all__ = ["chain_loads", "paper_steps", "chain_state", "publish", "eq7_update",
-           "eq7_update_throats", "cluster_curvature", "kept_values"]
+           "eq7_update_throats", "cluster_curvature", "kept_values", "chain_exact",
+           "chain_exact_step"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -346,3 +349,155 @@ def eq7_update_throats(radius_vertical, overlap_horizontal, previous_horizontal,
                       a, min_radius) \
         + eq7_update(radius_horizontal, overlap_vertical[:, 1:-1], previous_vertical[:, 1:-1],
                      a, min_radius)
+
+
+@njit(cache=True, error_model="numpy")
+def chain_exact(cumulative, h0, coefficient, guess, use_guess, tolerance, max_iterations,
+                tie_tolerance):
+    """:func:`netmodel.mechanics.chains.solve_chains_exact` chain by chain: the same Jensen
+    screen and open-chain rule, the same safeguarded Newton iteration on the weakest
+    bond's force x (start, bracket, stopping rule and first-order last step), with each
+    chain's sums taken left to right.
+
+    cumulative: (n, m) loads (N); h0 (m); coefficient c of f = c h^{3/2} (N/m^{3/2});
+    guess: (n,) wall-force estimates (N), used when ``use_guess`` (the caller checks that
+    they are finite). Returns (overlap (n, m) m, wall force (n,) N, bond compliance (n, m)
+    m/N, open chain (n,), tied bonds (n, m), iterations (max over chains), converged).
+    """
+    n, m = cumulative.shape
+    inv_c = 1.0 / coefficient
+    two_thirds_inv_c = 2.0 / 3.0 * inv_c
+    force_h0 = coefficient * h0 ** 1.5
+    target = m * h0
+    accept = 3.0 * np.sqrt(tolerance)
+    overlap = np.empty((n, m))
+    compliance = np.zeros((n, m))
+    wall_force = np.zeros(n)
+    open_chain = np.zeros(n, dtype=np.bool_)
+    tied = np.zeros((n, m), dtype=np.bool_)
+    spread = np.empty(m)
+    q = np.empty(m)
+    iterations = 0
+    converged = True
+    for i in range(n):
+        c_min = cumulative[i, 0]
+        for b in range(1, m):
+            c_min = min(c_min, cumulative[i, b])
+        total = 0.0
+        for b in range(m):
+            spread[b] = cumulative[i, b] - c_min
+            total += spread[b]
+        if total >= m * force_h0:  # Jensen's bound allows an open bond: evaluate g(0)
+            g0 = 0.0
+            for b in range(m):
+                q0 = np.cbrt(spread[b] * inv_c)
+                q[b] = q0 * q0
+                g0 += q[b]
+            if g0 >= target:
+                open_chain[i] = True
+                scale = 0.0
+                for b in range(m):
+                    scale = max(scale, abs(cumulative[i, b]))
+                scale += force_h0
+                leftover = target
+                n_tied = 0
+                for b in range(m):
+                    tied[i, b] = spread[b] <= tie_tolerance * scale
+                    if tied[i, b]:
+                        n_tied += 1
+                    else:
+                        leftover -= q[b]
+                for b in range(m):
+                    overlap[i, b] = leftover / n_tied if tied[i, b] else q[b]
+                wall_force[i] = -c_min
+                continue
+        lo, hi = 0.0, force_h0
+        if use_guess:
+            x = guess[i] + c_min
+        else:
+            x = force_h0 - total / m
+        if not (x > 1e-6 * hi and x <= hi):
+            x = 0.5 * hi
+        finished = False
+        for it in range(1, max_iterations + 1):
+            g = 0.0
+            inverse_sum = 0.0
+            for b in range(m):
+                q[b] = np.cbrt((x + spread[b]) * inv_c)
+                g += q[b] * q[b]
+                inverse_sum += 1.0 / q[b]
+            step = (target - g) / (two_thirds_inv_c * inverse_sum)
+            if abs(step) <= accept * x:
+                for b in range(m):
+                    slope = two_thirds_inv_c * (1.0 / q[b])
+                    overlap[i, b] = q[b] * q[b] + slope * step
+                    compliance[i, b] = slope
+                wall_force[i] = (x + step) - c_min
+                iterations = max(iterations, it)
+                finished = True
+                break
+            if g > target:
+                hi = x
+            else:
+                lo = x
+            x_new = x + step
+            x = x_new if (x_new > lo and x_new < hi) else 0.5 * (lo + hi)
+        if not finished:  # keep the last finite iterate, reported as not converged
+            converged = False
+            iterations = max_iterations
+            for b in range(m):
+                qb = np.cbrt((x + spread[b]) * inv_c)
+                overlap[i, b] = qb * qb
+                compliance[i, b] = two_thirds_inv_c / qb
+            wall_force[i] = x - c_min
+    return overlap, wall_force, compliance, open_chain, tied, iterations, converged
+
+
+
+@njit(cache=True, error_model="numpy")
+def chain_exact_step(new, old, overlap, compliance, wall_force, h0, coefficient, tolerance,
+                     max_iterations, tie_tolerance):
+    """:class:`netmodel.mechanics.ChainExactSolver`'s solve of every chain in one call.
+
+    new, old: (n, m) cumulative loads (N) now and at the last solve; overlap, compliance,
+    wall_force: the chains' state after it (m, m/N, N). A chain whose loads are unchanged
+    keeps its state exactly; the others are solved by :func:`chain_exact` from the linear
+    prediction f_0 = f_0,old - sum_b h'_b dC_b / sum_b h'_b (h' = dh/df, the bond
+    compliance; f_0,old where the chain was open), used when every changed chain's
+    prediction is finite, as in the NumPy solver. Returns (overlap, compliance,
+    wall force, changed (n,), iterations, converged), fresh arrays.
+    """
+    n, m = new.shape
+    changed = np.zeros(n, dtype=np.bool_)
+    guess = np.empty(n)
+    finite = True
+    for i in range(n):
+        for b in range(m):
+            if new[i, b] != old[i, b]:
+                changed[i] = True
+                break
+        if not changed[i]:
+            continue
+        total = 0.0
+        weighted = 0.0
+        for b in range(m):
+            total += compliance[i, b]
+            weighted += compliance[i, b] * (new[i, b] - old[i, b])
+        guess[i] = wall_force[i] - weighted / total if total > 0.0 else wall_force[i]
+        finite = finite and np.isfinite(guess[i])
+    rows = np.flatnonzero(changed)
+    out_overlap = overlap.copy()
+    out_compliance = compliance.copy()
+    out_wall = wall_force.copy()
+    if rows.size == 0:
+        return out_overlap, out_compliance, out_wall, changed, 0, True
+    h, w, c, _, _, iterations, converged = chain_exact(
+        new[rows], h0, coefficient, guess[rows], finite, tolerance, max_iterations,
+        tie_tolerance)
+    for k in range(rows.size):
+        i = rows[k]
+        out_wall[i] = w[k]
+        for b in range(m):
+            out_overlap[i, b] = h[k, b]
+            out_compliance[i, b] = c[k, b]
+    return out_overlap, out_compliance, out_wall, changed, iterations, converged

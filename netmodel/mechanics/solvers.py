@@ -27,8 +27,8 @@ import numpy as np
 from scipy.sparse.linalg import splu
 import scipy.sparse as sp
 
-from .chains import (chain_displacement, chain_force_residual, indeterminate_particles,
-                     solve_chains_exact, taylor_chain_increment)
+from .chains import (ChainSolution, chain_displacement, chain_force_residual,
+                     indeterminate_particles, solve_chains_exact, taylor_chain_increment)
 from .hertz import hertz_coefficient, hertz_energy, hertz_stiffness
 from .lattice import Lattice
 from .newton2d import (contact_geometry, contact_topology, force_residual, min_eigenvalue,
@@ -338,6 +338,26 @@ class _ChainSolverBase(_Resumable):
         self._cumulative = cumulative
         self._publish(pressure)
 
+    def _exact(self, cumulative: np.ndarray, guess: np.ndarray | None = None, *,
+               tolerance: float = 1e-14, max_iterations: int = 60) -> ChainSolution:
+        """:func:`~netmodel.mechanics.chains.solve_chains_exact` of chains with cumulative
+        loads ``cumulative`` (N), wall-force estimate ``guess`` (N), compiled or NumPy."""
+        lat = self.lattice
+        if self.kernels is None:
+            return solve_chains_exact(None, lat.h0, lat.R, lat.E, cumulative=cumulative,
+                                      wall_force_guess=guess, tolerance=tolerance,
+                                      max_iterations=max_iterations)
+        use = guess is not None and bool(np.all(np.isfinite(guess)))
+        out = self.kernels.chain_exact(
+            np.ascontiguousarray(cumulative, dtype=float), lat.h0,
+            hertz_coefficient(lat.R, lat.E),
+            np.asarray(guess, dtype=float) if use else np.zeros(len(cumulative)), use,
+            tolerance, max_iterations, TIE_TOLERANCE)
+        overlap, wall_force, compliance, open_chain, tied, iterations, converged = out
+        return ChainSolution(overlap=overlap, wall_force=wall_force,
+                             bond_compliance=compliance, open_chain=open_chain, tied=tied,
+                             iterations=int(iterations), converged=bool(converged))
+
     def _result(self, *, fallbacks: int, converged: bool, iterations: int) -> MechanicsResult:
         state = self.state
         worst = max(float(r.max(initial=0.0)) for r in self._chain_residual)
@@ -363,6 +383,8 @@ class _ChainSolverBase(_Resumable):
 
 
 _NONE = np.zeros(0, dtype=np.int64)
+#: solve_chains_exact's default: bonds this close (relative) to a chain's weakest are tied
+TIE_TOLERANCE = 1e-12
 
 
 def _changed_rows(new: np.ndarray, old: np.ndarray) -> np.ndarray:
@@ -401,6 +423,8 @@ class ChainExactSolver(_ChainSolverBase):
         lat = self.lattice
         p = lat.validate_pressure(pressure)
         cumulative = self._block_cumulative(p)
+        if self.kernels is not None:
+            return self._solve_compiled(p, cumulative)
         updates = []
         converged = True
         iterations = 0
@@ -418,9 +442,8 @@ class ChainExactSolver(_ChainSolverBase):
             with np.errstate(divide="ignore", invalid="ignore"):
                 predicted = wall_force - np.einsum("ij,ij->i", compliance, change) / total
             guess = np.where(total > 0.0, predicted, wall_force)
-            solution = solve_chains_exact(None, lat.h0, lat.R, lat.E, cumulative=new,
-                                          wall_force_guess=guess, tolerance=self.tolerance,
-                                          max_iterations=self.max_iterations)
+            solution = self._exact(new, guess, tolerance=self.tolerance,
+                                   max_iterations=self.max_iterations)
             if every:
                 self._wall_force[block] = solution.wall_force
                 self._compliance[block] = solution.bond_compliance
@@ -433,6 +456,28 @@ class ChainExactSolver(_ChainSolverBase):
             updates.append((rows, solution.overlap))
             converged &= solution.converged
             iterations = max(iterations, solution.iterations)
+        self._update(p, cumulative, updates)
+        return self._result(fallbacks=0, converged=converged, iterations=iterations)
+
+    def _solve_compiled(self, p: np.ndarray, cumulative: list[np.ndarray]) -> MechanicsResult:
+        """:meth:`solve` with every chain's prediction and root-find in one compiled call
+        (:func:`netmodel.kernels.chain_exact_step`)."""
+        lat = self.lattice
+        updates = []
+        converged = True
+        iterations = 0
+        for block, cumul in enumerate(cumulative):
+            overlap, compliance, wall_force, changed, its, fine = \
+                self.kernels.chain_exact_step(
+                    cumul, self._cumulative[block], self._overlap[block],
+                    self._compliance[block], self._wall_force[block], lat.h0,
+                    hertz_coefficient(lat.R, lat.E), self.tolerance, self.max_iterations,
+                    TIE_TOLERANCE)
+            self._compliance[block], self._wall_force[block] = compliance, wall_force
+            # every chain stored afresh, as in PaperSolver._solve_compiled
+            updates.append((self._all_chains[block] if changed.any() else _NONE, overlap))
+            converged &= bool(fine)
+            iterations = max(iterations, int(its))
         self._update(p, cumulative, updates)
         return self._result(fallbacks=0, converged=converged, iterations=iterations)
 
@@ -553,8 +598,7 @@ class PaperSolver(_ChainSolverBase):
                 h = h + dh if not np.any(flagged) else np.where(flagged[:, None], h, h + dh)
             if np.any(flagged):
                 chains = rows[flagged]
-                exact = solve_chains_exact(None, lat.h0, lat.R, lat.E,
-                                           cumulative=cumul[chains])
+                exact = self._exact(cumul[chains])
                 h[flagged] = exact.overlap
                 converged &= exact.converged
                 fallbacks += int(chains.size)
@@ -576,8 +620,7 @@ class PaperSolver(_ChainSolverBase):
                 self.linear_range, lat.E, lat.R)
             if flagged.any():
                 chains = np.flatnonzero(flagged)
-                exact = solve_chains_exact(None, lat.h0, lat.R, lat.E,
-                                           cumulative=cumul[chains])
+                exact = self._exact(cumul[chains])
                 after[chains] = exact.overlap
                 converged &= exact.converged
                 fallbacks += int(chains.size)

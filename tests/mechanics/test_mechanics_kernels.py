@@ -83,6 +83,43 @@ def test_paper_steps_are_the_numpy_taylor_steps(substeps):
     assert np.all(np.abs(after - ref)[moved] <= bound)
 
 
+@pytest.mark.parametrize("use_guess", [False, True])
+def test_chain_exact_kernel_solves_the_chains_as_solve_chains_exact(use_guess):
+    """Closed chains, open ones (strong loads) and tied open bonds, with and without a
+    warm start: the same open chains, tied bonds and iteration count, overlaps within
+    1e-13 h0 (each solve stops within its 1e-14 relative tolerance of the root, on overlaps
+    of a few h0; an open chain's leftover is a sum of m terms either way) and wall forces
+    within 1e-14 f(h0)."""
+    from netmodel.mechanics.chains import solve_chains_exact
+
+    lat = make_lattice(12, 0.01)
+    rng = np.random.default_rng(SEED)
+    f0 = lat.initial_contact_force
+    cumulative = rng.normal(0.0, 0.5, (120, 12)) * f0
+    cumulative[:20] *= 8.0                          # strong loads: open chains
+    cumulative[0, [3, 7]] = cumulative[0].min() - f0  # two tied weakest bonds
+    guess = rng.normal(f0, 0.1 * f0, 120)
+    ref = solve_chains_exact(None, lat.h0, lat.R, lat.E, cumulative=cumulative,
+                             wall_force_guess=guess if use_guess else None)
+    overlap, wall, compliance, open_chain, tied, iterations, converged = kernels.chain_exact(
+        cumulative, lat.h0, hertz_coefficient(lat.R, lat.E), guess, use_guess, 1e-14, 60,
+        1e-12)
+    np.testing.assert_array_equal(open_chain, ref.open_chain)
+    np.testing.assert_array_equal(tied, ref.tied)
+    assert open_chain[0] and tied[0].sum() == 2 and 0 < open_chain.sum() < 120
+    assert (iterations, converged) == (ref.iterations, ref.converged)
+    np.testing.assert_allclose(overlap, ref.overlap, rtol=0, atol=1e-13 * lat.h0)
+    np.testing.assert_allclose(wall, ref.wall_force, rtol=0, atol=1e-14 * f0)
+    np.testing.assert_allclose(compliance, ref.bond_compliance, rtol=1e-13, atol=0)
+    # too few iterations: the last iterate, reported as not converged, as in NumPy
+    ref = solve_chains_exact(None, lat.h0, lat.R, lat.E, cumulative=cumulative,
+                             max_iterations=2)
+    out = kernels.chain_exact(cumulative, lat.h0, hertz_coefficient(lat.R, lat.E), guess,
+                              False, 1e-14, 2, 1e-12)
+    assert (out[5], out[6]) == (ref.iterations, ref.converged) == (2, False)
+    np.testing.assert_allclose(out[0], ref.overlap, rtol=0, atol=1e-13 * lat.h0)
+
+
 def test_chain_state_is_the_numpy_displacement_and_residual_bit_for_bit():
     lat = make_lattice(10, 0.05)
     rng = np.random.default_rng(SEED)
@@ -101,17 +138,16 @@ def test_chain_state_is_the_numpy_displacement_and_residual_bit_for_bit():
 def test_a_solve_with_kernels_is_the_numpy_solve(model, nx, ny):
     """One solve each from the same state (restored from one checkpoint): the same
     published state and summary as the NumPy path, to the rounding the Taylor step's sums
-    leave (paper) or the root-finder's tolerance (chain_exact, whose Newton iteration is
-    NumPy in both); bit for bit for chain_exact's first solve, whose steps are all NumPy."""
+    leave (paper) or the root-finder's tolerance (chain_exact: 1e-14 relative per bond)."""
     lat = make_lattice(nx, 0.005, ny=ny)
     fast = make_solver(model, lat, kernel="numba")
     slow = make_solver(model, lat, kernel="numpy")
     assert fast.kernel == "numba" and slow.kernel == "numpy"
     first = finger_pressure(nx, ny, 2, 3)
     a, b = fast.solve(first), slow.solve(first)
-    if model == "chain_exact":
-        for name in ("displacement", "overlap_horizontal", "overlap_vertical"):
-            np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
+    for name in ("displacement", "overlap_horizontal", "overlap_vertical"):
+        np.testing.assert_allclose(getattr(a, name), getattr(b, name), rtol=0,
+                                   atol=1e-12 * lat.h0)
     slow.restore(fast.checkpoint())                # the same state on both
     second = finger_pressure(nx, ny, 2, 5, 1.3 * P_LIQUID)  # opens contacts: fallbacks
     a, b = fast.solve(second), slow.solve(second)
