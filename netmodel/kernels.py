@@ -56,6 +56,15 @@ def chain_loads(pressure, scale, out_x, out_y):
 
 
 @njit(cache=True, error_model="numpy")
+def _row_changed(new, old, i):
+    """Does chain ``i`` have any cumulative load in ``new`` that differs from ``old``?"""
+    for b in range(new.shape[1]):
+        if new[i, b] != old[i, b]:
+            return True
+    return False
+
+
+@njit(cache=True, error_model="numpy")
 def paper_steps(overlap, new, old, substeps, linear_range, E, R):
     """The paper's Taylor steps (Eqs. 5-6) of every chain whose cumulative loads changed.
 
@@ -77,10 +86,7 @@ def paper_steps(overlap, new, old, substeps, linear_range, E, R):
     step = np.empty(m)
     half_R = R / 2.0
     for i in range(n):
-        for b in range(m):
-            if new[i, b] != old[i, b]:
-                changed[i] = True
-                break
+        changed[i] = _row_changed(new, old, i)
         if not changed[i]:
             continue
         for b in range(m):
@@ -172,22 +178,25 @@ def publish(u_x, u_y, h_x, h_y):
             square = ux * ux + uy * uy
             if square > largest or square != square:
                 largest = square
-    open_contacts = 0
-    horizontal = np.empty((n_x, nx))
-    for J in range(n_x):
-        for I in range(nx):
-            h = h_x[J, I]
-            horizontal[J, I] = h
-            open_contacts += h <= 0.0
+    horizontal = h_x.copy()
+    vertical = h_y.T.copy()
+    open_x, finite_x = _open_and_finite(h_x)
+    open_y, finite_y = _open_and_finite(h_y)
+    return (displacement, horizontal, vertical, open_x + open_y, largest,
+            finite and finite_x and finite_y)
+
+
+@njit(cache=True, error_model="numpy")
+def _open_and_finite(overlap):
+    """(contacts with h <= 0, every h finite) of overlaps ``overlap`` (m)."""
+    count = 0
+    finite = True
+    for i in range(overlap.shape[0]):
+        for b in range(overlap.shape[1]):
+            h = overlap[i, b]
+            count += h <= 0.0
             finite = finite and np.isfinite(h)
-    vertical = np.empty((ny, n_y))
-    for I in range(n_y):
-        for J in range(ny):
-            h = h_y[I, J]
-            vertical[J, I] = h
-            open_contacts += h <= 0.0
-            finite = finite and np.isfinite(h)
-    return displacement, horizontal, vertical, open_contacts, largest, finite
+    return count, finite
 
 
 @njit(cache=True, error_model="numpy")
@@ -472,10 +481,7 @@ def chain_exact_step(new, old, overlap, compliance, wall_force, h0, coefficient,
     guess = np.empty(n)
     finite = True
     for i in range(n):
-        for b in range(m):
-            if new[i, b] != old[i, b]:
-                changed[i] = True
-                break
+        changed[i] = _row_changed(new, old, i)
         if not changed[i]:
             continue
         total = 0.0
