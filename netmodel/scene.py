@@ -359,6 +359,14 @@ def _check_ranges(scene: dict[str, dict[str, Any]]) -> None:
                 "vapour.factorisation = 'cholmod' needs scikit-sparse, which is not "
                 "importable here; allowed: 'auto', 'superlu' (or install scikit-sparse)"
             )
+    if mech["kernels"] == "numba" and mech["model"] in ("paper", "chain_exact"):
+        from .mechanics.solvers import numba_available
+
+        if not numba_available():
+            raise SceneError(
+                "mechanics.kernels = 'numba' needs numba, which is not importable here; "
+                "allowed: 'auto', 'numpy' (or install numba)"
+            )
     if run["mode"] == "mechanics":
         if mech["model"] == "rigid":
             raise SceneError(

@@ -48,6 +48,8 @@ SCENES = {
     "paper": {"mechanics__model": "paper"},
     "paper_tolerance": {"mechanics__model": "paper", "vapour__radius_tolerance": 1e-3},
     "chain_exact": {"mechanics__model": "chain_exact"},
+    "paper_kernels": {"mechanics__model": "paper", "mechanics__kernels": "numba"},
+    "chain_exact_kernels": {"mechanics__model": "chain_exact", "mechanics__kernels": "numba"},
     "newton_2d": {"mechanics__model": "newton_2d"},
     "no_redistribution": {"drying__redistribution": "false"},
     "to_saturation": {"stop__at": "saturation", "stop__saturation": 0.1,

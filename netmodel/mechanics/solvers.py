@@ -165,6 +165,15 @@ KERNELS = ("auto", "numba", "numpy")
 KERNEL_MIN_PORES = 64 * 64
 
 
+def numba_available() -> bool:
+    """Can the compiled kernels (:mod:`netmodel.kernels`, numba) be imported here?"""
+    try:
+        from .. import kernels  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def _kernels(kernel: str, pores: int):
     """The module of compiled kernels ``kernel`` names for a lattice of ``pores`` pores,
     or None for NumPy."""
@@ -172,12 +181,10 @@ def _kernels(kernel: str, pores: int):
         raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
     if kernel == "numpy" or (kernel == "auto" and pores < KERNEL_MIN_PORES):
         return None
-    try:
-        from .. import kernels
-    except ImportError:
-        if kernel == "numba":
-            raise
+    if kernel == "auto" and not numba_available():
         return None
+    from .. import kernels  # "numba" without numba: ImportError (scenes check it first)
+
     return kernels
 
 

@@ -348,8 +348,16 @@ def test_numpy_kernels_do_not_load_numba_in_a_fresh_process(tmp_path):
     assert out.stdout.strip() == "False"
 
 
-def test_the_kernel_option_is_validated_once_per_scene(scene_factory):
+def test_the_kernel_option_is_validated_once_per_scene(scene_factory, monkeypatch):
+    """A bad value, or 'numba' where numba cannot be imported, is one scene error; 'auto'
+    then falls back to NumPy at any size."""
+    import netmodel.mechanics.solvers as solvers
     from netmodel.errors import SceneError
 
     with pytest.raises(SceneError, match="mechanics.kernels"):
         scene_factory(mechanics__kernels="fortran")
+    monkeypatch.setattr(solvers, "numba_available", lambda: False)
+    with pytest.raises(SceneError, match=r"mechanics.kernels = 'numba' needs numba"):
+        scene_factory(mechanics__model="paper", mechanics__kernels="numba")
+    big = make_lattice(int(np.sqrt(KERNEL_MIN_PORES)), 0.05)
+    assert make_solver("paper", big).kernel == "numpy"
