@@ -178,22 +178,24 @@ def publish(u_x, u_y, h_x, h_y):
             square = ux * ux + uy * uy
             if square > largest or square != square:
                 largest = square
-    horizontal = h_x.copy()
-    vertical = h_y.T.copy()
-    open_x, finite_x = _open_and_finite(h_x)
-    open_y, finite_y = _open_and_finite(h_y)
+    horizontal = np.empty((n_x, nx))
+    vertical = np.empty((ny, n_y))
+    open_x, finite_x = _copy_overlaps(h_x, horizontal)
+    open_y, finite_y = _copy_overlaps(h_y, vertical.T)  # the y-chains are its columns
     return (displacement, horizontal, vertical, open_x + open_y, largest,
             finite and finite_x and finite_y)
 
 
 @njit(cache=True, error_model="numpy")
-def _open_and_finite(overlap):
-    """(contacts with h <= 0, every h finite) of overlaps ``overlap`` (m)."""
+def _copy_overlaps(overlap, out):
+    """Copy the chains' overlaps ``overlap`` (m) into ``out`` (same shape, any layout);
+    return (contacts with h <= 0, every h finite)."""
     count = 0
     finite = True
     for i in range(overlap.shape[0]):
         for b in range(overlap.shape[1]):
             h = overlap[i, b]
+            out[i, b] = h
             count += h <= 0.0
             finite = finite and np.isfinite(h)
     return count, finite
