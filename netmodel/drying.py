@@ -417,6 +417,10 @@ class DryingModel:
     def critical_deficits(self, m: Menisci, owner: np.ndarray) -> np.ndarray:
         """V*_c (m^3) per cluster id (see :func:`netmodel.clusters.critical_deficits`)."""
         s = self.state
+        kernels = getattr(self.coupling, "kernels", None)
+        if kernels is not None:  # deformable runs: the same numbers, one compiled pass
+            return kernels.critical_deficits(owner, m.radius, m.radius ** 4, s.n_pores,
+                                             s.alive, self.network.pore_volume)
         return critical_deficits(owner, m.radius, s.n_pores, s.alive, self.network.pore_volume)
 
     def invasion_thresholds(self, m: Menisci, owner: np.ndarray,
@@ -596,7 +600,8 @@ class DryingModel:
         # solve; each cluster's solve is independent of the others')
         kernels = getattr(self.coupling, "kernels", None)
         if kernels is not None:  # deformable runs: the same iteration, compiled
-            c = kernels.cluster_curvature(np.where(single, 0.0, deficit), owner, radius, rmax,
+            c = kernels.cluster_curvature(np.where(single, 0.0, deficit), owner, radius,
+                                          radius ** 4, rmax,
                                           np.zeros(s.n_ids) if guess is None else guess,
                                           CURVATURE_RTOL, CURVATURE_MAX_ITERATIONS)
         else:

@@ -2,7 +2,7 @@
 
 A deformable drying event solves the ~2 n chains of an n x n lattice (a Taylor step, or an
 exact root-find per chain for ``chain_exact``), moves all its throats, solves every
-cluster's curvature and writes the vapour factor's entries anew. In
+cluster's critical deficit and curvature and writes the vapour factor's entries anew. In
 NumPy that is about a hundred whole-lattice array passes and Python-level loops over the
 clusters per event, each cheap but each paying its own call and memory traffic. The
 kernels below do the same arithmetic element by element, chain by chain and cluster by
@@ -10,17 +10,19 @@ cluster, in one or two passes each.
 
 They compute what the NumPy functions they stand for compute, in the same order of
 operations, so that most give the same numbers bit for bit (tested): the closed-form chain
-loads, the displacements and residuals, the published state, the Eq. 7 aperture rule and
-the vapour factor's entries. Three places differ by rounding only: the Taylor step's two
-sums per chain, sum_b dC_b / K_b and sum_b 1 / K_b, and the exact chain solve's sums over
-its bonds are accumulated left to right here and in NumPy's blocked order there; and the
-curvature solve's sin, cos and arcsin come from the C library here and from NumPy's own
-implementations there (an ulp apart).
+loads, the displacements and residuals, the published state, the Eq. 7 aperture rule, the
+critical deficits and the vapour factor's entries (r**4 is taken from NumPy where it
+enters: numba's power differs from NumPy's in the last bit for some arguments). Three
+places differ by rounding only: the Taylor step's two sums per chain, sum_b dC_b / K_b and
+sum_b 1 / K_b, and the exact chain solve's sums over its bonds are accumulated left to
+right here and in NumPy's blocked order there; and the curvature solve's sin, cos and
+arcsin come from the C library here and from NumPy's own implementations there (an ulp
+apart).
 
 numba compiles each kernel at its first call and caches the machine code next to this file
 (``cache=True``), so only a machine's first deformable run pays the compilation (about
-5 s here); this module is imported only where ``mechanics.kernels`` selects it, so rigid runs
-never load numba. ``error_model="numpy"``: a division by zero gives inf or nan as in NumPy.
+5 s here); this module is imported only where ``mechanics.kernels`` selects it, so rigid
+runs never load numba. ``error_model="numpy"``: a division by zero gives inf or nan as in NumPy.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from numba import njit
 
 __all__ = ["chain_loads", "paper_steps", "chain_state", "publish", "eq7_update",
            "eq7_update_throats", "cluster_curvature", "kept_values", "chain_exact",
-           "chain_exact_step"]
+           "chain_exact_step", "critical_deficits"]
 
 
 @njit(cache=True, error_model="numpy")
@@ -222,18 +224,21 @@ def eq7_update(radius, after, before, a, min_radius):
 
 
 @njit(cache=True, error_model="numpy")
-def _cap_volume(curvature, r):
-    """:func:`netmodel.meniscus.meniscus_volume` of one meniscus (m^3; C in 1/m, r in m)."""
+def _cap_volume(curvature, r, r4):
+    """:func:`netmodel.meniscus.meniscus_volume` of one meniscus (m^3; C in 1/m, r in m,
+    r4 = r**4 in m^4 as NumPy computes it: numba's power differs from NumPy's in the last
+    bit for some radii, so the callers take r**4 from NumPy)."""
     x = min(max(curvature * r / 2.0, 0.0), 1.0)
     c = 2.0 * x / r
     s = np.sqrt((1.0 - x) * (1.0 + x))
-    return (np.pi / 6.0) * c * r ** 4.0 * (2.0 + s) / ((1.0 + s) * (1.0 + s))
+    return (np.pi / 6.0) * c * r4 * (2.0 + s) / ((1.0 + s) * (1.0 + s))
 
 
 @njit(cache=True, error_model="numpy")
-def cluster_curvature(deficit, owner, radius, rmax, guess, rtol, max_iter):
-    """:func:`netmodel.meniscus.cluster_curvature` (``rmax`` given, per cluster id, m;
-    ``guess`` per cluster id, 1/m, 0 for none), cluster by cluster: the same safeguarded
+def cluster_curvature(deficit, owner, radius, radius4, rmax, guess, rtol, max_iter):
+    """:func:`netmodel.meniscus.cluster_curvature` (``radius4`` = radius**4 from NumPy;
+    ``rmax`` given, per cluster id, m; ``guess`` per cluster id, 1/m, 0 for none), cluster
+    by cluster: the same safeguarded
     Newton iteration in theta (C = C* sin theta) with the same start, steps, bisection and
     stopping rules, and each cluster's sums over its menisci taken in meniscus order, as
     the NumPy version's bincounts take them. Returns C (1/m) per cluster id."""
@@ -259,9 +264,9 @@ def cluster_curvature(deficit, owner, radius, rmax, guess, rtol, max_iter):
         v_star = 0.0
         r4_sum = 0.0
         for j in range(start[c], start[c + 1]):
-            r = radius[order[j]]
-            v_star += _cap_volume(c_hi, r)
-            r4_sum += r ** 4.0
+            k = order[j]
+            v_star += _cap_volume(c_hi, radius[k], radius4[k])
+            r4_sum += radius4[k]
         d = deficit[c]
         if d >= v_star:
             out[c] = c_hi
@@ -282,7 +287,7 @@ def cluster_curvature(deficit, owner, radius, rmax, guess, rtol, max_iter):
             dv = 0.0
             for j in range(start[c], start[c + 1]):
                 r = radius[order[j]]
-                r4 = (np.pi / 6.0) * r ** 4.0
+                r4 = (np.pi / 6.0) * radius4[order[j]]
                 x = min(ci * (0.5 * r), 1.0)
                 s = np.sqrt((1.0 - x) * (1.0 + x))
                 one_s = 1.0 + s
@@ -509,3 +514,27 @@ def chain_exact_step(new, old, overlap, compliance, wall_force, h0, coefficient,
             out_overlap[i, b] = h[k, b]
             out_compliance[i, b] = c[k, b]
     return out_overlap, out_compliance, out_wall, changed, iterations, converged
+
+
+@njit(cache=True, error_model="numpy")
+def critical_deficits(owner, radius, radius4, n_pores, alive, pore_volume):
+    """:func:`netmodel.clusters.critical_deficits` in one pass: V*_c (m^3) per cluster id
+    from each meniscus's owner and radius (m; ``radius4`` = radius**4 from NumPy), the
+    clusters' pore counts, alive flags and the pore volume (m^3). The same per-meniscus volumes summed per cluster in meniscus
+    order (as the bincount there), so the same numbers bit for bit."""
+    n = n_pores.size
+    rmax = np.zeros(n)
+    for k in range(owner.size):
+        rmax[owner[k]] = max(rmax[owner[k]], radius[k])
+    vstar = np.zeros(n)
+    for k in range(owner.size):
+        vstar[owner[k]] += _cap_volume(2.0 / rmax[owner[k]], radius[k], radius4[k])
+    out = np.empty(n)
+    for c in range(n):
+        if not alive[c]:
+            out[c] = np.inf
+        elif n_pores[c] == 1:
+            out[c] = pore_volume
+        else:
+            out[c] = min(vstar[c], n_pores[c] * pore_volume)
+    return out

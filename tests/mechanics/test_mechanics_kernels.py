@@ -230,8 +230,8 @@ def test_cluster_curvature_kernel_solves_the_same_equation():
     """Random clusters (deficits below zero, inside the bracket, at and past V*; with and
     without a warm start): the kernel's curvatures equal meniscus.cluster_curvature's
     (tested against its volume equation in tests/test_meniscus.py) to 1e-14 relative: the
-    same formulas and steps, but NumPy's and the C library's sin, cos and arcsin differ by
-    an ulp, which the last Newton step passes on (5e-16 measured)."""
+    same formulas and steps (r**4 from NumPy), but NumPy's and the C library's sin, cos and
+    arcsin differ by an ulp, which the last Newton step passes on (5e-16 measured)."""
     rng = np.random.default_rng(SEED)
     checked = 0
     for _ in range(20):
@@ -243,7 +243,8 @@ def test_cluster_curvature_kernel_solves_the_same_equation():
         deficit = rng.uniform(-0.1, 1.1, n) * v_star
         deficit[:2] = v_star[:2]                   # exactly critical: C*
         guess = np.where(rng.random(n) < 0.5, rng.uniform(0, 1.2, n) * 2.0 / rmax, 0.0)
-        got = kernels.cluster_curvature(deficit, owner, radius, rmax, guess, 1e-13, 100)
+        got = kernels.cluster_curvature(deficit, owner, radius, radius ** 4, rmax, guess,
+                                        1e-13, 100)
         ref = cluster_curvature(deficit, owner, radius, n, rmax=rmax, guess=guess)
         np.testing.assert_allclose(got, ref, rtol=1e-14, atol=0)
         inside = (deficit > 0) & (deficit < v_star)
@@ -251,6 +252,26 @@ def test_cluster_curvature_kernel_solves_the_same_equation():
         assert np.all(got[deficit <= 0] == 0.0)
         checked += int(inside.sum())
     assert checked > 300
+
+
+def test_critical_deficits_kernel_is_the_numpy_rule_bit_for_bit():
+    """V*_c of random clusters (single-pore ones, dead ids, the pore-count cap): the same
+    numbers as netmodel.clusters.critical_deficits, given NumPy's r**4."""
+    from netmodel.clusters import critical_deficits
+
+    rng = np.random.default_rng(SEED)
+    for _ in range(20):
+        n, m = 40, 500
+        owner = rng.integers(0, n, m)
+        radius = A * rng.uniform(0.1, 0.8, m)
+        n_pores = rng.integers(1, 50, n)
+        alive = rng.random(n) < 0.8
+        pore_volume = 0.02 * A ** 3                # small: the n V_p cap binds for some
+        ref = critical_deficits(owner, radius, n_pores, alive, pore_volume)
+        got = kernels.critical_deficits(owner, radius, radius ** 4, n_pores, alive,
+                                        pore_volume)
+        np.testing.assert_array_equal(got, ref)
+        assert np.any(ref[alive & (n_pores > 1)] == (n_pores * pore_volume)[alive & (n_pores > 1)])
 
 
 def test_auto_uses_the_kernels_from_the_size_where_they_pay():
