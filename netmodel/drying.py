@@ -48,7 +48,8 @@ from .clusters import (critical_deficits, invasion_throats, pinned_thresholds,
                        split_deficit)
 from .errors import NetmodelError
 from .interface import Interface
-from .meniscus import cluster_curvature, cluster_max_radius
+from .meniscus import (CURVATURE_MAX_ITERATIONS, CURVATURE_RTOL, cluster_curvature,
+                       cluster_max_radius)
 from .network import Network, Topology, initial_throat_radii
 from .vapour import Menisci, find_menisci, make_vapour, meniscus_rates
 
@@ -57,9 +58,6 @@ if TYPE_CHECKING:
 
 #: a cluster whose deficit is within this fraction of its critical deficit is critical
 CRITICAL_RTOL = 1e-12
-#: the cluster curvature solve's bracket tolerance (in theta, rad) and iteration limit
-#: (:func:`netmodel.meniscus.cluster_curvature`'s defaults)
-CURVATURE_RTOL, CURVATURE_MAX_ITERATIONS = 1e-13, 100
 
 
 def critical_clusters(alive: np.ndarray, deficit: np.ndarray,
@@ -364,10 +362,15 @@ class DryingModel:
                                   s.throat_radius_horizontal, self.scene["vapour"]["solver"],
                                   self.scene["vapour"]["refactor_every"],
                                   self.scene["vapour"]["radius_tolerance"],
-                                  self.scene["vapour"]["factorisation"],
-                                  getattr(self.coupling, "kernels", None))
+                                  self.scene["vapour"]["factorisation"], self.kernels)
 
     # ------------------------------------------------------- views of the state
+    @property
+    def kernels(self):
+        """The compiled kernels (:mod:`netmodel.kernels`) the coupling's solver runs, which
+        the engine uses for its own deformable per-event arithmetic too; None: NumPy."""
+        return getattr(self.coupling, "kernels", None)
+
     @property
     def liquid(self) -> np.ndarray:
         return self.state.liquid
@@ -417,7 +420,7 @@ class DryingModel:
     def critical_deficits(self, m: Menisci, owner: np.ndarray) -> np.ndarray:
         """V*_c (m^3) per cluster id (see :func:`netmodel.clusters.critical_deficits`)."""
         s = self.state
-        kernels = getattr(self.coupling, "kernels", None)
+        kernels = self.kernels
         if kernels is not None:  # deformable runs: the same numbers, one compiled pass
             return kernels.critical_deficits(owner, m.radius, m.radius ** 4, s.n_pores,
                                              s.alive, self.network.pore_volume)
@@ -598,7 +601,7 @@ class DryingModel:
         single = (s.n_pores == 1) & (rmax > 0)
         # a single pore's curvature is set below: no solve for it (a zero deficit is no
         # solve; each cluster's solve is independent of the others')
-        kernels = getattr(self.coupling, "kernels", None)
+        kernels = self.kernels
         if kernels is not None:  # deformable runs: the same iteration, compiled
             c = kernels.cluster_curvature(np.where(single, 0.0, deficit), owner, radius,
                                           radius ** 4, rmax,
@@ -606,8 +609,7 @@ class DryingModel:
                                           CURVATURE_RTOL, CURVATURE_MAX_ITERATIONS)
         else:
             c = cluster_curvature(np.where(single, 0.0, deficit), owner, radius, s.n_ids,
-                                  rmax=rmax, guess=guess, rtol=CURVATURE_RTOL,
-                                  max_iter=CURVATURE_MAX_ITERATIONS)
+                                  rmax=rmax, guess=guess)
         c = np.where(single, 2.0 / np.where(rmax > 0, rmax, 1.0), c)
         return np.where(s.alive, c, 0.0)
 
@@ -820,8 +822,7 @@ class DryingModel:
             result.mechanics = Record(self.coupling.fields())
             result.mechanics_flags = Record(self.coupling.flags())
             result.timing["mechanics_solve_s"] = s.mechanics_seconds
-            result.timing["mechanics_kernels"] = \
-                "numpy" if getattr(self.coupling, "kernels", None) is None else "numba"
+            result.timing["mechanics_kernels"] = "numpy" if self.kernels is None else "numba"
         if s.stop_reason == "interrupted":  # stopped after a recorded event: resumable
             result.resume_state = self.checkpoint()
         return result

@@ -86,6 +86,7 @@ def paper_steps(overlap, new, old, substeps, linear_range, E, R):
     flagged = np.zeros(n, dtype=np.bool_)
     compliance = np.empty(m)
     step = np.empty(m)
+    increment = np.empty(m)
     half_R = R / 2.0
     for i in range(n):
         changed[i] = _row_changed(new, old, i)
@@ -108,14 +109,14 @@ def paper_steps(overlap, new, old, substeps, linear_range, E, R):
                 break
             df0 = -weighted / total
             for b in range(m):
-                dh = (step[b] + df0) * compliance[b]
-                if abs(dh) >= linear_range * after[i, b]:
+                increment[b] = (step[b] + df0) * compliance[b]
+                if abs(increment[b]) >= linear_range * after[i, b]:
                     flagged[i] = True
                     break
             if flagged[i]:
                 break
             for b in range(m):
-                after[i, b] = after[i, b] + (step[b] + df0) * compliance[b]
+                after[i, b] = after[i, b] + increment[b]
     return after, changed, flagged
 
 

@@ -85,8 +85,12 @@ def critical_deficit(owner, radius, n_clusters, rmax=None):
     return np.bincount(owner, meniscus_volume(c_star, radius), minlength=n_clusters)
 
 
-def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=1e-13, max_iter=100,
-                      guess=None):
+#: cluster_curvature's bracket tolerance (in theta, rad) and iteration limit
+CURVATURE_RTOL, CURVATURE_MAX_ITERATIONS = 1e-13, 100
+
+
+def cluster_curvature(deficit, owner, radius, n_clusters, rmax=None, rtol=CURVATURE_RTOL,
+                      max_iter=CURVATURE_MAX_ITERATIONS, guess=None):
     """Uniform curvature C_c (1/m) of every cluster, solving sum_m dV(C; r_m) = deficit_c.
 
     The root lies in [0, C*], C* = 2 / max r_m; C = 0 where deficit <= 0, and C = C* where

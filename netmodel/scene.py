@@ -132,7 +132,8 @@ KEYS: tuple[Key, ...] = (
         choices=("after_event", "quasi_static")),
     Key("mechanics", "kernels", "str", "auto", "-", "auto, numba, numpy",
         "'paper' and 'chain_exact': where their per-event arithmetic runs (the chain steps, "
-        "the Eq. 7 aperture rule, the cluster curvatures, the vapour factor's entries); "
+        "the Eq. 7 aperture rule, the critical deficits and cluster curvatures, the vapour "
+        "factor's entries); "
         "'numba' = compiled kernels (numba compiles them at a machine's first deformable "
         "run, about 5 s here, and caches them), 'numpy' = the same arithmetic in NumPy (the "
         "two agree to rounding, tested), 'auto' = numba from 64 x 64 pores up when it is "

@@ -41,6 +41,9 @@ __all__ = [
 ]
 
 TAYLOR_METHODS = ("compliance", "tridiagonal")
+#: solve_chains_exact: bonds this close (relative to a chain's force scale) to the chain's
+#: weakest one are tied
+TIE_TOLERANCE = 1e-12
 
 
 @dataclass(frozen=True)
@@ -93,7 +96,7 @@ def solve_chains_exact(
     wall_force_guess: np.ndarray | None = None,
     tolerance: float = 1e-14,
     max_iterations: int = 60,
-    tie_tolerance: float = 1e-12,
+    tie_tolerance: float = TIE_TOLERANCE,
 ) -> ChainSolution:
     """Exact Hertz equilibrium of every chain under its total loads.
 

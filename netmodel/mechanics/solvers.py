@@ -27,7 +27,7 @@ import numpy as np
 from scipy.sparse.linalg import splu
 import scipy.sparse as sp
 
-from .chains import (ChainSolution, chain_displacement, chain_force_residual,
+from .chains import (TIE_TOLERANCE, ChainSolution, chain_displacement, chain_force_residual,
                      indeterminate_particles, solve_chains_exact, taylor_chain_increment)
 from .hertz import hertz_coefficient, hertz_energy, hertz_stiffness
 from .lattice import Lattice
@@ -272,13 +272,15 @@ class _ChainSolverBase(_Resumable):
         lat = self.lattice
         if self.kernels is not None:
             n_x, n_y = lat.ny + 1, lat.nx + 1
-            x_chains, y_chains = np.empty((n_x, lat.nx)), np.empty((n_y, lat.ny))
-            if len(self._blocks) == 1:
+            if len(self._blocks) == 1:  # one block, the x-chains then the y-chains
                 block = np.empty((n_x + n_y, lat.nx))
-                x_chains, y_chains = block[:n_x], block[n_x:]
+                blocks, (x_chains, y_chains) = [block], (block[:n_x], block[n_x:])
+            else:
+                blocks = [np.empty((n_x, lat.nx)), np.empty((n_y, lat.ny))]
+                x_chains, y_chains = blocks
             self.kernels.chain_loads(pressure, lat.pressure_area / np.sqrt(2.0),
                                      x_chains, y_chains)
-            return [block] if len(self._blocks) == 1 else [x_chains, y_chains]
+            return blocks
         families = lat.chain_cumulative_loads(pressure)
         if len(self._blocks) == 1:
             return [np.concatenate(families)]
@@ -390,8 +392,6 @@ class _ChainSolverBase(_Resumable):
 
 
 _NONE = np.zeros(0, dtype=np.int64)
-#: solve_chains_exact's default: bonds this close (relative) to a chain's weakest are tied
-TIE_TOLERANCE = 1e-12
 
 
 def _changed_rows(new: np.ndarray, old: np.ndarray) -> np.ndarray:
