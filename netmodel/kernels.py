@@ -12,12 +12,12 @@ They compute what the NumPy functions they stand for compute, in the same order 
 operations, so that most give the same numbers bit for bit (tested): the closed-form chain
 loads, the displacements and residuals, the published state, the Eq. 7 aperture rule, the
 critical deficits and the vapour factor's entries (r**4 is taken from NumPy where it
-enters: numba's power differs from NumPy's in the last bit for some arguments). Three
-places differ by rounding only: the Taylor step's two sums per chain, sum_b dC_b / K_b and
-sum_b 1 / K_b, and the exact chain solve's sums over its bonds are accumulated left to
-right here and in NumPy's blocked order there; and the curvature solve's sin, cos and
-arcsin come from the C library here and from NumPy's own implementations there (an ulp
-apart).
+enters: numba's power can differ from NumPy's in the last bit, in loops that LLVM
+vectorises, for ~5 % of radii). Three places differ by rounding only: the Taylor step's
+two sums per chain, sum_b dC_b / K_b and sum_b 1 / K_b, and the exact chain solve's sums
+over its bonds are accumulated left to right here and in NumPy's blocked order there; and
+the curvature solve's sin, cos and arcsin come from the C library here and from NumPy's
+own implementations there (an ulp apart).
 
 numba compiles each kernel at its first call and caches the machine code next to this file
 (``cache=True``), so only a machine's first deformable run pays the compilation (about
@@ -227,8 +227,8 @@ def eq7_update(radius, after, before, a, min_radius):
 @njit(cache=True, error_model="numpy")
 def _cap_volume(curvature, r, r4):
     """:func:`netmodel.meniscus.meniscus_volume` of one meniscus (m^3; C in 1/m, r in m,
-    r4 = r**4 in m^4 as NumPy computes it: numba's power differs from NumPy's in the last
-    bit for some radii, so the callers take r**4 from NumPy)."""
+    r4 = r**4 in m^4 as NumPy computes it: numba's power can differ from NumPy's in the
+    last bit where LLVM vectorises the loop, so the callers take r**4 from NumPy)."""
     x = min(max(curvature * r / 2.0, 0.0), 1.0)
     c = 2.0 * x / r
     s = np.sqrt((1.0 - x) * (1.0 + x))
