@@ -15,7 +15,8 @@ critical deficits and the vapour factor's entries (r**4 is taken from NumPy wher
 enters: numba's power can differ from NumPy's in the last bit, in loops that LLVM
 vectorises, for ~5 % of radii). Three places differ by rounding only: the Taylor step's
 two sums per chain, sum_b dC_b / K_b and sum_b 1 / K_b, and the exact chain solve's sums
-over its bonds are accumulated left to right here and in NumPy's blocked order there; and
+over its bonds are accumulated left to right here and in NumPy's blocked order there (and
+its cube roots come from Halley steps, within 4 ulp of np.cbrt, see _cube_root); and
 the curvature solve's sin, cos and arcsin come from the C library here and from NumPy's
 own implementations there (an ulp apart).
 
@@ -317,6 +318,16 @@ def cluster_curvature(deficit, owner, radius, radius4, rmax, guess, rtol, max_it
     return out
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _diagonal_term(radius, throat, other, air, n_throats, prefactor_pi, length):
+    """One throat slot's term of a diagonal entry (see kept_values): g to an air
+    neighbour, 2 g to a meniscus, 0 for an empty slot."""
+    if throat >= n_throats:
+        return 0.0
+    r = radius[throat]
+    return (prefactor_pi * (r * r) / length) * (1.0 if air[other] else 2.0)
+
+
 @njit(cache=True, error_model="numpy")
 def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_entries,
                 diag_throat, diag_other, air, bl_diagonal, column_first, order):
@@ -345,14 +356,15 @@ def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_en
             data[k] = 0.0
     for k in range(order.size):
         u = order[k]
-        terms = np.zeros(4)
-        for slot in range(4):
-            t = diag_throat[slot, u]
-            if t < n_throats:
-                r = radius[t]
-                terms[slot] = (prefactor_pi * (r * r) / length) \
-                    * (1.0 if air[diag_other[slot, u]] else 2.0)
-        data[column_first[k]] = ((terms[0] + terms[1]) + terms[2]) + terms[3] + bl_diagonal[u]
+        data[column_first[k]] = (((_diagonal_term(radius, diag_throat[0, u], diag_other[0, u],
+                                                  air, n_throats, prefactor_pi, length)
+                                   + _diagonal_term(radius, diag_throat[1, u], diag_other[1, u],
+                                                    air, n_throats, prefactor_pi, length))
+                                  + _diagonal_term(radius, diag_throat[2, u], diag_other[2, u],
+                                                   air, n_throats, prefactor_pi, length))
+                                 + _diagonal_term(radius, diag_throat[3, u], diag_other[3, u],
+                                                  air, n_throats, prefactor_pi, length)) \
+            + bl_diagonal[u]
     return data
 
 
@@ -368,13 +380,119 @@ def eq7_update_throats(radius_vertical, overlap_horizontal, previous_horizontal,
                      a, min_radius)
 
 
+#: Halley steps a cube root may take from its start before np.cbrt is used instead
+HALLEY_STEPS = 2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _cube_root(y, start):
+    """The cube root of ``y`` > 0, from ``start`` by Halley steps where that converges
+    within HALLEY_STEPS of them, else ``np.cbrt(y)``.
+
+    Halley's step for q^3 = y, q1 = q0 + q0 (y - q0^3) / (2 q0^3 + y), leaves a relative
+    error of (2/3) e^3 from a start e off. A step whose correction is within 1e-6 of q
+    therefore started within about 1e-6 and ends within 1e-18: the cube root to rounding
+    (within 4 ulp of np.cbrt over 2 x 10^6 random cases from starts up to 1e-2 off,
+    against np.cbrt's correct rounding). Two steps reach that from starts up to about
+    1e-2 off (the last solve's overlaps, one event earlier, are 1e-5 to 3e-2 off at
+    100 x 100) at about half the cost of a cbrt call. ``start`` <= 0, or a start too far
+    off, takes np.cbrt.
+    """
+    if start > 0.0:
+        q = start
+        for _ in range(HALLEY_STEPS):
+            q3 = q * q * q
+            correction = q * (y - q3) / (q3 + q3 + y)
+            q += correction
+            if abs(correction) <= 1e-6 * q:
+                return q
+    return np.cbrt(y)
+
+
+@njit(cache=True, error_model="numpy")
+def _solve_chain(cumulative, start, use_start, guess, use_guess, m, inv_c, force_h0, target,
+                 accept, tolerance_tie, max_iterations, overlap, compliance, tied, spread, q):
+    """One chain of :func:`chain_exact` (the row views ``cumulative``, loads in N; ``start``,
+    the overlaps of its last solve in m, seeding the cube roots where ``use_start``),
+    written into the row views ``overlap``, ``compliance`` and ``tied``. ``spread`` and
+    ``q`` are (m,) scratch. Returns (wall force N, open chain, iterations, converged)."""
+    two_thirds_inv_c = 2.0 / 3.0 * inv_c
+    c_min = cumulative[0]
+    for b in range(1, m):
+        c_min = min(c_min, cumulative[b])
+    total = 0.0
+    for b in range(m):
+        spread[b] = cumulative[b] - c_min
+        total += spread[b]
+        compliance[b] = 0.0
+        tied[b] = False
+    if total >= m * force_h0:  # Jensen's bound allows an open bond: evaluate g(0)
+        g0 = 0.0
+        for b in range(m):
+            q0 = np.cbrt(spread[b] * inv_c)
+            q[b] = q0 * q0
+            g0 += q[b]
+        if g0 >= target:
+            scale = 0.0
+            for b in range(m):
+                scale = max(scale, abs(cumulative[b]))
+            scale += force_h0
+            leftover = target
+            n_tied = 0
+            for b in range(m):
+                tied[b] = spread[b] <= tolerance_tie * scale
+                if tied[b]:
+                    n_tied += 1
+                else:
+                    leftover -= q[b]
+            for b in range(m):
+                overlap[b] = leftover / n_tied if tied[b] else q[b]
+            return -c_min, True, 0, True
+    lo, hi = 0.0, force_h0
+    if use_guess:
+        x = guess + c_min
+    else:
+        x = force_h0 - total / m
+    if not (x > 1e-6 * hi and x <= hi):
+        x = 0.5 * hi
+    for b in range(m):  # the cube roots' starts: the last solve's, or none
+        q[b] = np.sqrt(start[b]) if use_start and start[b] > 0.0 else 0.0
+    for it in range(1, max_iterations + 1):
+        g = 0.0
+        inverse_sum = 0.0
+        for b in range(m):
+            q[b] = _cube_root((x + spread[b]) * inv_c, q[b])
+            g += q[b] * q[b]
+            inverse_sum += 1.0 / q[b]
+        step = (target - g) / (two_thirds_inv_c * inverse_sum)
+        if abs(step) <= accept * x:
+            for b in range(m):
+                slope = two_thirds_inv_c * (1.0 / q[b])
+                overlap[b] = q[b] * q[b] + slope * step
+                compliance[b] = slope
+            return (x + step) - c_min, False, it, True
+        if g > target:
+            hi = x
+        else:
+            lo = x
+        x_new = x + step
+        x = x_new if (x_new > lo and x_new < hi) else 0.5 * (lo + hi)
+    # not converged: keep the last finite iterate, reported as such
+    for b in range(m):
+        qb = np.cbrt((x + spread[b]) * inv_c)
+        overlap[b] = qb * qb
+        compliance[b] = two_thirds_inv_c / qb
+    return x - c_min, False, max_iterations, False
+
+
 @njit(cache=True, error_model="numpy")
 def chain_exact(cumulative, h0, coefficient, guess, use_guess, tolerance, max_iterations,
                 tie_tolerance):
     """:func:`netmodel.mechanics.chains.solve_chains_exact` chain by chain: the same Jensen
     screen and open-chain rule, the same safeguarded Newton iteration on the weakest
     bond's force x (start, bracket, stopping rule and first-order last step), with each
-    chain's sums taken left to right.
+    chain's sums taken left to right and each iteration's cube roots from the previous
+    iteration's by Halley steps where they reach them to rounding (see _cube_root).
 
     cumulative: (n, m) loads (N); h0 (m); coefficient c of f = c h^{3/2} (N/m^{3/2});
     guess: (n,) wall-force estimates (N), used when ``use_guess`` (the caller checks that
@@ -382,93 +500,23 @@ def chain_exact(cumulative, h0, coefficient, guess, use_guess, tolerance, max_it
     m/N, open chain (n,), tied bonds (n, m), iterations (max over chains), converged).
     """
     n, m = cumulative.shape
-    inv_c = 1.0 / coefficient
-    two_thirds_inv_c = 2.0 / 3.0 * inv_c
-    force_h0 = coefficient * h0 ** 1.5
-    target = m * h0
-    accept = 3.0 * np.sqrt(tolerance)
     overlap = np.empty((n, m))
-    compliance = np.zeros((n, m))
+    compliance = np.empty((n, m))
     wall_force = np.zeros(n)
     open_chain = np.zeros(n, dtype=np.bool_)
-    tied = np.zeros((n, m), dtype=np.bool_)
+    tied = np.empty((n, m), dtype=np.bool_)
     spread = np.empty(m)
     q = np.empty(m)
     iterations = 0
     converged = True
     for i in range(n):
-        c_min = cumulative[i, 0]
-        for b in range(1, m):
-            c_min = min(c_min, cumulative[i, b])
-        total = 0.0
-        for b in range(m):
-            spread[b] = cumulative[i, b] - c_min
-            total += spread[b]
-        if total >= m * force_h0:  # Jensen's bound allows an open bond: evaluate g(0)
-            g0 = 0.0
-            for b in range(m):
-                q0 = np.cbrt(spread[b] * inv_c)
-                q[b] = q0 * q0
-                g0 += q[b]
-            if g0 >= target:
-                open_chain[i] = True
-                scale = 0.0
-                for b in range(m):
-                    scale = max(scale, abs(cumulative[i, b]))
-                scale += force_h0
-                leftover = target
-                n_tied = 0
-                for b in range(m):
-                    tied[i, b] = spread[b] <= tie_tolerance * scale
-                    if tied[i, b]:
-                        n_tied += 1
-                    else:
-                        leftover -= q[b]
-                for b in range(m):
-                    overlap[i, b] = leftover / n_tied if tied[i, b] else q[b]
-                wall_force[i] = -c_min
-                continue
-        lo, hi = 0.0, force_h0
-        if use_guess:
-            x = guess[i] + c_min
-        else:
-            x = force_h0 - total / m
-        if not (x > 1e-6 * hi and x <= hi):
-            x = 0.5 * hi
-        finished = False
-        for it in range(1, max_iterations + 1):
-            g = 0.0
-            inverse_sum = 0.0
-            for b in range(m):
-                q[b] = np.cbrt((x + spread[b]) * inv_c)
-                g += q[b] * q[b]
-                inverse_sum += 1.0 / q[b]
-            step = (target - g) / (two_thirds_inv_c * inverse_sum)
-            if abs(step) <= accept * x:
-                for b in range(m):
-                    slope = two_thirds_inv_c * (1.0 / q[b])
-                    overlap[i, b] = q[b] * q[b] + slope * step
-                    compliance[i, b] = slope
-                wall_force[i] = (x + step) - c_min
-                iterations = max(iterations, it)
-                finished = True
-                break
-            if g > target:
-                hi = x
-            else:
-                lo = x
-            x_new = x + step
-            x = x_new if (x_new > lo and x_new < hi) else 0.5 * (lo + hi)
-        if not finished:  # keep the last finite iterate, reported as not converged
-            converged = False
-            iterations = max_iterations
-            for b in range(m):
-                qb = np.cbrt((x + spread[b]) * inv_c)
-                overlap[i, b] = qb * qb
-                compliance[i, b] = two_thirds_inv_c / qb
-            wall_force[i] = x - c_min
+        wall_force[i], open_chain[i], its, fine = _solve_chain(
+            cumulative[i], cumulative[i], False, guess[i], use_guess, m, 1.0 / coefficient,
+            coefficient * h0 ** 1.5, m * h0, 3.0 * np.sqrt(tolerance), tie_tolerance,
+            max_iterations, overlap[i], compliance[i], tied[i], spread, q)
+        iterations = max(iterations, its)
+        converged = converged and fine
     return overlap, wall_force, compliance, open_chain, tied, iterations, converged
-
 
 
 @njit(cache=True, error_model="numpy")
@@ -478,11 +526,12 @@ def chain_exact_step(new, old, overlap, compliance, wall_force, h0, coefficient,
 
     new, old: (n, m) cumulative loads (N) now and at the last solve; overlap, compliance,
     wall_force: the chains' state after it (m, m/N, N). A chain whose loads are unchanged
-    keeps its state exactly; the others are solved by :func:`chain_exact` from the linear
-    prediction f_0 = f_0,old - sum_b h'_b dC_b / sum_b h'_b (h' = dh/df, the bond
+    keeps its state exactly; the others are solved as by :func:`chain_exact` from the
+    linear prediction f_0 = f_0,old - sum_b h'_b dC_b / sum_b h'_b (h' = dh/df, the bond
     compliance; f_0,old where the chain was open), used when every changed chain's
-    prediction is finite, as in the NumPy solver. Returns (overlap, compliance,
-    wall force, changed (n,), iterations, converged), fresh arrays.
+    prediction is finite, as in the NumPy solver, with their cube roots started from the
+    last solve's overlaps (see _cube_root). Returns (overlap, compliance, wall force,
+    changed (n,), iterations, converged), fresh arrays.
     """
     n, m = new.shape
     changed = np.zeros(n, dtype=np.bool_)
@@ -499,21 +548,24 @@ def chain_exact_step(new, old, overlap, compliance, wall_force, h0, coefficient,
             weighted += compliance[i, b] * (new[i, b] - old[i, b])
         guess[i] = wall_force[i] - weighted / total if total > 0.0 else wall_force[i]
         finite = finite and np.isfinite(guess[i])
-    rows = np.flatnonzero(changed)
     out_overlap = overlap.copy()
     out_compliance = compliance.copy()
     out_wall = wall_force.copy()
-    if rows.size == 0:
-        return out_overlap, out_compliance, out_wall, changed, 0, True
-    h, w, c, _, _, iterations, converged = chain_exact(
-        new[rows], h0, coefficient, guess[rows], finite, tolerance, max_iterations,
-        tie_tolerance)
-    for k in range(rows.size):
-        i = rows[k]
-        out_wall[i] = w[k]
-        for b in range(m):
-            out_overlap[i, b] = h[k, b]
-            out_compliance[i, b] = c[k, b]
+    tied = np.empty(m, dtype=np.bool_)
+    spread = np.empty(m)
+    q = np.empty(m)
+    inv_c, force_h0, target = 1.0 / coefficient, coefficient * h0 ** 1.5, m * h0
+    accept = 3.0 * np.sqrt(tolerance)
+    iterations = 0
+    converged = True
+    for i in range(n):
+        if changed[i]:
+            out_wall[i], _, its, fine = _solve_chain(
+                new[i], overlap[i], True, guess[i], finite, m, inv_c, force_h0, target,
+                accept, tie_tolerance, max_iterations, out_overlap[i], out_compliance[i],
+                tied, spread, q)
+            iterations = max(iterations, its)
+            converged = converged and fine
     return out_overlap, out_compliance, out_wall, changed, iterations, converged
 
 
