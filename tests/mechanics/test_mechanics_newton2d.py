@@ -212,6 +212,13 @@ def mirror_y(displacement):
     return out
 
 
+def mirror_x(displacement):
+    """The displacement field reflected about the lattice's vertical mid-line."""
+    out = displacement[:, ::-1].copy()
+    out[..., 0] *= -1.0
+    return out
+
+
 def free_force(lattice, displacement, pressure):
     """Largest independent net force on a free DOF / f(h0)."""
     net = independent_net_force(lattice, displacement, pressure)
@@ -261,7 +268,12 @@ def test_branch_choice_follows_the_load_asymmetry():
     twin branches now differ in energy and the search keeps the lower one. Reflecting the
     load must reflect the choice (a choice by order of discovery would not follow it): the
     two answers are mirror images to 1e-6 of max |u| (each solve is converged to 1e-10
-    f(h0) with lambda_min > 0.1 K0, so they differ by ~1e-10 h0 / 0.15 ~ 1e-10 max |u|)."""
+    f(h0) with lambda_min > 0.1 K0, so they differ by ~1e-10 h0 / 0.15 ~ 1e-10 max |u|).
+
+    The load keeps the left-right mirror (the extra pore is in the middle column), so the
+    chosen state's left-right twin has exactly its energy; whether the search meets that
+    twin depends on rounding in the trials, so the test asks for a strictly higher branch
+    among those found (the top-bottom twin), not that every other branch is higher."""
     lat = make_lattice(3, 0.001)
     pressure = centre_pore_pressure()
     pressure[0, 1] = 1e-3 * P_LIQUID
@@ -270,10 +282,16 @@ def test_branch_choice_follows_the_load_asymmetry():
     for result in (first, second):
         assert result.converged and result.stable and result.branches >= 2
         assert result.min_tangent_eigenvalue_over_K > 0.1
-        # the other twin is now strictly higher: by more than rounding (1e-12 relative)
-        assert result.other_branch_energy > result.energy + 1e-12 * abs(result.energy)
+        # the search keeps the lowest branch, and the top-bottom twin is now strictly
+        # higher: by more than rounding (1e-12 relative)
+        assert result.energy == min(result.branch_energies)
+        assert max(result.branch_energies) > result.energy + 1e-12 * abs(result.energy)
     scale = np.max(np.abs(first.displacement))
-    assert np.max(np.abs(mirror_y(first.displacement) - second.displacement)) <= 1e-6 * scale
+    # the reflected load's answer is the top-bottom image of the first, or that image's
+    # left-right twin (the same energy exactly: a tie the search settles by order)
+    image = mirror_y(first.displacement)
+    assert min(np.max(np.abs(twin - second.displacement))
+               for twin in (image, mirror_x(image))) <= 1e-6 * scale
 
 
 def test_continue_keeps_the_branch_newton_reaches():
