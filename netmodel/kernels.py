@@ -96,25 +96,28 @@ def paper_steps(overlap, new, old, substeps, linear_range, E, R):
         for b in range(m):
             step[b] = (new[i, b] - old[i, b]) / substeps
         for _ in range(substeps):
+            # the compliances and the checks in loops without early exits, which the
+            # compiler vectorises; the sums stay left to right
+            closed = True
+            for b in range(m):
+                K = 2.0 * E * np.sqrt(max(after[i, b], 0.0) * half_R)
+                closed &= K > 0.0
+                compliance[b] = 1.0 / K
+            if not closed:
+                flagged[i] = True
+                break
             weighted = 0.0
             total = 0.0
             for b in range(m):
-                K = 2.0 * E * np.sqrt(max(after[i, b], 0.0) * half_R)
-                if not K > 0.0:
-                    flagged[i] = True
-                    break
-                compliance[b] = 1.0 / K
                 weighted += step[b] * compliance[b]
                 total += compliance[b]
-            if flagged[i]:
-                break
             df0 = -weighted / total
+            linear = True
             for b in range(m):
                 increment[b] = (step[b] + df0) * compliance[b]
-                if abs(increment[b]) >= linear_range * after[i, b]:
-                    flagged[i] = True
-                    break
-            if flagged[i]:
+                linear &= not abs(increment[b]) >= linear_range * after[i, b]
+            if not linear:
+                flagged[i] = True
                 break
             for b in range(m):
                 after[i, b] = after[i, b] + increment[b]
@@ -132,21 +135,19 @@ def chain_state(overlap, cumulative, h0, coefficient):
     n, m = overlap.shape
     u = np.empty((n, m - 1))
     residual = np.zeros(n)
+    free = np.empty(m)
     for i in range(n):
         total = 0.0
         for b in range(m - 1):
             total += h0 - overlap[i, b]
             u[i, b] = total
-        worst = 0.0
-        previous = 0.0
-        for b in range(m):
+        for b in range(m):  # apart from the maximum, so that it vectorises
             h = max(overlap[i, b], 0.0)
-            free = coefficient * h * np.sqrt(h) - cumulative[i, b]
-            if b > 0:
-                r = abs(previous - free)
-                if r > worst or r != r:
-                    worst = r
-            previous = free
+            free[b] = coefficient * h * np.sqrt(h) - cumulative[i, b]
+        worst = 0.0
+        for b in range(1, m):
+            r = abs(free[b - 1] - free[b])
+            worst = r if (r > worst or r != r) else worst  # a nan stays
         residual[i] = worst
     return u, residual
 
@@ -177,11 +178,9 @@ def publish(u_x, u_y, h_x, h_y):
         for I in range(n_y):
             ux = displacement[J, I, 0]
             uy = displacement[J, I, 1]
-            if not (np.isfinite(ux) and np.isfinite(uy)):
-                finite = False
+            finite &= np.isfinite(ux) & np.isfinite(uy)
             square = ux * ux + uy * uy
-            if square > largest or square != square:
-                largest = square
+            largest = square if (square > largest or square != square) else largest
     horizontal = np.empty((n_x, nx))
     vertical = np.empty((ny, n_y))
     open_x, finite_x = _copy_overlaps(h_x, horizontal)
@@ -201,7 +200,7 @@ def _copy_overlaps(overlap, out):
             h = overlap[i, b]
             out[i, b] = h
             count += h <= 0.0
-            finite = finite and np.isfinite(h)
+            finite &= np.isfinite(h)
     return count, finite
 
 
@@ -356,13 +355,13 @@ def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_en
             data[k] = 0.0
     for k in range(order.size):
         u = order[k]
-        data[column_first[k]] = (((_diagonal_term(radius, diag_throat[0, u], diag_other[0, u],
+        data[column_first[k]] = (((_diagonal_term(radius, diag_throat[u, 0], diag_other[u, 0],
                                                   air, n_throats, prefactor_pi, length)
-                                   + _diagonal_term(radius, diag_throat[1, u], diag_other[1, u],
+                                   + _diagonal_term(radius, diag_throat[u, 1], diag_other[u, 1],
                                                     air, n_throats, prefactor_pi, length))
-                                  + _diagonal_term(radius, diag_throat[2, u], diag_other[2, u],
+                                  + _diagonal_term(radius, diag_throat[u, 2], diag_other[u, 2],
                                                    air, n_throats, prefactor_pi, length))
-                                 + _diagonal_term(radius, diag_throat[3, u], diag_other[3, u],
+                                 + _diagonal_term(radius, diag_throat[u, 3], diag_other[u, 3],
                                                   air, n_throats, prefactor_pi, length)) \
             + bl_diagonal[u]
     return data

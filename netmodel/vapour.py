@@ -297,7 +297,7 @@ class _KeptOrder:
         if 2 * n + 2 > np.iinfo(np.int32).max or size > np.iinfo(np.int32).max:
             raise ValueError("the vapour system is too large for 32-bit sparse indices")
         self.rows = np.zeros(size, dtype=np.int32)  #: absolute rank of each stored entry
-        self.entry = np.zeros(size, dtype=np.int64)  #: its lattice-pattern entry
+        self.entry = np.zeros(size, dtype=np.int32)  #: its lattice-pattern entry
         self.column_start = np.zeros(2 * n + 2, dtype=np.int32)  #: per absolute rank
         self.rank = np.full(n, -1, dtype=np.int64)  #: absolute rank per unknown, -1 = liquid
         self.order: np.ndarray | None = None  #: unknowns in elimination order (None: none yet)
@@ -437,6 +437,7 @@ class IncrementalVapour:
         #: exact deformable runs: the radii move every event and each set_radii renews the
         #: factor, so an emptied pore only marks it stale (set by the first set_radii)
         self._radii_renew = False
+        self._emptied: list[int] | None = None
         self._set_base(liquid, np.concatenate([r_v.ravel(), r_h.ravel()]))
 
     # ------------------------------------------------------------------ base
@@ -480,11 +481,11 @@ class IncrementalVapour:
         liquid_flat = liquid.ravel().copy()
         air = self._node_air(liquid_flat)
         if self._kept is not None:
-            kept = self._kept_order(air, radius)
+            kept = self._kept_order(air, radius, self._emptied)
             self.factor = _Factor(kept.csc(self._kept_values(air, radius)), "cholmod",
                                   ordering="natural")
             air_nodes = kept.order
-            compact = self._numbering(air_nodes)
+            compact = None  # numbered when an update first needs it (see compact)
         else:
             air_nodes = np.flatnonzero(air)
             compact = self._numbering(air_nodes)
@@ -493,6 +494,9 @@ class IncrementalVapour:
         self.backend_name = self.factor.name
         self.factorisations += 1
         self._compact, self._air_nodes = compact, air_nodes
+        #: the pores emptied since this factorisation, in order (None: not known, after a
+        #: restore), so that the next one need not search the lattice for them
+        self._emptied: list[int] | None = []
         self.base_air = air
         self.base_radius = radius.copy()
         self.psi0 = np.zeros(self.n)
@@ -522,19 +526,36 @@ class IncrementalVapour:
         #: that is liquid in A0 (whose column of W is its unit vector / liquid_diagonal)
         self._s_row: list[int] = []
 
+    @property
+    def compact(self) -> np.ndarray:
+        """Per unknown, its row in the kept factor (-1 for liquid); numbered at first use
+        after a factorisation (exact deformable runs refactorise at every event and never
+        use it)."""
+        if self._compact is None:
+            self._compact = self._numbering(self._air_nodes)
+        return self._compact
+
     def _numbering(self, nodes: np.ndarray) -> np.ndarray:
         """Per unknown, its place in ``nodes`` (-1 for the unknowns not in it)."""
         compact = np.full(self.n, -1, dtype=np.int64)
         compact[nodes] = np.arange(nodes.size)
         return compact
 
-    def _kept_order(self, air: np.ndarray, radius: np.ndarray) -> _KeptOrder:
+    def _kept_order(self, air: np.ndarray, radius: np.ndarray,
+                    emptied: list[int] | None = None) -> _KeptOrder:
         """The elimination order for air set ``air``: the kept one with the unknowns that
         became air put in front, or AMD's for this matrix (radii ``radius``, m) after
         ORDER_RENEW_AFTER of them, before the first ordering, or when an ordered unknown
-        is no longer air."""
+        is no longer air. ``emptied``: the pores emptied since the kept order was last
+        extended, when ``air`` is that order's air set with them added (then the lattice
+        is not searched: the same unknowns, in the same increasing order)."""
         kept = self._kept
         if kept.order is not None:
+            if emptied is not None:  # air only grew, by these pores
+                new = np.sort(np.array(emptied, dtype=np.int64))
+                if kept.prepended + new.size <= ORDER_RENEW_AFTER:
+                    kept.put_in_front(new)
+                    return kept
             new = np.flatnonzero(air & (kept.rank < 0))
             if kept.prepended + new.size <= ORDER_RENEW_AFTER and np.all(air[kept.order]):
                 kept.put_in_front(new)
@@ -564,7 +585,8 @@ class IncrementalVapour:
         """Tables for :meth:`_kept_values`: each unknown's throats in the order in which
         the lattice pattern sums its diagonal (those it is the first end of, by throat
         number, then those it is the second end of; padded with a throat number past the
-        last, whose conductance is 0; (4, n), slot by unknown), the unknown at each one's
+        last, whose conductance is 0; (n, 4), unknown by slot, 32-bit like every index
+        table the factorisations read), the unknown at each one's
         other end, the condensed BL block's diagonal, and per lattice-pattern entry where
         an off-diagonal value comes from: throat t (-g_t), BL entry b (its constant), or
         nothing (a diagonal)."""
@@ -575,17 +597,17 @@ class IncrementalVapour:
         order = np.argsort(ends, kind="stable")
         ends, others, throats = ends[order], others[order], throats[order]
         slot = np.arange(ends.size) - np.searchsorted(ends, ends)
-        self._diag_throat = np.full((4, n), n_throats, dtype=np.int64)
-        self._diag_other = np.zeros((4, n), dtype=np.int64)
-        self._diag_throat[slot, ends] = throats
-        self._diag_other[slot, ends] = others
+        self._diag_throat = np.full((n, 4), n_throats, dtype=np.int32)
+        self._diag_other = np.zeros((n, 4), dtype=np.int32)
+        self._diag_throat[ends, slot] = throats
+        self._diag_other[ends, slot] = others
         bl_r, bl_c, bl_v = self._bl
         self._bl_diagonal = np.zeros(n)
         self._bl_diagonal[bl_r[bl_r == bl_c]] = bl_v[bl_r == bl_c]
         inverse, rows, _ = self._pattern
         n_bl = len(bl_v)
         no_source = n_throats + n_bl  # the zero at the end of the sources
-        source = np.full(len(rows), no_source, dtype=np.int64)
+        source = np.full(len(rows), no_source, dtype=np.int32)
         source[inverse[:n_throats]] = np.arange(n_throats)
         source[inverse[n_throats:2 * n_throats]] = np.arange(n_throats)
         off = bl_r != bl_c
@@ -615,8 +637,8 @@ class IncrementalVapour:
         data = sources.take(self._entry_source.take(kept.stored_entries()))
         # the diagonal of every unknown (contiguous gathers beat a gather of table rows):
         # per throat g (air neighbour) or 2g (meniscus), exactly as 2 - air is 1 or 2
-        c = np.append(g, 0.0).take(self._diag_throat)
-        c *= 2.0 - air.take(self._diag_other)
+        c = np.append(g, 0.0).take(self._diag_throat.T)
+        c *= 2.0 - air.take(self._diag_other.T)
         diagonal = c[0] + c[1]
         diagonal += c[2]
         diagonal += c[3]
@@ -675,7 +697,7 @@ class IncrementalVapour:
             self._used = k + 1
             g = self._g
             if self.base_air[node]:
-                row = int(self._compact[node])
+                row = int(self.compact[node])
                 e = np.zeros(self._air_nodes.size)
                 e[row] = 1.0
                 solution = self.factor.solve(e)
@@ -704,6 +726,8 @@ class IncrementalVapour:
         self.liquid[pore] = False
         self.air[pore] = True
         self.events += 1
+        if self._emptied is not None:
+            self._emptied.append(pore)
         if self._radii_renew:  # the next set_radii refactorises anyway: no update to build
             self._stale = True
             return
@@ -817,6 +841,7 @@ class IncrementalVapour:
         factorised), the same G and D, so later answers are identical bit for
         bit to those of the solver that was saved."""
         net = self.network
+        self._emptied = None  # the kept order is renewed from the state, not extended
         counters = dict(zip(self._COUNTERS, state["counters"].tolist()))
         if "order" in state and self._kept is not None:  # the saved factor's order, as it was
             self._kept.renew(np.asarray(state["order"], dtype=np.int64),
@@ -829,6 +854,7 @@ class IncrementalVapour:
             self._d[:k, :k] = state["d"]
         self.liquid = np.array(state["liquid"])
         self.air = self._node_air(self.liquid)
+        self._emptied = None  # the next factorisation compares liquid with the kept order
         self.radius = np.array(state["radius"])
         self.actual_radius = np.array(state["actual_radius"])
         self._pending = state["pending"].tolist()
@@ -868,7 +894,7 @@ class IncrementalVapour:
             rhs[rows[air]] = z[air]
             solution = self.factor.solve(rhs)
             self.solves += 1
-            at = self._compact[nodes]
+            at = self.compact[nodes]
             found = at >= 0
             correction[found] = solution[at[found]]
         if not air.all():
