@@ -13,7 +13,9 @@ air system of that state (min over ``--repeat`` calls, in microseconds):
 - CHOLMOD's symbolic analysis alone, its numeric factorisation alone (the pattern analysed
   once), and the two together as the engine calls them (simplicial, the kept order);
 - the supernodal factorisation of the same matrix, for comparison;
-- one solve with the factor.
+- one solve with the factor, and three unit right-hand sides solved one by one against
+  in one call (as the low-rank update solves for unknowns that join it together,
+  ``vapour.SOLVE_BATCH``).
 
 The symbolic analysis is redone at every event because each event adds an air unknown, so
 the pattern changes; the numeric part is the floor of an exact deformable event.
@@ -60,6 +62,9 @@ def main() -> None:
     symbolic = analyze(matrix, mode="simplicial", ordering_method="natural")
     factor = symbolic.cholesky(matrix)
     rhs = np.ones(matrix.shape[0])
+    three = np.zeros((matrix.shape[0], 3))  # three unit columns, as the update's solves
+    three[[0, matrix.shape[0] // 2, matrix.shape[0] - 1], [0, 1, 2]] = 1.0
+    singles = [np.ascontiguousarray(three[:, j]) for j in range(3)]
     rows = [
         ("entries, written from the conductances",
          lambda: kept.csc(v._kept_values(air, radius))),
@@ -73,6 +78,8 @@ def main() -> None:
         ("CHOLMOD supernodal, same matrix",
          lambda: cholesky(matrix, mode="supernodal", ordering_method="natural")),
         ("one solve with the factor", lambda: factor(rhs)),
+        ("three unit columns, one solve each", lambda: [factor(x) for x in singles]),
+        ("three unit columns in one solve (SOLVE_BATCH)", lambda: factor(three)),
     ]
     print(f"{n} x {n} pores + {n} BL rows, paper, S = {model.saturation():.3f}: "
           f"{matrix.shape[0]} air unknowns, {matrix.nnz} stored entries, "

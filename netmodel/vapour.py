@@ -366,6 +366,13 @@ class _KeptOrder:
         return self.entry[self.start:]
 
 
+#: right-hand sides solved together with the kept CHOLMOD factor when several unknowns join
+#: the update set at once: CHOLMOD's solves of up to three of them give each column bit
+#: for bit as a solve of its own (checked by tests/test_incremental.py), four or more do
+#: not; three cost about 0.6 of three single solves (benchmarks/factorisation_parts.py)
+SOLVE_BATCH = 3
+
+
 class IncrementalVapour:
     """psi at the menisci of a changing pattern: one kept factorisation + low-rank updates.
 
@@ -687,24 +694,38 @@ class IncrementalVapour:
     def _touch(self, nodes) -> None:
         """Add unknowns to the update set S, with their row and column of G = W[S]
         (W = A0^-1 E_S: one solve with the kept factor for an unknown that was air in A0;
-        the unit vector / liquid_diagonal for one that was a liquid row)."""
+        the unit vector / liquid_diagonal for one that was a liquid row). With CHOLMOD
+        the solves of one call go SOLVE_BATCH right-hand sides at a time."""
+        new = []
         for node in nodes:
-            if self.position[node] >= 0:
-                continue
+            if self.position[node] < 0:
+                self.position[node] = len(self.update_nodes) + len(new)
+                new.append(int(node))
+        solution = {}  # factor row -> A0^-1 e_row
+        rows = [int(self.compact[node]) for node in new if self.base_air[node]]
+        batch = SOLVE_BATCH if self.factor.name == "cholmod" else 1
+        for first in range(0, len(rows), batch):
+            chunk = rows[first:first + batch]
+            if len(chunk) == 1:
+                e = np.zeros(self._air_nodes.size)
+                e[chunk[0]] = 1.0
+            else:
+                e = np.zeros((self._air_nodes.size, len(chunk)))
+                e[chunk, np.arange(len(chunk))] = 1.0
+            x = self.factor.solve(e)
+            self.solves += len(chunk)
+            for j, row in enumerate(chunk):
+                solution[row] = x[:, j] if len(chunk) > 1 else x
+        g = self._g
+        for node in new:
             k = len(self.update_nodes)
-            self.position[node] = k
-            self.update_nodes.append(int(node))
+            self.update_nodes.append(node)
             self._used = k + 1
-            g = self._g
             if self.base_air[node]:
                 row = int(self.compact[node])
-                e = np.zeros(self._air_nodes.size)
-                e[row] = 1.0
-                solution = self.factor.solve(e)
-                self.solves += 1
                 self._s_row.append(row)
-                rows = np.asarray(self._s_row)
-                column = np.where(rows >= 0, solution[np.maximum(rows, 0)], 0.0)
+                s_rows = np.asarray(self._s_row)
+                column = np.where(s_rows >= 0, solution[row][np.maximum(s_rows, 0)], 0.0)
             else:  # a liquid row of A0: A0^-1 e = e / liquid_diagonal
                 self._s_row.append(-1)
                 column = np.zeros(k + 1)

@@ -261,3 +261,32 @@ def test_an_emptied_pore_changes_D_as_the_general_rule_does_bit_for_bit(monkeypa
     # most events build an update (the others fall on a refactorisation); pores with 2, 3
     # and 4 throats (corners, edges, interior) all occur
     assert len(compared) > res.events // 2 and {3, 4} <= set(compared)
+
+
+@needs_cholmod
+def test_batched_solves_give_each_column_as_its_own_solve():
+    """Unknowns that join the update set together get their columns of G from one CHOLMOD
+    solve of up to SOLVE_BATCH right-hand sides: each column must be its own solve bit
+    for bit, so that the update is the one-by-one rule's (rigid runs write the same file
+    either way)."""
+    from netmodel.vapour import SOLVE_BATCH
+
+    scene = small_scene(nx=20, ny=16, rows=8, seed=3, lam=0.5,
+                        vapour__factorisation="cholmod", stop__at="saturation",
+                        stop__saturation=0.6)
+    model = DryingModel(scene)
+    model.run()
+    factor = model.vapour.factor
+    n_air = model.vapour._air_nodes.size
+    rng = np.random.default_rng(0)
+    assert SOLVE_BATCH >= 2
+    for b in range(2, SOLVE_BATCH + 1):
+        for _ in range(5):
+            rows = rng.choice(n_air, b, replace=False)
+            e = np.zeros((n_air, b))
+            e[rows, np.arange(b)] = 1.0
+            x = factor.solve(e)
+            for j, row in enumerate(rows):
+                single = np.zeros(n_air)
+                single[row] = 1.0
+                np.testing.assert_array_equal(x[:, j], factor.solve(single))
