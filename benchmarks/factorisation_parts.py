@@ -13,8 +13,8 @@ air system of that state (min over ``--repeat`` calls, in microseconds):
 - CHOLMOD's symbolic analysis alone, its numeric factorisation alone (the pattern analysed
   once), and the two together as the engine calls them (simplicial, the kept order);
 - the supernodal factorisation of the same matrix, for comparison;
-- one solve with the factor, and three unit right-hand sides solved one by one against
-  in one call (as the low-rank update solves for unknowns that join it together,
+- one solve with the factor, and three unit right-hand sides solved one by one and in
+  one call (as the low-rank update solves for unknowns that join it together,
   ``vapour.SOLVE_BATCH``).
 
 The symbolic analysis is redone at every event because each event adds an air unknown, so

@@ -391,11 +391,11 @@ def _cube_root(y, start):
     Halley's step for q^3 = y, q1 = q0 + q0 (y - q0^3) / (2 q0^3 + y), leaves a relative
     error of (2/3) e^3 from a start e off. A step whose correction is within 1e-6 of q
     therefore started within about 1e-6 and ends within 1e-18: the cube root to rounding
-    (within 4 ulp of np.cbrt over 2 x 10^6 random cases from starts up to 1e-2 off,
-    against np.cbrt's correct rounding). Two steps reach that from starts up to about
-    1e-2 off (the last solve's overlaps, one event earlier, are 1e-5 to 3e-2 off at
-    100 x 100) at about half the cost of a cbrt call. ``start`` <= 0, or a start too far
-    off, takes np.cbrt.
+    (within 4 ulp of np.cbrt over random cases from starts up to 1e-2 off,
+    against np.cbrt's correct rounding; tests/mechanics/test_mechanics_kernels.py). Two
+    steps reach that from starts up to about 1e-2 off, as the last solve's overlaps are
+    for most bonds one event later. ``start`` <= 0, or a start too far off, takes
+    np.cbrt.
     """
     if start > 0.0:
         q = start
@@ -406,6 +406,13 @@ def _cube_root(y, start):
             if abs(correction) <= 1e-6 * q:
                 return q
     return np.cbrt(y)
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _chain_constants(h0, coefficient, tolerance, m):
+    """The per-solve constants of :func:`_solve_chain`: 1 / c, f(h0) = c h0^{3/2} (N),
+    the overlap sum m h0 (m) and the Newton acceptance 3 sqrt(tolerance)."""
+    return 1.0 / coefficient, coefficient * h0 ** 1.5, m * h0, 3.0 * np.sqrt(tolerance)
 
 
 @njit(cache=True, error_model="numpy")
@@ -506,13 +513,14 @@ def chain_exact(cumulative, h0, coefficient, guess, use_guess, tolerance, max_it
     tied = np.empty((n, m), dtype=np.bool_)
     spread = np.empty(m)
     q = np.empty(m)
+    inv_c, force_h0, target, accept = _chain_constants(h0, coefficient, tolerance, m)
     iterations = 0
     converged = True
     for i in range(n):
         wall_force[i], open_chain[i], its, fine = _solve_chain(
-            cumulative[i], cumulative[i], False, guess[i], use_guess, m, 1.0 / coefficient,
-            coefficient * h0 ** 1.5, m * h0, 3.0 * np.sqrt(tolerance), tie_tolerance,
-            max_iterations, overlap[i], compliance[i], tied[i], spread, q)
+            cumulative[i], cumulative[i], False, guess[i], use_guess, m, inv_c, force_h0,
+            target, accept, tie_tolerance, max_iterations, overlap[i], compliance[i], tied[i],
+            spread, q)
         iterations = max(iterations, its)
         converged = converged and fine
     return overlap, wall_force, compliance, open_chain, tied, iterations, converged
@@ -553,8 +561,7 @@ def chain_exact_step(new, old, overlap, compliance, wall_force, h0, coefficient,
     tied = np.empty(m, dtype=np.bool_)
     spread = np.empty(m)
     q = np.empty(m)
-    inv_c, force_h0, target = 1.0 / coefficient, coefficient * h0 ** 1.5, m * h0
-    accept = 3.0 * np.sqrt(tolerance)
+    inv_c, force_h0, target, accept = _chain_constants(h0, coefficient, tolerance, m)
     iterations = 0
     converged = True
     for i in range(n):

@@ -559,12 +559,11 @@ class IncrementalVapour:
         kept = self._kept
         if kept.order is not None:
             if emptied is not None:  # air only grew, by these pores
-                new = np.sort(np.array(emptied, dtype=np.int64))
-                if kept.prepended + new.size <= ORDER_RENEW_AFTER:
-                    kept.put_in_front(new)
-                    return kept
-            new = np.flatnonzero(air & (kept.rank < 0))
-            if kept.prepended + new.size <= ORDER_RENEW_AFTER and np.all(air[kept.order]):
+                new, still_air = np.sort(np.array(emptied, dtype=np.int64)), True
+            else:
+                new = np.flatnonzero(air & (kept.rank < 0))
+                still_air = bool(np.all(air[kept.order]))
+            if kept.prepended + new.size <= ORDER_RENEW_AFTER and still_air:
                 kept.put_in_front(new)
                 return kept
         from sksparse.cholmod import analyze

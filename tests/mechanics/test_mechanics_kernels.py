@@ -382,3 +382,31 @@ def test_the_kernel_option_is_validated_once_per_scene(scene_factory, monkeypatc
         scene_factory(mechanics__model="paper", mechanics__kernels="numba")
     big = make_lattice(int(np.sqrt(KERNEL_MIN_PORES)), 0.05)
     assert make_solver("paper", big).kernel == "numpy"
+
+
+def test_cube_root_from_a_start_is_np_cbrt_to_rounding_or_np_cbrt_itself():
+    """The chain solve's cube roots: from starts up to 1e-2 off, two Halley steps land
+    within 4 ulp of np.cbrt (the error left, (2/3) e^3 per step, is below 1e-18 once a
+    correction is within 1e-6, so what remains is the rounding of the step's few
+    operations, about 3 ulp; np.cbrt is correctly rounded); from starts 3e-2 off, two steps
+    leave ~2e-5 and the kernel falls back to np.cbrt exactly; no start (<= 0) is np.cbrt."""
+    from numba import njit
+
+    cube_root = kernels._cube_root
+
+    @njit(cache=False)
+    def roots(y, start):
+        out = np.empty(y.size)
+        for k in range(y.size):
+            out[k] = cube_root(y[k], start[k])
+        return out
+
+    rng = np.random.default_rng(SEED)
+    y = 10.0 ** rng.uniform(-30.0, 5.0, 200_000)
+    exact = np.cbrt(y)
+    for off in (1e-9, 1e-4, 1e-2):
+        start = exact * (1.0 + off * rng.uniform(-1.0, 1.0, y.size))
+        assert np.max(np.abs(roots(y, start) - exact) / np.spacing(exact)) <= 4.0
+    far = exact * (1.0 + 3e-2 * rng.choice([-1.0, 1.0], y.size))
+    np.testing.assert_array_equal(roots(y, far), exact)
+    np.testing.assert_array_equal(roots(y, np.zeros(y.size)), exact)
