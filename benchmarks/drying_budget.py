@@ -69,6 +69,7 @@ def run(n: int, lam: float, eps0: float, seed: int, overrides: dict) -> dict:
     flags = res.mechanics_flags
     return {"S_BT": bt["saturation"], "t_BT": bt["time_nd"], "e_BT": bt["rate_nd"],
             "sequence": s["invaded_pore"][1:], "wall_s": wall,
+            "factorisations_per_event": res.timing["vapour_factorisations"] / max(res.events, 1),
             "flagged": float(flagged.mean()) if flagged.size else 0.0,
             "converged": flags.get("unconverged_events", 0) == 0
             and flags.get("unstable_events", 0) == 0}

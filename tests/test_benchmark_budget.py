@@ -31,3 +31,33 @@ def test_budget_script_compares_every_variant_with_its_reference(tmp_path):
     assert "| paper (substeps 1) | 0.05 | 2 |" in (out / "budget.md").read_text()
     img = mpimg.imread(out / "budget.png")
     assert img.shape[0] > 800 and img[..., :3].std() > 0.05  # four rows of panels, drawn
+
+
+TOLERANCE = Path(__file__).resolve().parents[1] / "benchmarks" / "vapour_tolerance.py"
+
+
+def test_tolerance_script_compares_each_tolerance_with_the_exact_run_of_its_seed(tmp_path):
+    """benchmarks/vapour_tolerance.py on a tiny lattice: one row per tolerance and seed,
+    the exact run's own row all zeros at ratio 1, a tolerance that skips factorisations
+    (fewer per event than the exact path's one per event), the table and the figure."""
+    import matplotlib.image as mpimg
+
+    mod = runpy.run_path(str(TOLERANCE))
+    out = tmp_path / "tolerance"
+    assert mod["main"](["--n", "10", "--seeds", "0", "1", "--tolerances", "0", "1e-2",
+                        "--saturation", "0.5", "--out", str(out)]) == 0
+    with open(out / "tolerance.csv", newline="") as fh:
+        rows = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(fh)]
+    assert sorted((r["seed"], r["tolerance"]) for r in rows) == \
+        [(0.0, 0.0), (0.0, 1e-2), (1.0, 0.0), (1.0, 1e-2)]
+    for r in rows:
+        if r["tolerance"] == 0.0:  # compared with itself
+            assert r["time_ratio"] == 1.0 and r["sequence_differs"] == 0.0
+            assert r["dS_BT"] == r["dt_BT"] == r["de_BT"] == 0.0
+            assert r["factorisations_per_event"] >= 1.0  # exact: one per event, and the first
+        else:
+            assert r["factorisations_per_event"] < 0.5
+    table = (out / "tolerance.md").read_text()
+    assert "| 0.01 |" in table and "seeds 0 1" in table
+    img = mpimg.imread(out / "tolerance.png")
+    assert img.shape[0] > 600 and img[..., :3].std() > 0.05  # four panels, drawn
