@@ -1,7 +1,7 @@
 """Where an event's time goes: a per-stage profile of one run, in ms per event.
 
     python benchmarks/profile_event.py [--n 100] [--models rigid paper] [--factorisation auto]
-                                       [--kernels auto]
+                                       [--kernels auto] [--set KEY=VALUE ...]
 
 Runs the default scene at n x n pores and n BL rows to breakthrough in this process, with
 each stage of the engine wrapped in a timer (the wrappers cost ~1 us a call, well below the
@@ -32,15 +32,15 @@ STAGES = (("vapour update", "rates"), ("menisci", "pattern"), ("advance", "advan
           ("invade / split", "invade"), ("curvatures", "pressures"), ("mechanics", "deform"))
 
 
-def profile(n: int, model: str, factorisation: str,
-            kernels: str) -> tuple[dict[str, float], int, str]:
+def profile(n: int, model: str, factorisation: str, kernels: str,
+            settings: tuple[str, ...] = ()) -> tuple[dict[str, float], int, str]:
     from netmodel.drying import DryingModel
     from netmodel.scene import resolve_scene
 
     scene = resolve_scene(None, [f"network.nx={n}", f"network.ny={n}",
                                  f"boundary_layer.rows={n}", f"mechanics.model={model}",
                                  f"vapour.factorisation={factorisation}",
-                                 f"mechanics.kernels={kernels}"])
+                                 f"mechanics.kernels={kernels}", *settings])
     dm = DryingModel(scene)
     spent = {name: 0.0 for name, _ in STAGES}
     spent["refactorisation"] = 0.0
@@ -78,16 +78,20 @@ def main() -> None:
     ap.add_argument("--models", nargs="+", default=["rigid", "paper"])
     ap.add_argument("--factorisation", default="auto", choices=("auto", "cholmod", "superlu"))
     ap.add_argument("--kernels", default="auto", choices=("auto", "numba", "numpy"))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scene setting for every model, as for `netmodel run --set` "
+                         "(e.g. vapour.radius_tolerance=3e-3)")
     args = ap.parse_args()
     rows = {}
     for name in args.models:
         model, _, kernels = name.partition(":")
-        rows[name] = profile(args.n, model, args.factorisation, kernels or args.kernels)
+        rows[name] = profile(args.n, model, args.factorisation, kernels or args.kernels,
+                             tuple(args.set))
     names = [name for name, _ in STAGES] + ["refactorisation", "other", "total"]
     head = " ".join(f"{m + ' (' + str(rows[m][1]) + ' events, ' + rows[m][2] + ')':>34}"
                     for m in rows)
-    print(f"{args.n} x {args.n} pores, {args.n} BL rows, to breakthrough; ms per event "
-          f"(share of the loop)")
+    print(f"{args.n} x {args.n} pores, {args.n} BL rows, to breakthrough"
+          f"{''.join(', ' + s for s in args.set)}; ms per event (share of the loop)")
     print(f"{'stage':>16} {head}")
     for name in names:
         cells = []

@@ -551,8 +551,12 @@ class DryingModel:
         the bottom and side walls, which lie outside the medium) between them.
         """
         cluster, (ny, nx) = self.state.cluster, self.state.cluster.shape
-        inside = [0 <= j + dy < ny and 0 <= i + dx < nx and cluster[j + dy, i + dx] == c
-                  for dy, dx in self._RING]
+        if 0 < j < ny - 1 and 0 < i < nx - 1:  # the ring read at once, as Python ints
+            (a, b, d), (h, _, e), (g, f, k) = cluster[j - 1:j + 2, i - 1:i + 2].tolist()
+            inside = [a == c, b == c, d == c, e == c, k == c, f == c, g == c, h == c]
+        else:
+            inside = [0 <= j + dy < ny and 0 <= i + dx < nx and cluster[j + dy, i + dx] == c
+                      for dy, dx in self._RING]
         if all(inside):
             return 1
         start = inside.index(False)
@@ -569,14 +573,15 @@ class DryingModel:
         return runs
 
     def _split_deficit(self, remaining: float, ids: np.ndarray) -> np.ndarray:
-        """The split rule (:func:`netmodel.clusters.split_deficit`) on the new parts."""
+        """The split rule (:func:`netmodel.clusters.split_deficit`) on the new parts
+        ``ids``, the newest cluster ids (consecutive, from :meth:`RunState.new_ids`)."""
         counts = self.state.n_pores[ids]
         if remaining <= 0:
             return split_deficit(remaining, counts, None, None, None, self.network.pore_volume)
         m, owner = self.pattern()
-        sel = np.isin(owner, ids)
-        return split_deficit(remaining, counts, np.searchsorted(ids, owner[sel]),
-                             m.radius[sel], m.key[sel], self.network.pore_volume)
+        sel = owner >= ids[0]  # the parts are the newest ids, ids[0], ids[0] + 1, ...
+        return split_deficit(remaining, counts, owner[sel] - ids[0], m.radius[sel], m.key[sel],
+                             self.network.pore_volume)
 
     # ------------------------------------------------- (iv) curvatures, pressures
     def curvatures(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:

@@ -63,7 +63,7 @@ class Interface:
         """Pore ``pore`` just emptied (``liquid_flat`` already says so): its menisci to air
         and the boundary layer go, its throats to liquid neighbours become menisci."""
         topo = self.topology
-        for t, o in zip(topo.pore_throat[pore], topo.pore_other[pore]):
+        for t, o in zip(topo.pore_throat[pore].tolist(), topo.pore_other[pore].tolist()):
             if t < 0 or o == WALL:
                 continue
             if o == BL or not liquid_flat[o]:

@@ -903,26 +903,23 @@ class IncrementalVapour:
             return base
         S = np.asarray(self.update_nodes)
         d = self._d[:k, :k]
-        z = np.linalg.solve(np.eye(k) + d @ self._g[:k, :k], d @ self.psi0[S])
-        # W z = A0^-1 E_S z at the nodes: one solve for the unknowns of S that were air in
-        # A0, z_j / liquid_diagonal at those that were liquid rows
+        capacitance = d @ self._g[:k, :k]
+        capacitance.flat[::k + 1] += 1.0  # I + D G
+        z = np.linalg.solve(capacitance, d @ self.psi0[S])
+        # W z = A0^-1 E_S z on every unknown: one solve for the unknowns of S that were air
+        # in A0, z_j / liquid_diagonal at those that were liquid rows (each unknown is one
+        # of the two or neither), then read at the nodes
         rows = np.asarray(self._s_row)
         air = rows >= 0
-        correction = np.zeros(len(nodes))
+        correction = np.zeros(self.n)
         if air.any():
             rhs = np.zeros(self._air_nodes.size)
             rhs[rows[air]] = z[air]
-            solution = self.factor.solve(rhs)
+            correction[self._air_nodes] = self.factor.solve(rhs)
             self.solves += 1
-            at = self.compact[nodes]
-            found = at >= 0
-            correction[found] = solution[at[found]]
-        if not air.all():
-            at = self.position[nodes]
-            liquid_member = at >= 0
-            liquid_member[liquid_member] = ~air[at[liquid_member]]
-            correction[liquid_member] += z[at[liquid_member]] / self.liquid_diagonal
-        return base - correction
+        liquid = ~air
+        correction[S[liquid]] = z[liquid] / self.liquid_diagonal
+        return base - correction[nodes]
 
     def front_psi(self, menisci: Menisci) -> np.ndarray:
         """psi in front of every meniscus (the air pore or BL cell it faces)."""
