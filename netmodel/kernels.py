@@ -492,6 +492,32 @@ def _solve_chain(cumulative, start, use_start, guess, use_guess, m, inv_c, force
 
 
 @njit(cache=True, error_model="numpy")
+def _solve_chains(solve, cumulative, start, use_start, guess, use_guess, h0, coefficient,
+                  tolerance, max_iterations, tie_tolerance, overlap, compliance, wall_force,
+                  open_chain, tied):
+    """:func:`_solve_chain` on every chain i with ``solve[i]`` (loads ``cumulative[i]``,
+    cube roots seeded from ``start[i]`` where ``use_start``, wall-force estimate
+    ``guess[i]`` where ``use_guess``), written into row i of ``overlap``, ``compliance``,
+    ``tied`` and entry i of ``wall_force``, ``open_chain``; the other rows are left as
+    they are. Returns (iterations, max over the chains solved; converged, all of them)."""
+    n, m = cumulative.shape
+    spread = np.empty(m)
+    q = np.empty(m)
+    inv_c, force_h0, target, accept = _chain_constants(h0, coefficient, tolerance, m)
+    iterations = 0
+    converged = True
+    for i in range(n):
+        if solve[i]:
+            wall_force[i], open_chain[i], its, fine = _solve_chain(
+                cumulative[i], start[i], use_start, guess[i], use_guess, m, inv_c, force_h0,
+                target, accept, tie_tolerance, max_iterations, overlap[i], compliance[i],
+                tied[i], spread, q)
+            iterations = max(iterations, its)
+            converged = converged and fine
+    return iterations, converged
+
+
+@njit(cache=True, error_model="numpy")
 def chain_exact(cumulative, h0, coefficient, guess, use_guess, tolerance, max_iterations,
                 tie_tolerance):
     """:func:`netmodel.mechanics.chains.solve_chains_exact` chain by chain: the same Jensen
@@ -511,18 +537,10 @@ def chain_exact(cumulative, h0, coefficient, guess, use_guess, tolerance, max_it
     wall_force = np.zeros(n)
     open_chain = np.zeros(n, dtype=np.bool_)
     tied = np.empty((n, m), dtype=np.bool_)
-    spread = np.empty(m)
-    q = np.empty(m)
-    inv_c, force_h0, target, accept = _chain_constants(h0, coefficient, tolerance, m)
-    iterations = 0
-    converged = True
-    for i in range(n):
-        wall_force[i], open_chain[i], its, fine = _solve_chain(
-            cumulative[i], cumulative[i], False, guess[i], use_guess, m, inv_c, force_h0,
-            target, accept, tie_tolerance, max_iterations, overlap[i], compliance[i], tied[i],
-            spread, q)
-        iterations = max(iterations, its)
-        converged = converged and fine
+    iterations, converged = _solve_chains(
+        np.ones(n, dtype=np.bool_), cumulative, cumulative, False, guess, use_guess, h0,
+        coefficient, tolerance, max_iterations, tie_tolerance, overlap, compliance,
+        wall_force, open_chain, tied)
     return overlap, wall_force, compliance, open_chain, tied, iterations, converged
 
 
@@ -558,20 +576,10 @@ def chain_exact_step(new, old, overlap, compliance, wall_force, h0, coefficient,
     out_overlap = overlap.copy()
     out_compliance = compliance.copy()
     out_wall = wall_force.copy()
-    tied = np.empty(m, dtype=np.bool_)
-    spread = np.empty(m)
-    q = np.empty(m)
-    inv_c, force_h0, target, accept = _chain_constants(h0, coefficient, tolerance, m)
-    iterations = 0
-    converged = True
-    for i in range(n):
-        if changed[i]:
-            out_wall[i], _, its, fine = _solve_chain(
-                new[i], overlap[i], True, guess[i], finite, m, inv_c, force_h0, target,
-                accept, tie_tolerance, max_iterations, out_overlap[i], out_compliance[i],
-                tied, spread, q)
-            iterations = max(iterations, its)
-            converged = converged and fine
+    iterations, converged = _solve_chains(
+        changed, new, overlap, True, guess, finite, h0, coefficient, tolerance,
+        max_iterations, tie_tolerance, out_overlap, out_compliance, out_wall,
+        np.zeros(n, dtype=np.bool_), np.empty((n, m), dtype=np.bool_))
     return out_overlap, out_compliance, out_wall, changed, iterations, converged
 
 
