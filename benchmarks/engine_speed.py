@@ -11,7 +11,8 @@ vapour time per event from ``/timing``, and the ratio direct / incremental. The 
 sequences of the two runs are compared too (they must be identical).
 
 ``--refactor-every 16 32 64 128`` instead times the rigid run for each
-``vapour.refactor_every`` (the default 32 was chosen this way).
+``vapour.refactor_every`` (the values behind its default, 0 = by lattice size, were
+measured this way; see the README, Benchmarks).
 """
 
 from __future__ import annotations

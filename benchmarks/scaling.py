@@ -4,8 +4,9 @@
 
 Runs ``python -m netmodel run`` (n x n pores, n BL rows, lambda 0.1, seed 0, to
 breakthrough) for each size and model as a separate process, and prints the whole-command
-wall time, the events, the peak resident memory of the process (``ru_maxrss`` of the child)
-and the exponent of a least-squares fit of log(time) against log(pores), per model: over
+wall time, the events, the CPU time of the process (user + system: above wall time when
+BLAS runs its threads), the peak resident memory (``ru_maxrss`` of the child) and the
+exponent of a least-squares fit of log(time) against log(pores), per model: over
 all sizes, and over the sizes of 100 x 100 and more, where start-up (about 0.5 s) no longer
 dominates. The number of events to breakthrough depends on the realisation (seed 0 here),
 so the time per event is printed too, with its own fit.
@@ -23,8 +24,8 @@ import time
 import numpy as np
 
 
-def run(n: int, model: str, out: str) -> tuple[float, float]:
-    """(wall time s, peak RSS MB) of one whole command."""
+def run(n: int, model: str, out: str) -> tuple[float, float, float]:
+    """(wall time s, CPU time s, peak RSS MB) of one whole command."""
     cmd = [sys.executable, "-m", "netmodel", "run", "--out", out, "--overwrite", "-q",
            "--set", f"network.nx={n}", "--set", f"network.ny={n}",
            "--set", f"boundary_layer.rows={n}", "--set", f"mechanics.model={model}"]
@@ -34,7 +35,7 @@ def run(n: int, model: str, out: str) -> tuple[float, float]:
     wall = time.perf_counter() - t0
     if status != 0:
         raise SystemExit(f"{' '.join(cmd)} failed ({status})")
-    return wall, usage.ru_maxrss / 1024.0  # Linux: kB
+    return wall, usage.ru_utime + usage.ru_stime, usage.ru_maxrss / 1024.0  # Linux: kB
 
 
 def main() -> None:
@@ -45,19 +46,19 @@ def main() -> None:
     import netmodel
 
     print(f"{'model':>8} {'pores':>11} {'events':>7} {'wall s':>8} {'ms/event':>9} "
-          f"{'peak RSS MB':>12}")
+          f"{'cpu s':>8} {'peak RSS MB':>12}")
     with tempfile.TemporaryDirectory() as tmp:
         for model in args.models:
             pores, walls, per_event = [], [], []
             for n in args.sizes:
                 out = os.path.join(tmp, f"{model}_{n}.h5")
-                wall, rss = run(n, model, out)
+                wall, cpu, rss = run(n, model, out)
                 events = netmodel.load(out).events
                 pores.append(n * n)
                 walls.append(wall)
                 per_event.append(wall / max(events, 1))
                 print(f"{model:>8} {n:>5} x {n:<4} {events:>7d} {wall:>8.2f} "
-                      f"{1e3 * per_event[-1]:>9.3f} {rss:>12.0f}")
+                      f"{1e3 * per_event[-1]:>9.3f} {cpu:>8.2f} {rss:>12.0f}")
             for label, keep in (("all sizes", [True] * len(pores)),
                                 (">= 100 x 100", [p >= 100 * 100 for p in pores])):
                 if sum(keep) < 2:

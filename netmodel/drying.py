@@ -810,6 +810,7 @@ class DryingModel:
                         events_per_s=s.events / wall if wall > 0 else 0.0,
                         vapour_backend=self.vapour.backend_name,
                         vapour_factorisations=int(self.vapour.factorisations),
+                        vapour_refactor_every=int(getattr(self.vapour, "refactor_every", 1)),
                         vapour_solves=int(self.vapour.solves))
         complete = s.stop_reason not in ("interrupted", "failed")
         result = Result(

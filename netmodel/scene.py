@@ -173,9 +173,11 @@ KEYS: tuple[Key, ...] = (
         "low-rank (Woodbury) update; equal to a direct solve up to rounding (1e-12 tested); "
         "'direct': a fresh factorisation every event (the reference)",
         choices=("incremental", "direct")),
-    Key("vapour", "refactor_every", "int", 32, "-", "1 <= refactor_every <= 4096",
+    Key("vapour", "refactor_every", "int", 0, "-", "0 (auto) or 1 <= refactor_every <= 4096",
         "'incremental' only: events between refactorisations of the kept factor (the cost, "
-        "not the answer, depends on it)", lambda v: 1 <= v <= 4096),
+        "not the answer, depends on it); 0 = by lattice size: 32 up to 100 x 100 pores, "
+        "32 sqrt(pores / 10^4) above, at most 96 (measured, README Benchmarks; the value "
+        "used is /timing@vapour_refactor_every)", lambda v: 0 <= v <= 4096),
     Key("vapour", "radius_tolerance", "float", 0.0, "-", "0 <= radius_tolerance < 0.1",
         "'incremental' only, an approximation for deformable runs: a throat keeps the "
         "conductance of the last factorisation until its radius has moved by more than this "

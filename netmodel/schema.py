@@ -146,6 +146,10 @@ FIELDS: tuple[Field, ...] = (
           "the sparse factorisation that ran: `cholmod` (scikit-sparse), `superlu` "
           "(SciPy, the fallback) or `direct (superlu)` (`vapour.solver = \"direct\"`)", D),
     Field("/timing@vapour_factorisations", "", "int", "-", "vapour factorisations", D),
+    Field("/timing@vapour_refactor_every", "", "int", "-",
+          "events between refactorisations of the kept factor that the run used "
+          "(`vapour.refactor_every`, or its value by lattice size for 0); 1 for "
+          "`vapour.solver = \"direct\"`", D),
     Field("/timing@vapour_solves", "", "int", "-",
           "solves with a factorisation (kept-factor columns and right-hand sides)", D),
     Field("/timing@events_per_s", "", "float", "1/s", "events per second of wall time", D),

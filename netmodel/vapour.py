@@ -23,6 +23,7 @@ Per event only the medium's air pores and those nx cells are solved for.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -184,8 +185,13 @@ class VapourSolver:
 
 
 
-#: events between refactorisations of the kept vapour factor (measured, see benchmarks/)
+#: events between refactorisations of the kept vapour factor up to AUTO_PORES pores
+#: (measured, see benchmarks/engine_speed.py)
 REFACTOR_EVERY = 32
+#: ``vapour.refactor_every = 0`` (auto): above this many pores the interval grows as
+#: sqrt(pores / AUTO_PORES), up to AUTO_MAX_INTERVAL events (see :func:`refactor_interval`)
+AUTO_PORES = 10_000
+AUTO_MAX_INTERVAL = 96
 #: largest low-rank update (changed unknowns) before a refactorisation
 MAX_UPDATE = 192
 #: CHOLMOD: unknowns put in front of the kept elimination order (see :class:`_KeptOrder`)
@@ -258,8 +264,23 @@ def _radius_hint(matrix) -> str:
             f"scale, e.g. moved by the mechanics")
 
 
+def refactor_interval(refactor_every: int, n_pores: int) -> int:
+    """Events between refactorisations of the kept factor: ``refactor_every``, or for 0
+    (auto) REFACTOR_EVERY (32) up to AUTO_PORES (100 x 100) pores and
+    32 sqrt(pores / 10^4) above, at most AUTO_MAX_INTERVAL (96). A factorisation's cost
+    grows faster with the lattice than an event's update (whose dense capacitance solve
+    grows with the update's size, not the lattice's), so larger lattices refactorise less
+    often: rigid whole command to breakthrough, 200 x 200: 32 / 64 / 96 / 128 events took
+    48.6 / 42.8 / 40.6 / 46.0 s; 283 x 283: 96 took 0.82 of 32's time per event (README,
+    Benchmarks). Only the cost depends on it, not the answer (beyond rounding)."""
+    if refactor_every > 0:
+        return refactor_every
+    scaled = round(REFACTOR_EVERY * math.sqrt(n_pores / AUTO_PORES))
+    return min(AUTO_MAX_INTERVAL, max(REFACTOR_EVERY, scaled))
+
+
 def make_vapour(network: Network, prefactor: float, liquid, r_v, r_h, solver: str = "incremental",
-                refactor_every: int = REFACTOR_EVERY, radius_tolerance: float = 0.0,
+                refactor_every: int = 0, radius_tolerance: float = 0.0,
                 factorisation: str = "auto", kernels=None):
     """The vapour solver a scene names (``vapour.*``), bound to the pattern arrays;
     ``kernels``: :mod:`netmodel.kernels` for a deformable run, or None."""
@@ -390,7 +411,9 @@ class IncrementalVapour:
     solve with the kept factor. W itself is not stored: each unknown's solve, when it joins
     S, gives its column (and by symmetry its row) of G, and W z is one more solve per
     evaluation (storing W, n x 192 doubles, cost more in strided writes and clearing than
-    that solve: 100 x 100 rigid to S = 0.05, 0.93x the wall time). psi is evaluated only
+    that solve: 100 x 100 rigid to S = 0.05, 0.93x the wall time; kept as contiguous rows of
+    W^T and read at the fronts, the default command took 1.06x, farm-bench 1.00-1.10). psi
+    is evaluated only
     where rates are needed (in front of the menisci). The factor is renewed every
     ``refactor_every`` events, when S grows past ``max_update`` unknowns, or when throat
     radii change (``set_radii``).
@@ -400,7 +423,7 @@ class IncrementalVapour:
     """
 
     def __init__(self, network: Network, prefactor: float, liquid: np.ndarray,
-                 r_v: np.ndarray, r_h: np.ndarray, *, refactor_every: int = REFACTOR_EVERY,
+                 r_v: np.ndarray, r_h: np.ndarray, *, refactor_every: int = 0,
                  max_update: int = MAX_UPDATE, backend: str = "auto",
                  radius_tolerance: float = 0.0, kernels=None):
         self.network = net = network
@@ -408,7 +431,8 @@ class IncrementalVapour:
         #: deformable run, or None (NumPy; the same numbers)
         self.kernels = kernels
         self.prefactor = prefactor
-        self.refactor_every = refactor_every
+        #: events between refactorisations (``refactor_every``; 0: by lattice size)
+        self.refactor_every = refactor_interval(refactor_every, net.ny * net.nx)
         self.radius_tolerance = radius_tolerance
         self.max_update = max_update
         self.backend = backend

@@ -290,3 +290,24 @@ def test_batched_solves_give_each_column_as_its_own_solve():
                 single = np.zeros(n_air)
                 single[row] = 1.0
                 np.testing.assert_array_equal(x[:, j], factor.solve(single))
+
+
+def test_refactor_interval_grows_with_the_lattice_only_when_auto():
+    """vapour.refactor_every = 0: 32 events up to 10^4 pores, 32 sqrt(pores / 10^4) above,
+    at most 96 (the rule documented in the scene key); a value given is used as it is.
+    The engine's solver and /timing carry the interval used."""
+    from netmodel.vapour import refactor_interval
+
+    sides = (20, 100, 141, 150, 200, 283, 400)
+    assert [refactor_interval(0, n * n) for n in sides] == [32, 32, 45, 48, 64, 91, 96]
+    assert [refactor_interval(k, 400 * 400) for k in (1, 7, 32, 4096)] == [1, 7, 32, 4096]
+    rigid = {"mechanics__model": "rigid"}
+    model = DryingModel(small_scene(nx=150, ny=150, rows=4, **rigid))
+    assert model.vapour.refactor_every == 48
+    scene = small_scene(nx=150, ny=150, rows=4, vapour__refactor_every=20, **rigid)
+    assert DryingModel(scene).vapour.refactor_every == 20
+    small = DryingModel(small_scene(nx=12, ny=12, rows=12, **rigid)).run()
+    assert small.timing["vapour_refactor_every"] == 32
+    direct = DryingModel(small_scene(nx=12, ny=12, rows=12, vapour__solver="direct",
+                                     **rigid)).run()
+    assert direct.timing["vapour_refactor_every"] == 1
