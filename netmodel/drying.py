@@ -74,6 +74,21 @@ def time_to_thresholds(alive: np.ndarray, q: np.ndarray, deficit: np.ndarray,
         return np.where(alive & (q > 0), (thresholds - deficit) / q, np.inf)
 
 
+def one_blas_thread():
+    """A context in which the BLAS libraries loaded so far (NumPy's and SciPy's OpenBLAS,
+    the one CHOLMOD links) run on one thread; the engine builds its state and runs its
+    event loop in it. The dense products and solves of the vapour's low-rank update
+    (``numpy.linalg``) round differently with OpenBLAS's thread count: `paper` with
+    ``vapour.radius_tolerance = 3e-3`` at 30 x 30 gave time series 4e-11 apart (relative)
+    with 1 and 2 threads. Pinned, a run's file is the same whatever the machine's cores or
+    ``OPENBLAS_NUM_THREADS`` (tests/test_rules.py), and no time is lost: a second thread
+    bought none in the measured runs (README, Benchmarks). The previous limits are back on
+    exit."""
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 class StalledError(NetmodelError):
     """No cluster evaporates although liquid is left (cannot happen for a valid scene)."""
 
@@ -349,6 +364,10 @@ class DryingModel:
         """Rebuild what the engine derives from its :class:`RunState`: the interface
         (menisci), the cluster bounding boxes, the per-throat radii and the vapour factor.
         Done at construction; call it again after setting the state by hand."""
+        with one_blas_thread():
+            self._sync()
+
+    def _sync(self) -> None:
         s, net, fluid = self.state, self.network, self.scene["fluid"]
         self.interface = Interface(self.topology, s.liquid)
         self._radius = self.topology.radius(s.throat_radius_vertical, s.throat_radius_horizontal)
@@ -755,7 +774,8 @@ class DryingModel:
             s.pending = EventRecord(0.0, self.saturation(), float("nan"), -1,
                                     int(s.alive.sum()))
         try:
-            self._loop(resumed)
+            with one_blas_thread():
+                self._loop(resumed)
         except BaseException:  # a failure (or a bug): the state may be mid-event
             s.stop_reason = "failed"
             raise

@@ -98,6 +98,30 @@ def test_deterministic():
         np.testing.assert_array_equal(sa.pressure, sb.pressure)
 
 
+def test_results_do_not_depend_on_the_blas_thread_count():
+    """The engine runs BLAS on one thread (netmodel.drying.one_blas_thread), so a run gives
+    the same numbers under any outer thread limit, e.g. a machine's core count or
+    OPENBLAS_NUM_THREADS. The scene is one where the low-rank update's dense solves round
+    differently with 2 OpenBLAS threads than with 1 (`paper`, radius_tolerance 3e-3,
+    30 x 30: the time series 4e-11 apart without the pin)."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+    blas = [lib for lib in threadpoolctl.threadpool_info() if lib["user_api"] == "blas"]
+    if max((lib["num_threads"] for lib in blas), default=1) < 2:
+        pytest.skip("BLAS runs one thread on this machine: nothing to compare")
+    scene = small_scene(nx=30, ny=30, rows=30, mechanics__model="paper",
+                        vapour__radius_tolerance=3e-3)
+    runs = []
+    for threads in (1, 2):
+        with threadpoolctl.threadpool_limits(limits=threads, user_api="blas"):
+            runs.append(DryingModel(scene).run())
+    a, b = runs
+    for name in a.series:
+        np.testing.assert_array_equal(a.series[name], b.series[name])
+    np.testing.assert_array_equal(a.mechanics["displacement"], b.mechanics["displacement"])
+    np.testing.assert_array_equal(a.network["throat_radius_vertical"],
+                                  b.network["throat_radius_vertical"])
+
+
 def test_lambda_zero_tie_break():
     """All radii equal: the documented tie-break picks the throat nearest the open face,
     then the leftmost, so the first pore emptied is (0, 0) and the run is reproducible."""
