@@ -9,7 +9,10 @@ This script times ``--runs`` concurrent runs of the default scene (rigid, 100 x 
 breakthrough) twice per repeat, in turn: with the environment a sweep gives its runs
 (:func:`netmodel.sweep.run_environment`: OPENBLAS / OMP / MKL threads 1) and with those
 variables removed (the libraries' default). It prints the wall time of each batch and the
-median ratio pinned / default (< 1: pinning is faster).
+median ratio pinned / default (< 1: pinning is faster). Since the engine runs BLAS on one
+thread itself during a run (:func:`netmodel.drying.one_blas_thread`), the variables now
+decide only how many threads the libraries start when they load, and the ratio the README
+quotes (0.95) was measured before that.
 """
 
 from __future__ import annotations
