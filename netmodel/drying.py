@@ -81,7 +81,7 @@ def one_blas_thread():
     (``numpy.linalg``) round differently with OpenBLAS's thread count: `paper` with
     ``vapour.radius_tolerance = 3e-3`` at 30 x 30 gave time series 4e-11 apart (relative)
     with 1 and 2 threads. Pinned, a run's file is the same whatever the machine's cores or
-    ``OPENBLAS_NUM_THREADS`` (tests/test_rules.py), and no time is lost: a second thread
+    ``OPENBLAS_NUM_THREADS`` (tests/test_drying.py), and no time is lost: a second thread
     bought none in the measured runs (README, Benchmarks). The previous limits are back on
     exit."""
     from threadpoolctl import threadpool_limits
@@ -750,9 +750,10 @@ class DryingModel:
         self.sync()
         self._box = np.array(state["cluster_box"])
         self.interface.restore(part("interface", state))
-        self.vapour.restore(part("vapour", state))
-        if self.coupling is not None:
-            self.coupling.restore(part("coupling", state))
+        with one_blas_thread():  # the factor and the update rebuilt as the run computes them
+            self.vapour.restore(part("vapour", state))
+            if self.coupling is not None:
+                self.coupling.restore(part("coupling", state))
 
     def _wall(self) -> float:
         """Wall time of this segment of the run so far, s."""
@@ -830,7 +831,7 @@ class DryingModel:
                         events_per_s=s.events / wall if wall > 0 else 0.0,
                         vapour_backend=self.vapour.backend_name,
                         vapour_factorisations=int(self.vapour.factorisations),
-                        vapour_refactor_every=int(getattr(self.vapour, "refactor_every", 1)),
+                        vapour_refactor_every=int(self.vapour.refactor_every),
                         vapour_solves=int(self.vapour.solves))
         complete = s.stop_reason not in ("interrupted", "failed")
         result = Result(

@@ -272,7 +272,8 @@ def refactor_interval(refactor_every: int, n_pores: int) -> int:
     grows with the update's size, not the lattice's), so larger lattices refactorise less
     often: rigid whole command to breakthrough, 200 x 200: 32 / 64 / 96 / 128 events took
     48.6 / 42.8 / 40.6 / 46.0 s; 283 x 283: 96 took 0.82 of 32's time per event; 400 x 400:
-    96 and 128 took the same within the noise (191.0 and 186.2 s; README, Benchmarks). Only the cost depends on it, not the answer (beyond rounding)."""
+    96 and 128 took the same within the noise (191.0 and 186.2 s; README, Benchmarks).
+    Only the cost depends on it, not the answer (beyond rounding)."""
     if refactor_every > 0:
         return refactor_every
     scaled = round(REFACTOR_EVERY * math.sqrt(n_pores / AUTO_PORES))
@@ -962,6 +963,7 @@ class DirectVapour:
         self.solver = VapourSolver(network, prefactor)
         self.prefactor = prefactor
         self.backend_name = "direct (superlu)"
+        self.refactor_every = 1  #: a fresh factorisation for every evaluation
         self.liquid, self.r_v, self.r_h = liquid, r_v, r_h  # views of the engine's state
         self.factorisations = self.solves = 0
 
