@@ -24,11 +24,14 @@ import time
 import numpy as np
 
 
-def run(n: int, model: str, out: str) -> tuple[float, float, float]:
-    """(wall time s, CPU time s, peak RSS MB) of one whole command."""
+def run(n: int, model: str, out: str, *settings: str) -> tuple[float, float, float]:
+    """(wall time s, CPU time s, peak RSS MB) of one whole command; ``settings``: more
+    ``KEY=VALUE`` scene settings."""
     cmd = [sys.executable, "-m", "netmodel", "run", "--out", out, "--overwrite", "-q",
            "--set", f"network.nx={n}", "--set", f"network.ny={n}",
            "--set", f"boundary_layer.rows={n}", "--set", f"mechanics.model={model}"]
+    for setting in settings:
+        cmd += ["--set", setting]
     t0 = time.perf_counter()
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL)
     _, status, usage = os.wait4(proc.pid, 0)

@@ -61,3 +61,31 @@ def test_tolerance_script_compares_each_tolerance_with_the_exact_run_of_its_seed
     assert "| 0.01 |" in table and "seeds 0 1" in table
     img = mpimg.imread(out / "tolerance.png")
     assert img.shape[0] > 600 and img[..., :3].std() > 0.05  # four panels, drawn
+
+
+TARGETS = Path(__file__).resolve().parents[1] / "benchmarks" / "targets.py"
+
+
+def test_targets_verdict_reads_the_slowest_run_then_the_median():
+    """'met' needs every run within the limit; a median within it alone is 'met at the
+    median'; otherwise the factor by which the median is above."""
+    verdict = runpy.run_path(str(TARGETS))["verdict"]
+    assert verdict([1.0, 2.0, 2.5], 2.5) == "met"
+    assert verdict([1.0, 2.0, 2.6], 2.5) == "met at the median"
+    assert verdict([3.0, 5.0, 9.0], 2.5) == "not met (x 2.00)"
+
+
+def test_targets_script_runs_each_target_and_judges_only_at_the_limits_size(tmp_path):
+    """At a lattice other than the one the limits are for (100 x 100) the table has no
+    verdicts; each target's row names its events from the run it timed."""
+    mod = runpy.run_path(str(TARGETS))
+    out = tmp_path / "targets.md"
+    mod["main"](["--n", "6", "--repeat", "1", "--only", "rigid_bt", "paper_tol_bt",
+                 "--out", str(out)])
+    rows = [r for r in out.read_text().splitlines() if r.startswith("| ")]
+    assert len(rows) == 3  # the header and the two targets
+    assert rows[1].startswith("| rigid, to breakthrough | ")
+    assert rows[2].startswith("| paper, radius_tolerance 3e-3, to breakthrough | ")
+    assert all(r.endswith("| - | - |") for r in rows[1:])
+    assert all(int(r.split("|")[2]) > 0 for r in rows[1:])
+    assert not (tmp_path / "targets.md.part").exists()
