@@ -89,3 +89,22 @@ def test_targets_script_runs_each_target_and_judges_only_at_the_limits_size(tmp_
     assert all(r.endswith("| - | - |") for r in rows[1:])
     assert all(int(r.split("|")[2]) > 0 for r in rows[1:])
     assert not (tmp_path / "targets.md.part").exists()
+
+
+FRONT = Path(__file__).resolve().parents[1] / "benchmarks" / "front_size.py"
+
+
+def test_front_size_counts_the_menisci_a_run_reads_at_every_event():
+    """The count per event is the interface the engine keeps: at the end of a run it equals
+    a from-scratch search of the final pattern's menisci."""
+    from netmodel.drying import DryingModel
+    from netmodel.scene import resolve_scene
+
+    mod = runpy.run_path(str(FRONT))
+    events, mean = mod["count"](10, "rigid")
+    model = DryingModel(resolve_scene(None, ["network.nx=10", "network.ny=10",
+                                             "boundary_layer.rows=10"]))
+    result = model.run()
+    assert events == result.events > 0
+    assert model.interface.count == len(model.menisci()[0])
+    assert 1.0 <= mean <= 4 * 10 * 10 + 10  # at most every throat of the lattice
