@@ -250,6 +250,8 @@ class SnapshotRecorder:
         self.pending = sorted(saturations, reverse=True)
 
     def on_advance(self, model, saturation_before, time_before_nd):
+        if not self.pending:  # nothing requested (the default), or every one stored
+            return
         sat = model.saturation()
         while self.pending and sat <= self.pending[0]:
             rate_nd = model.state.rows[-1].rate_nd  # constant over the interval
