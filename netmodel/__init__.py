@@ -16,6 +16,13 @@ from importlib import import_module
 
 __all__ = ["run", "load", "Scene", "Result", "Medium", "DryingModel", "__version__"]
 
+#: the thread-pool sizes of the numerical libraries (OpenBLAS, OpenMP, MKL), read once when
+#: each loads: the command line and every run of a sweep set them to 1 unless the
+#: environment already sets them (the engine runs BLAS on one thread anyway, see
+#: :func:`netmodel.drying.one_blas_thread`; set before NumPy loads, its OpenBLAS starts no
+#: worker threads, which otherwise spin on the other cores at start-up)
+THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+
 _LAZY = {"run": ".api", "load": ".results", "Scene": ".scene", "Result": ".result",
          "Medium": ".medium", "DryingModel": ".drying"}
 

@@ -2,6 +2,8 @@
 
 Until the command line takes over its signals, SIGINT and SIGTERM end the process with one
 line and the usual exit code (130, 143) instead of a traceback: nothing has been written.
+The numerical libraries are told to start one thread each (``netmodel.THREAD_VARIABLES``,
+unless the environment sets them).
 """
 
 import os
@@ -18,6 +20,11 @@ def _early(signum, frame):
 for _sig in (signal.SIGINT, signal.SIGTERM):
     signal.signal(_sig, _early)
 
-from .cli import main  # after the handlers, on purpose
+from . import THREAD_VARIABLES  # noqa: E402
+
+for _name in THREAD_VARIABLES:  # before NumPy loads (a value the user set is kept)
+    os.environ.setdefault(_name, "1")
+
+from .cli import main  # noqa: E402  (after the handlers and the thread counts, on purpose)
 
 sys.exit(main())

@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from . import THREAD_VARIABLES
 from .errors import NetmodelError, SceneError
 from .results import atomic_text
 from .scene import (KEY_INDEX, SECTIONS, Scene, _parse, _resolve, _suggest, read_text,
@@ -305,7 +306,7 @@ def run_command(scene_path: str, out_path: str) -> list[str]:
 #: per core, and a run's own BLAS threads would only compete with the other runs (two
 #: concurrent 100 x 100 rigid runs on 2 cores: 0.95x the wall time with one thread each,
 #: median of 8 pairs, benchmarks/sweep_threads.py; 60 x 60 `paper` runs: no difference)
-RUN_THREAD_VARIABLES = ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")
+RUN_THREAD_VARIABLES = THREAD_VARIABLES
 
 
 def run_environment(environ=None) -> dict[str, str]:

@@ -214,3 +214,31 @@ def test_a_failing_run_keeps_its_work(tmp_path, monkeypatch):
         assert not h5.attrs["complete"]
         assert len(h5["series/time_nd"]) == 6
     assert sorted(os.listdir(tmp_path)) == ["r.h5"]
+
+
+_BLAS_THREADS = """
+import runpy, sys
+sys.argv = ["netmodel", "--version"]
+try:
+    runpy.run_module("netmodel", run_name="__main__")
+except SystemExit:
+    pass
+import numpy, scipy.linalg  # noqa: E401,F401  (what a run loads next)
+from threadpoolctl import threadpool_info
+print(sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"}))
+"""
+
+
+@pytest.mark.skipif((os.cpu_count() or 1) < 2, reason="BLAS runs one thread on one core anyway")
+@pytest.mark.parametrize("given, expected", [(None, "[1]"), ("2", "[2]")])
+def test_the_command_line_starts_blas_on_one_thread_unless_told(given, expected):
+    """python -m netmodel sets the thread counts before NumPy loads (its OpenBLAS would
+    otherwise start a worker per core, which spin at start-up); a value in the
+    environment is kept."""
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    if given is not None:
+        env["OPENBLAS_NUM_THREADS"] = given
+    out = subprocess.run([sys.executable, "-c", _BLAS_THREADS], env=env, capture_output=True,
+                         text=True, check=True).stdout
+    assert out.strip().splitlines()[-1] == expected
