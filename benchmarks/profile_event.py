@@ -3,9 +3,9 @@
     python benchmarks/profile_event.py [--n 100] [--models rigid paper] [--factorisation auto]
                                        [--kernels auto] [--set KEY=VALUE ...]
 
-Runs the default scene at n x n pores and n BL rows to breakthrough in this process, with
-each stage of the engine wrapped in a timer (the wrappers cost ~1 us a call, well below the
-stages they time):
+Runs the default scene at n x n pores and n BL rows to breakthrough (or to the stop a
+``--set stop.*`` gives) in this process, with each stage of the engine wrapped in a timer
+(the wrappers cost ~1 us a call, well below the stages they time):
 
 - vapour update: the rates stage (i) minus the refactorisations below (low-rank update,
   solves with the kept factor, psi at the fronts);
@@ -90,7 +90,8 @@ def main() -> None:
     names = [name for name, _ in STAGES] + ["refactorisation", "other", "total"]
     head = " ".join(f"{m + ' (' + str(rows[m][1]) + ' events, ' + rows[m][2] + ')':>34}"
                     for m in rows)
-    print(f"{args.n} x {args.n} pores, {args.n} BL rows, to breakthrough"
+    stop = ("" if any(s.startswith("stop.") for s in args.set) else ", to breakthrough")
+    print(f"{args.n} x {args.n} pores, {args.n} BL rows{stop}"
           f"{''.join(', ' + s for s in args.set)}; ms per event (share of the loop)")
     print(f"{'stage':>16} {head}")
     for name in names:
