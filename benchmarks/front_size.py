@@ -4,14 +4,16 @@
 
 Every event of the engine needs the evaporation rate of every liquid cluster (the next
 event is the cluster that first reaches its critical deficit, and one invasion changes the
-vapour field everywhere), and a cluster's rate is the sum over its menisci. So an exact
-event-driven run reads at least every meniscus once per event, and its time is at least
-proportional to the sum over events of the number of menisci. This script runs the default
+vapour field everywhere), and a cluster's rate is the sum over its menisci. So a run that
+refreshes every cluster's rate at every event, as this engine does, reads every meniscus
+once per event, and its time is at least proportional to the sum over events of the
+number of menisci. This script runs the default
 scene (lambda 0.1, seed 0, n x n pores, n BL rows, to breakthrough) in this process for
 each size, counts the menisci at every event, and prints the events, the mean menisci per
 event and their sum, with the least-squares exponents of each against the number of pores
-(over all sizes and from 100 x 100 on). The exponent of the sum is a lower bound on the
-exponent of any exact event-driven run's time on these realisations. Times are not measured.
+(over all sizes and from 100 x 100 on). The exponent of the sum is, on these realisations,
+a lower bound on the exponent that such a run's time approaches on large lattices. Times
+are not measured.
 """
 
 from __future__ import annotations

@@ -123,10 +123,9 @@ def main(argv=None) -> None:
     text = "\n".join(rows) + f"\n\n({args.repeat} runs each, round by round.)\n"
     print(text, end="")
     if args.out:
-        tmp = f"{args.out}.part"
-        with open(tmp, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, args.out)
+        from netmodel.results import atomic_text
+
+        atomic_text(args.out, text)
 
 
 if __name__ == "__main__":

@@ -88,7 +88,7 @@ def test_targets_script_runs_each_target_and_judges_only_at_the_limits_size(tmp_
     assert rows[2].startswith("| paper, radius_tolerance 3e-3, to breakthrough | ")
     assert all(r.endswith("| - | - |") for r in rows[1:])
     assert all(int(r.split("|")[2]) > 0 for r in rows[1:])
-    assert not (tmp_path / "targets.md.part").exists()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["targets.md"]  # no temporary left
 
 
 FRONT = Path(__file__).resolve().parents[1] / "benchmarks" / "front_size.py"
