@@ -410,12 +410,14 @@ class IncrementalVapour:
     where the column of W of an unknown that was a liquid pore in A0 is simply its unit
     vector (its row of A0 is the identity), so only unknowns that were already air need a
     solve with the kept factor. W itself is not stored: each unknown's solve, when it joins
-    S, gives its column (and by symmetry its row) of G, and W z is one more solve per
-    evaluation (storing W, n x 192 doubles, cost more in strided writes and clearing than
-    that solve: 100 x 100 rigid to S = 0.05, 0.93x the wall time; kept as contiguous rows of
-    W^T and read at the fronts, the default command took 1.06x, farm-bench 1.00-1.10). psi
-    is evaluated only
-    where rates are needed (in front of the menisci). The factor is renewed every
+    S, gives its column (and by symmetry its row) of G, and its column at the unknowns
+    psi can be asked for until the next factorisation (the air ends of A0's menisci, since
+    pores only empty; see :meth:`_front_rows`), so that W z needs no solve. (Storing all
+    of W, n x 192 doubles, cost more in strided writes and clearing than one more solve
+    per evaluation: dropping it took 100 x 100 rigid to S = 0.05 to 0.93x the wall time;
+    kept as contiguous rows of W^T over every unknown, the default command took 1.06x.)
+    psi is evaluated only where rates are needed (in front of the menisci), with 0.78
+    solves an event in the default run. The factor is renewed every
     ``refactor_every`` events, when S grows past ``max_update`` unknowns, or when throat
     radii change (``set_radii``).
 
@@ -547,7 +549,7 @@ class IncrementalVapour:
         if not hasattr(self, "_g"):
             #: G = W[S] = E_S^T A0^-1 E_S (k x k, symmetric) in position order. W itself is
             # never stored: a new unknown's solve gives its column of G at the unknowns
-            # already in S and, by symmetry, its row; W z is one more solve (see psi).
+            # already in S and, by symmetry, its row, and its column at the fronts (psi).
             # Every entry of G that is read was written since the factorisation
             self._g = np.zeros((self.max_update, self.max_update))
             self._d = np.zeros((self.max_update, self.max_update))
@@ -557,6 +559,9 @@ class IncrementalVapour:
         #: per unknown of S (position order), its row in the factor, or -1 for an unknown
         #: that is liquid in A0 (whose column of W is its unit vector / liquid_diagonal)
         self._s_row: list[int] = []
+        #: W at the fronts of A0 (see :meth:`_front_rows`), built at the first update
+        self._front = self._front_row = self._wf = None
+        self._s_air: list[int] = []  #: the positions in S of the unknowns air in A0
 
     @property
     def compact(self) -> np.ndarray:
@@ -741,6 +746,9 @@ class IncrementalVapour:
             for j, row in enumerate(chunk):
                 solution[row] = x[:, j] if len(chunk) > 1 else x
         g = self._g
+        if new and self._wf is None:
+            self._front_rows()
+        wf, front_row = self._wf, self._front_row
         for node in new:
             k = len(self.update_nodes)
             self.update_nodes.append(node)
@@ -750,12 +758,34 @@ class IncrementalVapour:
                 self._s_row.append(row)
                 s_rows = np.asarray(self._s_row)
                 column = np.where(s_rows >= 0, solution[row][np.maximum(s_rows, 0)], 0.0)
+                wf[len(self._s_air)] = solution[row][front_row]
+                self._s_air.append(k)
             else:  # a liquid row of A0: A0^-1 e = e / liquid_diagonal
                 self._s_row.append(-1)
                 column = np.zeros(k + 1)
                 column[k] = 1.0 / self.liquid_diagonal
             g[:k + 1, k] = column
             g[k, :k] = column[:k]
+
+    def _front_rows(self) -> None:
+        """The unknowns at which psi can be asked for until the next factorisation
+        (``_front``), and the array their rows of W are filled into as unknowns join S
+        (``_wf``: row m is the column of W, at these unknowns, of the m-th unknown of S
+        that was air in A0; the column of one that was liquid in A0 is nonzero only at
+        itself).
+
+        psi is read in front of the menisci (:meth:`front_psi`): at the air end of a
+        throat whose other end is liquid. An unknown that was air in A0 and is asked for
+        now was therefore already in front of a meniscus in A0, since pores only empty:
+        these are the air ends of A0's liquid-air throats. Every other unknown asked for
+        became air since the factorisation and is in S with a unit column. With these
+        rows W z needs no solve.
+        """
+        air, u, w = self.base_air, self.t_u, self.t_w
+        front = np.unique(np.concatenate([u[air[u] & ~air[w]], w[~air[u] & air[w]]]))
+        self._front = front
+        self._front_row = self.compact[front]
+        self._wf = np.empty((self.max_update, front.size))
 
     def _due(self, extra: int) -> bool:
         """Is a refactorisation due (age, or the update would grow past max_update)?"""
@@ -931,18 +961,14 @@ class IncrementalVapour:
         capacitance = d @ self._g[:k, :k]
         capacitance.flat[::k + 1] += 1.0  # I + D G
         z = np.linalg.solve(capacitance, d @ self.psi0[S])
-        # W z = A0^-1 E_S z on every unknown: one solve for the unknowns of S that were air
-        # in A0, z_j / liquid_diagonal at those that were liquid rows (each unknown is one
-        # of the two or neither), then read at the nodes
-        rows = np.asarray(self._s_row)
-        air = rows >= 0
+        # W z = A0^-1 E_S z where psi can be asked for: at A0's fronts from their rows of
+        # W (a liquid row of A0 has a zero there), z_j / liquid_diagonal at the unknowns of
+        # S that were liquid rows (see _front_rows), then read at the nodes
+        liquid = np.asarray(self._s_row) < 0
         correction = np.zeros(self.n)
-        if air.any():
-            rhs = np.zeros(self._air_nodes.size)
-            rhs[rows[air]] = z[air]
-            correction[self._air_nodes] = self.factor.solve(rhs)
-            self.solves += 1
-        liquid = ~air
+        air = self._s_air
+        if air:
+            correction[self._front] = z[air] @ self._wf[:len(air)]
         correction[S[liquid]] = z[liquid] / self.liquid_diagonal
         return base - correction[nodes]
 

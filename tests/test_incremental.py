@@ -311,3 +311,42 @@ def test_refactor_interval_grows_with_the_lattice_only_when_auto():
     direct = DryingModel(small_scene(nx=12, ny=12, rows=12, vapour__solver="direct",
                                      **rigid)).run()
     assert direct.timing["vapour_refactor_every"] == 1
+
+
+@pytest.mark.parametrize("factorisation", FACTORISATIONS)
+def test_psi_at_the_fronts_solves_only_for_unknowns_joining_the_update(monkeypatch,
+                                                                       factorisation):
+    """W z at the fronts comes from the rows of W kept at A0's fronts: the kept factor is
+    solved once per factorisation (psi0) and once per unknown that joins S air in A0
+    (its column of W), never per evaluation. (The values are checked against a direct
+    solve at every event above.)"""
+    from netmodel import vapour
+
+    inside, calls = [], []
+
+    def tracked(name):
+        fn = getattr(vapour.IncrementalVapour, name)
+
+        def wrapper(self, *a, **k):
+            inside.append(name)
+            try:
+                return fn(self, *a, **k)
+            finally:
+                inside.pop()
+        return wrapper
+
+    for name in ("psi", "_touch", "_set_base"):
+        monkeypatch.setattr(vapour.IncrementalVapour, name, tracked(name))
+    solve = vapour._Factor.solve
+
+    def counted(self, rhs):
+        calls.append(inside[-1] if inside else None)
+        return solve(self, rhs)
+
+    monkeypatch.setattr(vapour._Factor, "solve", counted)
+    scene = small_scene(nx=20, ny=20, rows=20, seed=8, lam=0.3,
+                        vapour__factorisation=factorisation)
+    model = DryingModel(scene)
+    model.run()
+    assert set(calls) <= {"_touch", "_set_base"}, set(calls)
+    assert calls.count("_touch") > 0
