@@ -11,11 +11,12 @@ import numpy as np
 from .meniscus import cluster_curvature, cluster_max_radius, meniscus_volume
 
 
-def critical_deficits(owner, radius, n_pores, alive, pore_volume: float) -> np.ndarray:
+def critical_deficits(owner, radius, n_pores, alive, pore_volume: float,
+                      radius4=None) -> np.ndarray:
     """V*_c (m^3) per cluster id; V_p for single-pore clusters; inf for dead ids.
 
-    owner, radius: the cluster id and throat radius of every meniscus; n_pores, alive: per
-    cluster id. V*_c is the deficit at which the cluster's largest meniscus is a hemisphere.
+    owner, radius: the cluster id and throat radius of every meniscus (``radius4``: its
+    fourth power, m^4, if the caller keeps it); n_pores, alive: per cluster id. V*_c is the deficit at which the cluster's largest meniscus is a hemisphere.
     A cluster cannot lose more than the liquid it holds, so V*_c is capped at n_c V_p: if
     its menisci could take up more than that (throats comparable to the pore size, which
     deformation can produce), it dries out pore by pore before any meniscus reaches its
@@ -24,7 +25,8 @@ def critical_deficits(owner, radius, n_pores, alive, pore_volume: float) -> np.n
     """
     n_ids = len(n_pores)
     rmax = cluster_max_radius(owner, radius, n_ids)
-    vstar = np.bincount(owner, meniscus_volume(2.0 / rmax[owner], radius), minlength=n_ids)
+    vstar = np.bincount(owner, meniscus_volume(2.0 / rmax[owner], radius, radius4),
+                        minlength=n_ids)
     capacity = n_pores * pore_volume
     vstar = np.where(n_pores == 1, pore_volume, np.minimum(vstar, capacity))
     return np.where(alive, vstar, np.inf)

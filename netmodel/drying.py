@@ -373,6 +373,8 @@ class DryingModel:
         s, net, fluid = self.state, self.network, self.scene["fluid"]
         self.interface = Interface(self.topology, s.liquid)
         self._radius = self.topology.radius(s.throat_radius_vertical, s.throat_radius_horizontal)
+        #: per throat r^4 (m^4) where the radii never move (no coupling), else None
+        self._radius4 = self._radius ** 4 if self.coupling is None else None
         boxes = np.zeros((s.n_ids, 4), dtype=np.int64)
         for c, box in enumerate(ndimage.find_objects(s.cluster + 1, max_label=s.n_ids)):
             if box is not None:
@@ -445,7 +447,10 @@ class DryingModel:
         if kernels is not None:  # deformable runs: the same numbers, one compiled pass
             return kernels.critical_deficits(owner, m.radius, m.radius ** 4, s.n_pores,
                                              s.alive, self.network.pore_volume)
-        return critical_deficits(owner, m.radius, s.n_pores, s.alive, self.network.pore_volume)
+        # rigid runs: every throat keeps its radius, so its r^4 is taken once (see _sync)
+        radius4 = None if self._radius4 is None or m.throat is None else self._radius4[m.throat]
+        return critical_deficits(owner, m.radius, s.n_pores, s.alive, self.network.pore_volume,
+                                 radius4)
 
     def invasion_thresholds(self, m: Menisci, owner: np.ndarray,
                             radius: np.ndarray | None = None) -> np.ndarray:
@@ -488,11 +493,14 @@ class DryingModel:
         return np.bincount(owner, q_m, minlength=s.n_ids)
 
     # ---------------------------------------------------- (ii) advance time
-    def advance(self, pattern: Pattern, q: np.ndarray) -> Step:
+    def advance(self, pattern: Pattern, q: np.ndarray,
+                saturation: float | None = None) -> Step:
         """Stage (ii): bursts first, else advance to the next critical state.
 
         Returns the cluster that invades now: among the critical clusters, the one whose
-        invasion throat has the smallest tie-break key.
+        invasion throat has the smallest tie-break key. ``saturation``: the current
+        :meth:`saturation` where the caller has it (the loop: its last record's), for the
+        observers.
         """
         s = self.state
         m, owner = pattern
@@ -505,7 +513,8 @@ class DryingModel:
             dt = float(tau[c_next])
             if not np.isfinite(dt):
                 raise StalledError("no liquid cluster evaporates, but liquid is left")
-            sat_before, t_before_nd = self.saturation(), s.time / self.t0
+            sat_before = self.saturation() if saturation is None else saturation
+            t_before_nd = s.time / self.t0
             s.deficit = np.where(s.alive, s.deficit + q * dt, s.deficit)
             s.evaporated += float(q[s.alive].sum()) * dt
             s.time += dt
@@ -802,7 +811,7 @@ class DryingModel:
                 break
             if self.quasi_static is not None:  # grains follow the suction to the event
                 pattern = self.quasi_static.settle(self, pattern, q)
-            step = self.advance(pattern, q)                         # (ii)
+            step = self.advance(pattern, q, record.saturation)      # (ii)
             self.invade(step.cluster, step.pore)                    # (iii)
             s.pending = EventRecord(s.time / self.t0, self.saturation(), float("nan"),
                                     step.pore, int(s.alive.sum()))

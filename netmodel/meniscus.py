@@ -21,7 +21,8 @@ import numpy as np
 def _cap(curvature, radius):
     """(C clipped to [0, 2/r], s = sqrt(1 - (C r / 2)^2), radius) as float arrays."""
     radius = np.asarray(radius, dtype=float)
-    x = np.clip(np.asarray(curvature, dtype=float) * radius / 2.0, 0.0, 1.0)
+    # np.clip's own numbers, without its per-call checks
+    x = np.minimum(np.maximum(np.asarray(curvature, dtype=float) * radius / 2.0, 0.0), 1.0)
     return 2.0 * x / radius, np.sqrt((1.0 - x) * (1.0 + x)), radius
 
 
@@ -33,14 +34,16 @@ def _slope_term(c, s, r2_4):
     return c * (3.0 + s) / (one_s * one_s * one_s) * (c * r2_4) / s
 
 
-def meniscus_volume(curvature, radius):
+def meniscus_volume(curvature, radius, radius4=None):
     """Volume (m^3) receded from a flat meniscus at total curvature C (1/m) in a throat r (m).
 
     Valid for 0 <= C <= 2/r; C is clipped to that range (a meniscus cannot pass its
-    hemisphere without invading).
+    hemisphere without invading). ``radius4``: ``radius**4`` (m^4) where the caller keeps
+    it (the power is the costliest step here).
     """
     c, s, radius = _cap(curvature, radius)
-    return (np.pi / 6.0) * c * radius**4 * (2.0 + s) / (1.0 + s) ** 2
+    r4 = radius**4 if radius4 is None else radius4
+    return (np.pi / 6.0) * c * r4 * (2.0 + s) / (1.0 + s) ** 2
 
 
 def meniscus_volume_dC(curvature, radius):

@@ -827,25 +827,37 @@ class IncrementalVapour:
         Python, because numpy's per-call cost dominates on <= 4 throats.
         """
         us, ws = self.t_u[throats].tolist(), self.t_w[throats].tolist()
-        gs = self._link_conductance(self.radius[throats]).tolist()
+        # _link_conductance's arithmetic in Python floats (the same operations, in order)
+        scale, two_a = self.prefactor * np.pi, 2.0 * self.network.a
         air = self.air  # the pore is air already
-        link = [k for k in range(len(us)) if air[us[k]] and air[ws[k]]]
-        # after: a meniscus on the pore's side where the other end is liquid; before (the
-        # pore liquid): a meniscus on the other end's side where that end is air
-        after_u = [k for k in range(len(us)) if air[us[k]] and not air[ws[k]]]
-        after_w = [k for k in range(len(us)) if not air[us[k]] and air[ws[k]]]
-        before_u = [k for k in range(len(us)) if us[k] != pore and air[us[k]]]
-        before_w = [k for k in range(len(us)) if ws[k] != pore and air[ws[k]]]
-        rows = ([us[k] for k in link] + [ws[k] for k in link] + [us[k] for k in link]
-                + [ws[k] for k in link] + [us[k] for k in after_u] + [ws[k] for k in after_w]
-                + [us[k] for k in before_u] + [ws[k] for k in before_w] + [pore])
-        cols = ([us[k] for k in link] + [ws[k] for k in link] + [ws[k] for k in link]
-                + [us[k] for k in link] + [us[k] for k in after_u] + [ws[k] for k in after_w]
-                + [us[k] for k in before_u] + [ws[k] for k in before_w] + [pore])
-        values = ([gs[k] for k in link] * 2 + [-gs[k] for k in link] * 2
-                  + [2.0 * gs[k] for k in after_u] + [2.0 * gs[k] for k in after_w]
-                  + [-(2.0 * gs[k]) for k in before_u] + [-(2.0 * gs[k]) for k in before_w]
-                  + [-self.liquid_diagonal])
+        link_u, link_w, link_g = [], [], []
+        after, after_g, before, before_g = [[], []], [[], []], [[], []], [[], []]
+        for u, w, r in zip(us, ws, self.radius[throats].tolist()):
+            g = scale * (r * r) / two_a
+            au, aw = air[u], air[w]
+            if au and aw:  # a link between two air unknowns
+                link_u.append(u)
+                link_w.append(w)
+                link_g.append(g)
+            # after: a meniscus on the pore's side where the other end is liquid; before
+            # (the pore liquid): a meniscus on the other end's side where that end is air
+            elif au:
+                after[0].append(u)
+                after_g[0].append(2.0 * g)
+            elif aw:
+                after[1].append(w)
+                after_g[1].append(2.0 * g)
+            if u != pore and au:
+                before[0].append(u)
+                before_g[0].append(-(2.0 * g))
+            if w != pore and aw:
+                before[1].append(w)
+                before_g[1].append(-(2.0 * g))
+        diagonal = after[0] + after[1] + before[0] + before[1] + [pore]
+        rows = link_u + link_w + link_u + link_w + diagonal
+        cols = link_u + link_w + link_w + link_u + diagonal
+        values = (link_g + link_g + [-g for g in link_g] * 2 + after_g[0] + after_g[1]
+                  + before_g[0] + before_g[1] + [-self.liquid_diagonal])
         return (np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64),
                 np.array(values))
 

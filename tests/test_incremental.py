@@ -350,3 +350,31 @@ def test_psi_at_the_fronts_solves_only_for_unknowns_joining_the_update(monkeypat
     model.run()
     assert set(calls) <= {"_touch", "_set_base"}, set(calls)
     assert calls.count("_touch") > 0
+
+
+def test_rigid_thresholds_from_the_kept_r4_equal_a_fresh_power_bit_for_bit():
+    """Rigid runs take each throat's r^4 once (the radii never move): the critical deficits
+    must be those of r**4 taken at every event, bit for bit, at every event of a run."""
+    from netmodel.clusters import critical_deficits
+
+    scene = small_scene(nx=16, ny=16, rows=8, seed=4, lam=0.5, stop__at="saturation",
+                        stop__saturation=0.1)
+    model = DryingModel(scene)
+    assert model._radius4 is not None
+    checked = []
+
+    class Compare:
+        def on_advance(self, *a):
+            pass
+
+        def on_record(self, m, record):
+            pattern = m.pattern()
+            s = m.state
+            fresh = critical_deficits(pattern.owner, pattern.menisci.radius, s.n_pores,
+                                      s.alive, m.network.pore_volume)
+            np.testing.assert_array_equal(m.critical_deficits(*pattern), fresh)
+            checked.append(record)
+
+    model.observers.append(Compare())
+    res = model.run()
+    assert len(checked) == res.events + 1
