@@ -38,11 +38,11 @@ Deterministic tie-breaks (documented in the README):
 from __future__ import annotations
 
 import time as _time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
-from scipy import ndimage
 
 from .clusters import (critical_deficits, invasion_throats, pinned_thresholds,
                        split_deficit)
@@ -296,12 +296,41 @@ class ProgressObserver:
 
 def front_depth(liquid: np.ndarray) -> np.ndarray:
     """Per column, the deepest air pore connected to the open face through air (-1: none)."""
-    air = ~liquid
-    lab, _ = ndimage.label(air)
-    top = np.unique(lab[0][air[0]])
-    connected = np.isin(lab, top) & air
-    rows = np.arange(liquid.shape[0])[:, None]
-    return np.where(connected, rows, -1).max(axis=0)
+    ny, nx = liquid.shape
+    air = (~liquid).ravel()
+    connected = np.zeros(ny * nx, dtype=bool)
+    queue = deque(np.flatnonzero(air[:nx]).tolist())  # the top row's air meets the face
+    connected[queue] = True
+    while queue:  # flood the air through the throats (4-neighbours)
+        p = queue.popleft()
+        j, i = divmod(p, nx)
+        for q, inside in ((p - nx, j > 0), (p + nx, j < ny - 1), (p - 1, i > 0),
+                          (p + 1, i < nx - 1)):
+            if inside and air[q] and not connected[q]:
+                connected[q] = True
+                queue.append(q)
+    rows = np.arange(ny)[:, None]
+    return np.where(connected.reshape(ny, nx), rows, -1).max(axis=0)
+
+
+def cluster_boxes(cluster: np.ndarray, n_ids: int) -> np.ndarray:
+    """(n_ids, 4) int: per cluster id the bounding box (y0, y1, x0, x1) of its pores in
+    ``cluster`` (ids per pore, -1 for air); zeros for an id without pores."""
+    ny, nx = cluster.shape
+    flat = cluster.ravel()
+    pores = np.flatnonzero(flat >= 0)
+    ids = flat[pores]
+    j, i = np.divmod(pores, nx)
+    boxes = np.zeros((n_ids, 4), dtype=np.int64)
+    lo_j, hi_j = np.full(n_ids, ny), np.full(n_ids, -1)
+    lo_i, hi_i = np.full(n_ids, nx), np.full(n_ids, -1)
+    np.minimum.at(lo_j, ids, j)
+    np.maximum.at(hi_j, ids, j)
+    np.minimum.at(lo_i, ids, i)
+    np.maximum.at(hi_i, ids, i)
+    has = hi_j >= 0
+    boxes[has] = np.stack([lo_j, hi_j + 1, lo_i, hi_i + 1], axis=1)[has]
+    return boxes
 
 
 def build_coupling(scene: dict) -> Coupling | None:
@@ -358,6 +387,8 @@ class DryingModel:
         self.total_volume = net.nx * net.ny * net.pore_volume
 
         self.state = RunState.saturated(net.ny, net.nx, r_v, r_h)
+        #: the current saturation while the loop's advance runs (its last record's), else None
+        self._saturation_now: float | None = None
         self.topology = Topology(net)
         self.key_v, self.key_h = self.topology.key_v, self.topology.key_h  # tie-break keys
         self.sync()
@@ -375,11 +406,7 @@ class DryingModel:
         self._radius = self.topology.radius(s.throat_radius_vertical, s.throat_radius_horizontal)
         #: per throat r^4 (m^4) where the radii never move (no coupling), else None
         self._radius4 = self._radius ** 4 if self.coupling is None else None
-        boxes = np.zeros((s.n_ids, 4), dtype=np.int64)
-        for c, box in enumerate(ndimage.find_objects(s.cluster + 1, max_label=s.n_ids)):
-            if box is not None:
-                boxes[c] = box[0].start, box[0].stop, box[1].start, box[1].stop
-        self._box = boxes  #: per cluster id (y0, y1, x0, x1): contains every pore of it
+        self._box = cluster_boxes(s.cluster, s.n_ids)  #: per cluster id (y0, y1, x0, x1)
         prefactor = fluid["saturated_vapour_density"] * fluid["vapour_diffusivity"]
         self.vapour = make_vapour(net, prefactor, s.liquid, s.throat_radius_vertical,
                                   s.throat_radius_horizontal, self.scene["vapour"]["solver"],
@@ -493,14 +520,11 @@ class DryingModel:
         return np.bincount(owner, q_m, minlength=s.n_ids)
 
     # ---------------------------------------------------- (ii) advance time
-    def advance(self, pattern: Pattern, q: np.ndarray,
-                saturation: float | None = None) -> Step:
+    def advance(self, pattern: Pattern, q: np.ndarray) -> Step:
         """Stage (ii): bursts first, else advance to the next critical state.
 
         Returns the cluster that invades now: among the critical clusters, the one whose
-        invasion throat has the smallest tie-break key. ``saturation``: the current
-        :meth:`saturation` where the caller has it (the loop: its last record's), for the
-        observers.
+        invasion throat has the smallest tie-break key.
         """
         s = self.state
         m, owner = pattern
@@ -513,7 +537,9 @@ class DryingModel:
             dt = float(tau[c_next])
             if not np.isfinite(dt):
                 raise StalledError("no liquid cluster evaporates, but liquid is left")
-            sat_before = self.saturation() if saturation is None else saturation
+            # the observers' saturation before: the loop's last record has it (same state)
+            sat_before = self.saturation() if self._saturation_now is None \
+                else self._saturation_now
             t_before_nd = s.time / self.t0
             s.deficit = np.where(s.alive, s.deficit + q * dt, s.deficit)
             s.evaporated += float(q[s.alive].sum()) * dt
@@ -550,35 +576,90 @@ class DryingModel:
         if n_left == 0:
             s.retire(c)
             return
-        if self._ring_parts(j, i, c) <= 1:  # still one cluster (exact, see _ring_parts)
+        seeds = self._ring_seeds(j, i, c)
+        if len(seeds) <= 1:  # still one cluster (exact, see _ring_seeds)
             s.deficit[c] = remaining
             s.n_pores[c] = n_left
             return
-        y0, y1, x0, x1 = self._box[c]
-        sub = s.cluster[y0:y1, x0:x1] == c
-        lab, count = ndimage.label(sub)
-        ids = s.new_ids(count)
-        box = s.cluster[y0:y1, x0:x1]
-        box[sub] = ids[lab[sub] - 1]
-        s.n_pores[ids] = np.bincount(lab[sub] - 1, minlength=count)
-        parts = np.array([(y0 + b[0].start, y0 + b[0].stop, x0 + b[1].start, x0 + b[1].stop)
-                          for b in ndimage.find_objects(lab)], dtype=np.int64)
-        self._box = np.concatenate([self._box, parts])
+        ids = self._split(c, seeds)
         s.retire(c)
         s.deficit[ids] = self._split_deficit(remaining, ids)
+
+    def _split(self, c: int, seeds: list[int]) -> np.ndarray:
+        """Give the parts of cluster ``c``, one holding each of ``seeds`` (flat pores, one
+        per part), new ids and bounding boxes; return the ids.
+
+        The parts are flooded from their seeds in turn, one pore each, until all but one
+        are complete: the last is the rest of the cluster, so the work is that of the
+        smaller parts (most splits cut off a few pores). The ids follow the parts' first
+        pores in raster order, as a labelling of the cluster's box numbers them.
+        """
+        s = self.state
+        cluster = s.cluster
+        flat = cluster.ravel()  # a view: marks and ids written here land in the lattice
+        ny, nx = cluster.shape
+        members = [[p] for p in seeds]
+        queues = [deque([p]) for p in seeds]
+        for k, p in enumerate(seeds):
+            flat[p] = -2 - k  # flooded by part k (air is -1)
+        going = list(range(len(seeds)))
+        while len(going) > 1:
+            for k in tuple(going):
+                queue = queues[k]
+                if not queue:  # part k is complete
+                    going.remove(k)
+                    if len(going) == 1:
+                        break
+                    continue
+                p = queue.popleft()
+                j, i = divmod(p, nx)
+                for q, inside in ((p - nx, j > 0), (p + nx, j < ny - 1), (p - 1, i > 0),
+                                  (p + 1, i < nx - 1)):
+                    if inside and flat[q] == c:
+                        flat[q] = -2 - k
+                        queue.append(q)
+                        members[k].append(q)
+        rest = going[0]
+        flat[members[rest]] = c  # the unfinished part: every pore of c that is left
+        y0, y1, x0, x1 = self._box[c]
+        inside = cluster[y0:y1, x0:x1] == c
+        rows, cols = np.flatnonzero(inside.any(axis=1)), np.flatnonzero(inside.any(axis=0))
+        first = divmod(int(np.argmax(inside)), x1 - x0)
+        parts = []  # (first pore, part, box)
+        for k, pores in enumerate(members):
+            if k == rest:
+                parts.append(((y0 + first[0]) * nx + x0 + first[1], k,
+                              (y0 + rows[0], y0 + rows[-1] + 1, x0 + cols[0], x0 + cols[-1] + 1)))
+            else:
+                jj, ii = np.divmod(np.array(pores), nx)
+                parts.append((min(pores), k, (jj.min(), jj.max() + 1, ii.min(), ii.max() + 1)))
+        parts.sort()
+        ids = s.new_ids(len(parts))
+        for new_id, (_, k, _) in zip(ids.tolist(), parts):
+            if k == rest:
+                cluster[y0:y1, x0:x1][inside] = new_id
+                s.n_pores[new_id] = np.count_nonzero(inside)
+            else:
+                flat[members[k]] = new_id
+                s.n_pores[new_id] = len(members[k])
+        self._box = np.concatenate([self._box, np.array([b for _, _, b in parts],
+                                                        dtype=np.int64)])
+        return ids
 
     #: the 8 pores around a pore, in ring order (dy, dx); the odd ones share a throat with it
     _RING = ((-1, -1), (-1, 0), (-1, 1), (0, 1), (1, 1), (1, 0), (1, -1), (0, -1))
 
-    def _ring_parts(self, j: int, i: int, c: int) -> int:
-        """Pieces of cluster ``c`` around the just-emptied pore (j, i), judged on its ring.
+    def _ring_seeds(self, j: int, i: int, c: int) -> list[int]:
+        """Pieces of cluster ``c`` around the just-emptied pore (j, i), judged on its ring:
+        one pore (flat index) of each.
 
-        Counts the runs of cluster-``c`` pores along the ring of 8 neighbours that hold one
-        of the 4 throat neighbours. One run: the cluster is still connected. Two or more:
-        it has split into that many parts. Exact, because air is always connected to the
-        open face (every pore empties next to air), so no liquid path can close a loop
-        around an air pore: a path joining two runs would, with (j, i), enclose the air (or
-        the bottom and side walls, which lie outside the medium) between them.
+        Finds the runs of cluster-``c`` pores along the ring of 8 neighbours that hold one
+        of the 4 throat neighbours (and returns that neighbour of each). One run: the
+        cluster is still connected. Two or more: it has split into that many parts. Exact,
+        because air is always connected to the open face (every pore empties next to air),
+        so no liquid path can close a loop around an air pore: a path joining two runs
+        would, with (j, i), enclose the air (or the bottom and side walls, which lie
+        outside the medium) between them.
         """
         cluster, (ny, nx) = self.state.cluster, self.state.cluster.shape
         if 0 < j < ny - 1 and 0 < i < nx - 1:  # the ring read at once, as Python ints
@@ -588,19 +669,22 @@ class DryingModel:
             inside = [0 <= j + dy < ny and 0 <= i + dx < nx and cluster[j + dy, i + dx] == c
                       for dy, dx in self._RING]
         if all(inside):
-            return 1
+            return [j * nx + i]  # one piece (the pore itself stands for it)
         start = inside.index(False)
-        runs, in_run, has_throat = 0, False, False
+        seeds, in_run, seed = [], False, -1
         for k in range(1, 9):
             pos = (start + k) % 8
             if inside[pos]:
                 if not in_run:
-                    in_run, has_throat = True, False
-                has_throat |= pos % 2 == 1
+                    in_run, seed = True, -1
+                if pos % 2 == 1 and seed < 0:
+                    dy, dx = self._RING[pos]
+                    seed = (j + dy) * nx + i + dx
             elif in_run:
-                runs += has_throat
+                if seed >= 0:
+                    seeds.append(seed)
                 in_run = False
-        return runs
+        return seeds
 
     def _split_deficit(self, remaining: float, ids: np.ndarray) -> np.ndarray:
         """The split rule (:func:`netmodel.clusters.split_deficit`) on the new parts
@@ -811,7 +895,11 @@ class DryingModel:
                 break
             if self.quasi_static is not None:  # grains follow the suction to the event
                 pattern = self.quasi_static.settle(self, pattern, q)
-            step = self.advance(pattern, q, record.saturation)      # (ii)
+            self._saturation_now = record.saturation
+            try:
+                step = self.advance(pattern, q)                     # (ii)
+            finally:
+                self._saturation_now = None
             self.invade(step.cluster, step.pore)                    # (iii)
             s.pending = EventRecord(s.time / self.t0, self.saturation(), float("nan"),
                                     step.pore, int(s.alive.sum()))

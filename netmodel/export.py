@@ -229,7 +229,7 @@ def _snapshot_state(h5, key: str, geo: Geometry, initial, path: Path) -> State:
 
 
 def _final_state(h5, geo: Geometry, initial, path: Path) -> State:
-    from .drying import front_depth  # scipy-backed; only needed here
+    from .drying import front_depth  # the engine module; only needed here
 
     pore, particles = (geo.ny, geo.nx), (geo.ny + 1, geo.nx + 1, 2)
     time_nd = h5.get("series/time_nd")

@@ -158,3 +158,25 @@ def test_snapshots_at_requested_saturations():
     # snapshot times are interpolated inside their event interval
     t = res.series["time_nd"]
     assert t[0] < res.snapshots[0].time_nd < res.snapshots[1].time_nd <= t[-1]
+
+
+def test_front_depth_is_the_deepest_air_connected_to_the_face():
+    """front_depth against a labelling of the air (4-connected components that touch the
+    top row), on random patterns whose air is partly cut off from the face, and on a hand
+    case: a column whose only air is an enclosed pocket has no front (-1)."""
+    from scipy import ndimage
+
+    from netmodel.drying import front_depth
+
+    rng = np.random.default_rng(3)
+    for _ in range(40):
+        liquid = rng.random((rng.integers(1, 12), rng.integers(1, 12))) < rng.uniform(0.2, 0.8)
+        air = ~liquid
+        lab, _ = ndimage.label(air)
+        connected = np.isin(lab, np.unique(lab[0][air[0]])) & air
+        ref = np.where(connected, np.arange(liquid.shape[0])[:, None], -1).max(axis=0)
+        np.testing.assert_array_equal(front_depth(liquid), ref)
+    pocket = np.ones((4, 3), dtype=bool)
+    pocket[0, 0] = pocket[1, 0] = False  # air reaching down from the face in column 0
+    pocket[2, 2] = False  # an enclosed air pore in column 2
+    np.testing.assert_array_equal(front_depth(pocket), [1, -1, -1])

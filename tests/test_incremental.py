@@ -378,3 +378,49 @@ def test_rigid_thresholds_from_the_kept_r4_equal_a_fresh_power_bit_for_bit():
     model.observers.append(Compare())
     res = model.run()
     assert len(checked) == res.events + 1
+
+
+@pytest.mark.parametrize("seed, lam", [(2, 0.5), (7, 0.9)])
+def test_split_parts_are_the_labelled_components_of_the_cluster_box(monkeypatch, seed, lam):
+    """A split floods its parts from the ring's seeds: the parts, their ids (in raster
+    order of their first pores) and bounding boxes must be those a labelling of the
+    cluster's box gives (ndimage.label / find_objects), at every split of a run."""
+    splits = []
+    split = DryingModel._split
+
+    def checked(self, c, seeds):
+        s = self.state
+        y0, y1, x0, x1 = self._box[c]
+        sub = s.cluster[y0:y1, x0:x1] == c
+        lab, count = ndimage.label(sub)
+        ids = split(self, c, seeds)
+        assert len(ids) == count == len(seeds)
+        np.testing.assert_array_equal(s.cluster[y0:y1, x0:x1][sub], ids[lab[sub] - 1])
+        np.testing.assert_array_equal(s.n_pores[ids], np.bincount(lab[sub] - 1))
+        boxes = [(y0 + b[0].start, y0 + b[0].stop, x0 + b[1].start, x0 + b[1].stop)
+                 for b in ndimage.find_objects(lab)]
+        np.testing.assert_array_equal(self._box[ids], boxes)
+        splits.append(count)
+        return ids
+
+    monkeypatch.setattr(DryingModel, "_split", checked)
+    scene = small_scene(nx=24, ny=20, rows=8, seed=seed, lam=lam, stop__at="saturation",
+                        stop__saturation=0.0)
+    DryingModel(scene).run()
+    assert len(splits) > 10 and max(splits) >= 3, splits
+
+
+def test_cluster_boxes_are_the_bounding_boxes_of_each_id():
+    """cluster_boxes against ndimage.find_objects on random id fields (air -1, some ids
+    without pores: zeros)."""
+    from netmodel.drying import cluster_boxes
+
+    rng = np.random.default_rng(5)
+    for _ in range(30):
+        n_ids = int(rng.integers(1, 9))
+        cluster = rng.integers(-1, n_ids, size=(rng.integers(1, 10), rng.integers(1, 10)))
+        expected = np.zeros((n_ids + 2, 4), dtype=np.int64)
+        for c, box in enumerate(ndimage.find_objects(cluster + 1, max_label=n_ids + 2)):
+            if box is not None:
+                expected[c] = box[0].start, box[0].stop, box[1].start, box[1].stop
+        np.testing.assert_array_equal(cluster_boxes(cluster, n_ids + 2), expected)
