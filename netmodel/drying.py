@@ -53,17 +53,23 @@ from .meniscus import (CURVATURE_MAX_ITERATIONS, CURVATURE_RTOL, cluster_curvatu
 from .network import Network, Topology, initial_throat_radii
 from .vapour import Menisci, find_menisci, make_vapour, meniscus_rates
 
+try:  # stage (ii) compiled (setup.py); without it the same arithmetic runs in NumPy
+    from . import _advance
+except ImportError:  # pragma: no cover - a build without a C compiler
+    _advance = None
+
 if TYPE_CHECKING:
     from .result import Result
 
 #: a cluster whose deficit is within this fraction of its critical deficit is critical
 CRITICAL_RTOL = 1e-12
+_CRITICAL_FACTOR = 1.0 - CRITICAL_RTOL  # as critical_clusters computes it
 
 
 def critical_clusters(alive: np.ndarray, deficit: np.ndarray,
                       thresholds: np.ndarray) -> np.ndarray:
     """Per cluster id: alive and at its invasion threshold (m^3) within ``CRITICAL_RTOL``."""
-    return alive & (deficit >= thresholds * (1.0 - CRITICAL_RTOL))
+    return alive & (deficit >= thresholds * _CRITICAL_FACTOR)
 
 
 def time_to_thresholds(alive: np.ndarray, q: np.ndarray, deficit: np.ndarray,
@@ -475,9 +481,17 @@ class DryingModel:
             return kernels.critical_deficits(owner, m.radius, m.radius ** 4, s.n_pores,
                                              s.alive, self.network.pore_volume)
         # rigid runs: every throat keeps its radius, so its r^4 is taken once (see _sync)
-        radius4 = None if self._radius4 is None or m.throat is None else self._radius4[m.throat]
+        if self._radius4 is None or m.throat is None:
+            return critical_deficits(owner, m.radius, s.n_pores, s.alive,
+                                     self.network.pore_volume)
+        if _advance is not None:  # the same numbers, one compiled pass
+            out, rmax = np.empty(s.n_ids), np.zeros(s.n_ids)
+            _advance.critical_deficits(owner, m.radius, m.throat, self._radius4, s.n_pores,
+                                       s.alive.view(np.uint8), self.network.pore_volume,
+                                       np.pi / 6.0, rmax, out)
+            return out
         return critical_deficits(owner, m.radius, s.n_pores, s.alive, self.network.pore_volume,
-                                 radius4)
+                                 self._radius4[m.throat])
 
     def invasion_thresholds(self, m: Menisci, owner: np.ndarray,
                             radius: np.ndarray | None = None) -> np.ndarray:
@@ -529,12 +543,18 @@ class DryingModel:
         s = self.state
         m, owner = pattern
         vstar = self.invasion_thresholds(m, owner)
-        critical = critical_clusters(s.alive, s.deficit, vstar)
-        dt, burst = 0.0, bool(critical.any())
+        fast = _advance
+        if fast is not None:  # the same rules in one compiled pass each
+            burst, c_next, dt = fast.next_event(s.alive.view(np.uint8), s.deficit, vstar, q,
+                                                _CRITICAL_FACTOR)
+        else:
+            critical = critical_clusters(s.alive, s.deficit, vstar)
+            c_next, dt, burst = -1, 0.0, bool(critical.any())
+            if not burst:
+                tau = time_to_thresholds(s.alive, q, s.deficit, vstar)
+                c_next = int(np.argmin(tau))
+                dt = float(tau[c_next])
         if not burst:
-            tau = time_to_thresholds(s.alive, q, s.deficit, vstar)
-            c_next = int(np.argmin(tau))
-            dt = float(tau[c_next])
             if not np.isfinite(dt):
                 raise StalledError("no liquid cluster evaporates, but liquid is left")
             # the observers' saturation before: the loop's last record has it (same state)
@@ -546,7 +566,14 @@ class DryingModel:
             s.time += dt
             for obs in self.observers:
                 obs.on_advance(self, sat_before, t_before_nd)
-            critical = critical_clusters(s.alive, s.deficit, vstar)
+        if fast is not None:  # one critical cluster (the common case), else -1
+            c, pore = fast.invasion_pore(s.alive.view(np.uint8), s.deficit, vstar,
+                                         _CRITICAL_FACTOR, c_next, owner, m.radius, m.key,
+                                         m.liquid_pore)
+            if c >= 0:
+                return Step(c, pore, dt, burst)
+        critical = critical_clusters(s.alive, s.deficit, vstar)
+        if not burst:
             critical[c_next] = True
         # the invasion throat of each critical cluster: its largest (tie: smallest key)
         ids = np.flatnonzero(critical)
@@ -931,7 +958,8 @@ class DryingModel:
                         vapour_backend=self.vapour.backend_name,
                         vapour_factorisations=int(self.vapour.factorisations),
                         vapour_refactor_every=int(self.vapour.refactor_every),
-                        vapour_solves=int(self.vapour.solves))
+                        vapour_solves=int(self.vapour.solves),
+                        advance_backend="numpy" if _advance is None else "compiled")
         complete = s.stop_reason not in ("interrupted", "failed")
         result = Result(
             scene=Scene(self.scene), run_mode="drying", complete=complete,

@@ -1,0 +1,130 @@
+"""The compiled stage (ii) (netmodel._advance) against the NumPy rules it stands for.
+
+Each kernel must give the NumPy rule's numbers bit for bit, on random states (ties,
+bursts, several critical clusters, nothing evaporating) and on whole runs, so that a
+build without the extension writes the same files. ``NETMODEL_REQUIRE_COMPILED=1`` (set
+by .ci/run) makes a missing build a failure instead of a skip.
+"""
+
+import os
+
+import numpy as np
+import pytest
+
+from netmodel import drying
+from netmodel.clusters import critical_deficits
+from netmodel.drying import (CRITICAL_RTOL, DryingModel, critical_clusters,
+                             time_to_thresholds)
+
+from conftest import small_scene
+
+if drying._advance is None and os.environ.get("NETMODEL_REQUIRE_COMPILED") == "1":
+    raise RuntimeError("netmodel._advance is not built (setup.py), and this run requires it")
+fast = drying._advance
+pytestmark = pytest.mark.skipif(fast is None, reason="netmodel._advance is not built")
+FACTOR = 1.0 - CRITICAL_RTOL
+
+
+def random_menisci(rng, n_ids, n_menisci, spread):
+    owner = rng.integers(0, n_ids, n_menisci)
+    throat = rng.permutation(4 * n_menisci)[:n_menisci]
+    throat_radius = 1e-5 * (1 + spread * rng.uniform(-1, 1, 4 * n_menisci))
+    return owner, throat, throat_radius
+
+
+def test_critical_deficits_equal_the_numpy_rule_bit_for_bit():
+    rng = np.random.default_rng(0)
+    for trial in range(200):
+        n_ids = int(rng.integers(1, 40))
+        # radii up to the pore size in some trials: the n V_p cap binds there
+        spread = rng.choice([0.0, 0.1, 0.5, 0.9])
+        owner, throat, throat_radius = random_menisci(rng, n_ids, int(rng.integers(1, 300)),
+                                                      spread)
+        radius = throat_radius[throat]
+        n_pores = rng.integers(1, 6, n_ids)
+        alive = rng.random(n_ids) < 0.8
+        pore_volume = rng.choice([1e-15, 8e-15, 1e-14])
+        out, rmax = np.empty(n_ids), np.zeros(n_ids)
+        fast.critical_deficits(owner, radius, throat, throat_radius ** 4, n_pores,
+                               alive.view(np.uint8), pore_volume, np.pi / 6.0, rmax, out)
+        ref = critical_deficits(owner, radius, n_pores, alive, pore_volume)
+        np.testing.assert_array_equal(out, ref)
+
+
+def test_next_event_equals_the_numpy_rule():
+    rng = np.random.default_rng(1)
+    for trial in range(300):
+        n = int(rng.integers(1, 30))
+        alive = rng.random(n) < 0.7
+        threshold = rng.uniform(1, 2, n)
+        deficit = threshold * rng.uniform(0.5, 1.0, n)
+        if trial % 3 == 0:  # some at their threshold, or within CRITICAL_RTOL of it
+            hit = rng.random(n) < 0.2
+            deficit[hit] = threshold[hit] * (1.0 - rng.choice([0.0, 0.5e-12, 2e-12]))
+        q = rng.choice([0.0, 1.0, 2.0], n) * rng.uniform(0.5, 1.5, n)
+        if trial % 5 == 0:  # equal times: the first cluster wins, as np.argmin picks it
+            q[:] = 1.0
+            deficit[:] = threshold - 0.5
+        burst, c_next, dt = fast.next_event(alive.view(np.uint8), deficit, threshold, q, FACTOR)
+        critical = critical_clusters(alive, deficit, threshold)
+        assert burst == bool(critical.any())
+        if not burst:
+            tau = time_to_thresholds(alive, q, deficit, threshold)
+            assert c_next == int(np.argmin(tau)) and dt == float(tau[c_next])
+
+
+def numpy_choice(alive, deficit, threshold, forced, owner, radius, key, liquid_pore):
+    """The engine's NumPy rule (DryingModel.advance) for one critical cluster."""
+    critical = critical_clusters(alive, deficit, threshold)
+    if forced >= 0:
+        critical[forced] = True
+    ids = np.flatnonzero(critical)
+    if ids.size != 1 or not np.any(owner == ids[0]):
+        return -1, -1
+    c = int(ids[0])
+    sub = np.flatnonzero(owner == c)
+    tied = sub[radius[sub] == radius[sub].max()]
+    return c, int(liquid_pore[tied[np.argmin(key[tied])]])
+
+
+def test_invasion_pore_equals_the_numpy_rule():
+    rng = np.random.default_rng(2)
+    seen = set()
+    for trial in range(400):
+        n = int(rng.integers(1, 8))
+        alive = rng.random(n) < 0.8
+        threshold = rng.uniform(1, 2, n)
+        deficit = threshold * np.where(rng.random(n) < 0.15, 1.0, 0.5)
+        forced = int(rng.integers(-1, n))
+        m = int(rng.integers(1, 30))
+        owner = rng.integers(0, n, m)
+        radius = rng.choice([1e-5, 1.1e-5, 1.2e-5], m)  # many ties: the key decides
+        key = rng.permutation(1000)[:m].astype(np.int64)
+        liquid_pore = rng.integers(0, 10**4, m)
+        got = fast.invasion_pore(alive.view(np.uint8), deficit, threshold, FACTOR, forced,
+                                 owner, radius, key, liquid_pore)
+        ref = numpy_choice(alive, deficit, threshold, forced, owner, radius, key, liquid_pore)
+        assert tuple(got) == ref
+        seen.add(ref[0] >= 0)
+    assert seen == {True, False}
+
+
+@pytest.mark.parametrize("sets", [
+    dict(seed=3, lam=0.5, stop__at="saturation", stop__saturation=0.0),
+    dict(seed=4, lam=0.1, drying__redistribution="false", stop__at="saturation",
+         stop__saturation=0.2),
+    dict(seed=5, lam=0.3, mechanics__model="paper", grains__eps0=0.05),
+])
+def test_runs_with_and_without_the_compiled_stage_are_identical(monkeypatch, sets):
+    """Whole runs (rigid dried out, rigid with pinned curvatures, paper): every series and
+    field the same with the compiled stage (ii) and with NumPy's."""
+    scene = small_scene(nx=20, ny=18, rows=10, **sets)
+    compiled = DryingModel(scene).run()
+    monkeypatch.setattr(drying, "_advance", None)
+    plain = DryingModel(scene).run()
+    assert compiled.timing["advance_backend"] == "compiled"
+    assert plain.timing["advance_backend"] == "numpy"
+    assert compiled.events == plain.events > 100
+    for name in compiled.series:
+        np.testing.assert_array_equal(compiled.series[name], plain.series[name], err_msg=name)
+    np.testing.assert_array_equal(compiled.final["cluster"], plain.final["cluster"])
