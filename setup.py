@@ -1,8 +1,8 @@
-"""Build hook for the one compiled module, netmodel._advance (stage ii of a drying event).
+"""Build hook for the one compiled module, netmodel._events (per-event loops of the engine).
 
 Everything else is in pyproject.toml. The extension is optional: where it cannot be
 compiled the package installs without it and the engine runs the same arithmetic in
-NumPy (bit for bit the same numbers; tests/test_rigid_kernels.py). ``-ffp-contract=off``:
+NumPy (bit for bit the same numbers; tests/test_event_kernels.py). ``-ffp-contract=off``:
 no fused multiply-adds, so that each operation rounds as NumPy's does.
 """
 
@@ -10,6 +10,6 @@ from Cython.Build import cythonize
 from setuptools import Extension, setup
 
 setup(ext_modules=cythonize(
-    [Extension("netmodel._advance", ["netmodel/_advance.pyx"],
+    [Extension("netmodel._events", ["netmodel/_events.pyx"],
                extra_compile_args=["-O2", "-ffp-contract=off"], optional=True)],
     compiler_directives={"language_level": "3"}))

@@ -44,6 +44,7 @@ from typing import TYPE_CHECKING, Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from . import compiled
 from .clusters import (critical_deficits, invasion_throats, pinned_thresholds,
                        split_deficit)
 from .errors import NetmodelError
@@ -53,10 +54,6 @@ from .meniscus import (CURVATURE_MAX_ITERATIONS, CURVATURE_RTOL, cluster_curvatu
 from .network import Network, Topology, initial_throat_radii
 from .vapour import Menisci, find_menisci, make_vapour, meniscus_rates
 
-try:  # stage (ii) compiled (setup.py); without it the same arithmetic runs in NumPy
-    from . import _advance
-except ImportError:  # pragma: no cover - a build without a C compiler
-    _advance = None
 
 if TYPE_CHECKING:
     from .result import Result
@@ -484,9 +481,10 @@ class DryingModel:
         if self._radius4 is None or m.throat is None:
             return critical_deficits(owner, m.radius, s.n_pores, s.alive,
                                      self.network.pore_volume)
-        if _advance is not None:  # the same numbers, one compiled pass
+        fast = compiled.events
+        if fast is not None:  # the same numbers, one compiled pass
             out, rmax = np.empty(s.n_ids), np.zeros(s.n_ids)
-            _advance.critical_deficits(owner, m.radius, m.throat, self._radius4, s.n_pores,
+            fast.critical_deficits(owner, m.radius, m.throat, self._radius4, s.n_pores,
                                        s.alive.view(np.uint8), self.network.pore_volume,
                                        np.pi / 6.0, rmax, out)
             return out
@@ -528,6 +526,14 @@ class DryingModel:
             return np.zeros(s.n_ids)
         t = _time.perf_counter()
         psi = self.vapour.front_psi(m)
+        fast = compiled.events
+        if fast is not None:  # meniscus_rates and the bincount in one compiled pass
+            q = np.zeros(s.n_ids)
+            fast.cluster_rates(self.vapour.conductance_radius(m), psi, owner,
+                               self.vapour.prefactor * np.pi, self.network.a,
+                               self.liquid_density, q)
+            s.vapour_seconds += _time.perf_counter() - t
+            return q
         q_m = meniscus_rates(self.vapour.conductance_radius(m), psi, self.vapour.prefactor,
                              self.network.a, self.liquid_density)
         s.vapour_seconds += _time.perf_counter() - t
@@ -543,7 +549,7 @@ class DryingModel:
         s = self.state
         m, owner = pattern
         vstar = self.invasion_thresholds(m, owner)
-        fast = _advance
+        fast = compiled.events
         if fast is not None:  # the same rules in one compiled pass each
             burst, c_next, dt = fast.next_event(s.alive.view(np.uint8), s.deficit, vstar, q,
                                                 _CRITICAL_FACTOR)
@@ -959,7 +965,7 @@ class DryingModel:
                         vapour_factorisations=int(self.vapour.factorisations),
                         vapour_refactor_every=int(self.vapour.refactor_every),
                         vapour_solves=int(self.vapour.solves),
-                        advance_backend="numpy" if _advance is None else "compiled")
+                        event_kernels="numpy" if compiled.events is None else "compiled")
         complete = s.stop_reason not in ("interrupted", "failed")
         result = Result(
             scene=Scene(self.scene), run_mode="drying", complete=complete,

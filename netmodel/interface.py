@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from . import compiled
 from .network import BL, WALL, Topology
 from .vapour import Menisci
 
@@ -36,14 +37,18 @@ class Interface:
                 elif o >= 0 and not flat[o]:
                     self._add(t, pore, o, -1)
 
+    def _grow(self) -> None:
+        k = self.count
+        for name in self._ARRAYS:
+            old = getattr(self, name)
+            grown = np.empty(2 * len(old), dtype=np.int64)
+            grown[:k] = old[:k]
+            setattr(self, name, grown)
+
     def _add(self, t, liquid_pore, air_pore, bl_column) -> None:
         k = self.count
         if k == len(self.throat):
-            for name in ("throat", "liquid_pore", "air_pore", "bl_column"):
-                old = getattr(self, name)
-                grown = np.empty(2 * len(old), dtype=np.int64)
-                grown[:k] = old[:k]
-                setattr(self, name, grown)
+            self._grow()
         self.throat[k], self.liquid_pore[k] = t, liquid_pore
         self.air_pore[k], self.bl_column[k] = air_pore, bl_column
         self.slot[t] = k
@@ -63,6 +68,15 @@ class Interface:
         """Pore ``pore`` just emptied (``liquid_flat`` already says so): its menisci to air
         and the boundary layer go, its throats to liquid neighbours become menisci."""
         topo = self.topology
+        fast = compiled.events
+        if fast is not None:  # the same updates in the same order, compiled
+            if self.count + 4 > len(self.throat):
+                self._grow()
+            self.count = fast.interface_empty(pore, liquid_flat.view(np.uint8),
+                                              topo.pore_throat, topo.pore_other, self.slot,
+                                              self.throat, self.liquid_pore, self.air_pore,
+                                              self.bl_column, self.count, BL, WALL)
+            return
         for t, o in zip(topo.pore_throat[pore].tolist(), topo.pore_other[pore].tolist()):
             if t < 0 or o == WALL:
                 continue

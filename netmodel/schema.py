@@ -146,11 +146,13 @@ FIELDS: tuple[Field, ...] = (
           "the sparse factorisation that ran: `cholmod` (scikit-sparse), `superlu` "
           "(SciPy, the fallback) or `direct (superlu)` (`vapour.solver = \"direct\"`)", D),
     Field("/timing@vapour_factorisations", "", "int", "-", "vapour factorisations", D),
-    Field("/timing@advance_backend", "", "str", "-",
-          "where stage (ii) (the next event, the invasion throat, rigid runs' critical "
-          "deficits) ran: `compiled` (the optional extension `netmodel._advance`, built "
-          "by `pip install`) or `numpy` (where it is not built; the same numbers bit for "
-          "bit)", D),
+    Field("/timing@event_kernels", "", "str", "-",
+          "where the per-event loops of the engine ran (the next event, the invasion "
+          "throat, rigid runs' critical deficits, the cluster rates, the interface and "
+          "vapour updates of an emptied pore, the low-rank update's bookkeeping): "
+          "`compiled` (the optional extension "
+          "`netmodel._events`, built by `pip install`) or `numpy` (where it is not built; "
+          "the same numbers bit for bit)", D),
     Field("/timing@vapour_refactor_every", "", "int", "-",
           "events between refactorisations of the kept factor that the run used "
           "(`vapour.refactor_every`, or its value by lattice size for 0); 1 for "

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 
+from . import compiled
 from .errors import SolverError
 from .network import Network, Topology
 
@@ -393,6 +394,9 @@ class _KeptOrder:
 #: for bit as a solve of its own (checked by tests/test_incremental.py), four or more do
 #: not; three cost about 0.6 of three single solves (benchmarks/factorisation_parts.py)
 SOLVE_BATCH = 3
+#: entries of an emptied pore's change of A at most: 5 per throat (an air-air link's 4 and
+#: the other end's former meniscus) and its liquid row
+EMPTIED_ENTRIES = 4 * 5 + 1
 
 
 class IncrementalVapour:
@@ -472,6 +476,7 @@ class IncrementalVapour:
         #: factor, so an emptied pore only marks it stale (set by the first set_radii)
         self._radii_renew = False
         self._emptied: list[int] | None = None
+        self._others = np.empty(4, dtype=np.int64)  #: an emptied pore's air neighbours
         self._set_base(liquid, np.concatenate([r_v.ravel(), r_h.ravel()]))
 
     # ------------------------------------------------------------------ base
@@ -556,12 +561,15 @@ class IncrementalVapour:
         else:  #: D = A - A0 on S x S (position order), accumulated from each change
             self._d[:self._used, :self._used] = 0.0
         self._used = 0
-        #: per unknown of S (position order), its row in the factor, or -1 for an unknown
-        #: that is liquid in A0 (whose column of W is its unit vector / liquid_diagonal)
-        self._s_row: list[int] = []
+        #: per unknown of S (position order, the first len(update_nodes)), its row in the
+        #: factor, or -1 for an unknown that is liquid in A0 (whose column of W is its unit
+        #: vector / liquid_diagonal)
+        self._s_row = np.empty(self.max_update, dtype=np.int64)
         #: W at the fronts of A0 (see :meth:`_front_rows`), built at the first update
         self._front = self._front_row = self._wf = None
-        self._s_air: list[int] = []  #: the positions in S of the unknowns air in A0
+        #: the positions in S of the unknowns air in A0 (the first _n_air)
+        self._s_air = np.empty(self.max_update, dtype=np.int64)
+        self._n_air = 0
 
     @property
     def compact(self) -> np.ndarray:
@@ -730,7 +738,10 @@ class IncrementalVapour:
             if self.position[node] < 0:
                 self.position[node] = len(self.update_nodes) + len(new)
                 new.append(int(node))
+        if not new:
+            return
         solution = {}  # factor row -> A0^-1 e_row
+        solutions = []  # the same, in the order of ``rows``
         rows = [int(self.compact[node]) for node in new if self.base_air[node]]
         batch = SOLVE_BATCH if self.factor.name == "cholmod" else 1
         for first in range(0, len(rows), batch):
@@ -745,23 +756,34 @@ class IncrementalVapour:
             self.solves += len(chunk)
             for j, row in enumerate(chunk):
                 solution[row] = x[:, j] if len(chunk) > 1 else x
+                solutions.append(solution[row])
         g = self._g
-        if new and self._wf is None:
+        if self._wf is None:
             self._front_rows()
         wf, front_row = self._wf, self._front_row
+        fast = compiled.events
+        if fast is not None:  # the same entries of G and W, compiled
+            k = len(self.update_nodes)
+            self.update_nodes.extend(new)
+            self._used, self._n_air = fast.fill_update(
+                np.array(new, dtype=np.int64), self.base_air.view(np.uint8), self.compact,
+                solutions, k, self._s_row, g, wf, front_row, self._n_air,
+                1.0 / self.liquid_diagonal, self._s_air)
+            return
         for node in new:
             k = len(self.update_nodes)
             self.update_nodes.append(node)
             self._used = k + 1
             if self.base_air[node]:
                 row = int(self.compact[node])
-                self._s_row.append(row)
-                s_rows = np.asarray(self._s_row)
+                self._s_row[k] = row
+                s_rows = self._s_row[:k + 1]
                 column = np.where(s_rows >= 0, solution[row][np.maximum(s_rows, 0)], 0.0)
-                wf[len(self._s_air)] = solution[row][front_row]
-                self._s_air.append(k)
+                wf[self._n_air] = solution[row][front_row]
+                self._s_air[self._n_air] = k
+                self._n_air += 1
             else:  # a liquid row of A0: A0^-1 e = e / liquid_diagonal
-                self._s_row.append(-1)
+                self._s_row[k] = -1
                 column = np.zeros(k + 1)
                 column[k] = 1.0 / self.liquid_diagonal
             g[:k + 1, k] = column
@@ -784,6 +806,8 @@ class IncrementalVapour:
         air, u, w = self.base_air, self.t_u, self.t_w
         front = np.unique(np.concatenate([u[air[u] & ~air[w]], w[~air[u] & air[w]]]))
         self._front = front
+        self._front_pos = np.full(self.n, -1, dtype=np.int64)  #: place in _front, or -1
+        self._front_pos[front] = np.arange(front.size)
         self._front_row = self.compact[front]
         self._wf = np.empty((self.max_update, front.size))
 
@@ -806,13 +830,20 @@ class IncrementalVapour:
         if self._radii_renew:  # the next set_radii refactorises anyway: no update to build
             self._stale = True
             return
-        throats = self.adjacent[pore][self.adjacent[pore] >= 0]
-        others = np.where(self.t_u[throats] == pore, self.t_w[throats], self.t_u[throats])
-        others = others[self.air[others]]
+        adjacent = self.adjacent[pore]
+        throats = adjacent[adjacent >= 0]
+        fast = compiled.events
+        if fast is not None:  # the same neighbours in the same order, compiled
+            buf = self._others
+            others = buf[:fast.air_neighbours(pore, throats, self.t_u, self.t_w,
+                                              self.air.view(np.uint8), buf)].tolist()
+        else:
+            others = np.where(self.t_u[throats] == pore, self.t_w[throats], self.t_u[throats])
+            others = others[self.air[others]].tolist()
         if self._due(1 + len(others)):
             self._stale = True
             return
-        self._pending.extend([pore, *others.tolist()])
+        self._pending.extend([pore, *others])
         self._changes.append(self._emptied_change(pore, throats))
 
     def _emptied_change(self, pore: int, throats: np.ndarray):
@@ -824,8 +855,19 @@ class IncrementalVapour:
         with the pore air, then minus those with it liquid, then the liquid row: every
         term of one throat kind, throat by throat, then the next kind), so that D sums
         each entry's terms as that rule would, bit for bit (tested); built in plain
-        Python, because numpy's per-call cost dominates on <= 4 throats.
+        Python (or compiled, ``netmodel._events.emptied_change``), because numpy's
+        per-call cost dominates on <= 4 throats.
         """
+        fast = compiled.events
+        if fast is not None:
+            rows = np.empty(EMPTIED_ENTRIES, dtype=np.int64)
+            cols = np.empty(EMPTIED_ENTRIES, dtype=np.int64)
+            values = np.empty(EMPTIED_ENTRIES)
+            n = fast.emptied_change(pore, throats, self.t_u, self.t_w, self.radius,
+                                    self.air.view(np.uint8), self.prefactor * np.pi,
+                                    2.0 * self.network.a, self.liquid_diagonal, rows, cols,
+                                    values)
+            return rows[:n], cols[:n], values[:n]
         us, ws = self.t_u[throats].tolist(), self.t_w[throats].tolist()
         # _link_conductance's arithmetic in Python floats (the same operations, in order)
         scale, two_a = self.prefactor * np.pi, 2.0 * self.network.a
@@ -960,14 +1002,18 @@ class IncrementalVapour:
         elif self._pending:
             self._touch(self._pending)
             self._pending = []
+        fast = compiled.events
         if self._changes:  # every changed entry lies in S x S (see ``empty``, ``set_radii``)
-            rows, cols, vals = (np.concatenate(x) for x in zip(*self._changes))
-            np.add.at(self._d, (self.position[rows], self.position[cols]), vals)
+            if fast is not None:  # np.add.at's sums, entry by entry in the same order
+                for rows, cols, vals in self._changes:
+                    fast.add_changes(self._d, self.position, rows, cols, vals)
+            else:
+                rows, cols, vals = (np.concatenate(x) for x in zip(*self._changes))
+                np.add.at(self._d, (self.position[rows], self.position[cols]), vals)
             self._changes = []
-        base = self.psi0[nodes]
         k = len(self.update_nodes)
         if k == 0:
-            return base
+            return self.psi0[nodes]
         S = np.asarray(self.update_nodes)
         d = self._d[:k, :k]
         capacitance = d @ self._g[:k, :k]
@@ -976,13 +1022,20 @@ class IncrementalVapour:
         # W z = A0^-1 E_S z where psi can be asked for: at A0's fronts from their rows of
         # W (a liquid row of A0 has a zero there), z_j / liquid_diagonal at the unknowns of
         # S that were liquid rows (see _front_rows), then read at the nodes
-        liquid = np.asarray(self._s_row) < 0
+        n_air = self._n_air
+        air = self._s_air[:n_air]
+        if fast is not None:  # the same numbers, assembled at the nodes only
+            front = z[air] @ self._wf[:n_air] if n_air else np.empty(0)
+            out = np.empty(len(nodes))
+            fast.psi_at(nodes, self.psi0, self._front_pos, front, self.position, self._s_row,
+                        z, self.liquid_diagonal, out)
+            return out
+        liquid = self._s_row[:k] < 0
         correction = np.zeros(self.n)
-        air = self._s_air
-        if air:
-            correction[self._front] = z[air] @ self._wf[:len(air)]
+        if n_air:
+            correction[self._front] = z[air] @ self._wf[:n_air]
         correction[S[liquid]] = z[liquid] / self.liquid_diagonal
-        return base - correction[nodes]
+        return self.psi0[nodes] - correction[nodes]
 
     def front_psi(self, menisci: Menisci) -> np.ndarray:
         """psi in front of every meniscus (the air pore or BL cell it faces)."""

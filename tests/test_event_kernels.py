@@ -1,4 +1,4 @@
-"""The compiled stage (ii) (netmodel._advance) against the NumPy rules it stands for.
+"""The compiled event loops (netmodel._events) against the NumPy rules they stand for.
 
 Each kernel must give the NumPy rule's numbers bit for bit, on random states (ties,
 bursts, several critical clusters, nothing evaporating) and on whole runs, so that a
@@ -11,17 +11,17 @@ import os
 import numpy as np
 import pytest
 
-from netmodel import drying
+from netmodel import compiled
 from netmodel.clusters import critical_deficits
 from netmodel.drying import (CRITICAL_RTOL, DryingModel, critical_clusters,
                              time_to_thresholds)
 
 from conftest import small_scene
 
-if drying._advance is None and os.environ.get("NETMODEL_REQUIRE_COMPILED") == "1":
-    raise RuntimeError("netmodel._advance is not built (setup.py), and this run requires it")
-fast = drying._advance
-pytestmark = pytest.mark.skipif(fast is None, reason="netmodel._advance is not built")
+if compiled.events is None and os.environ.get("NETMODEL_REQUIRE_COMPILED") == "1":
+    raise RuntimeError("netmodel._events is not built (setup.py), and this run requires it")
+fast = compiled.events
+pytestmark = pytest.mark.skipif(fast is None, reason="netmodel._events is not built")
 FACTOR = 1.0 - CRITICAL_RTOL
 
 
@@ -114,17 +114,23 @@ def test_invasion_pore_equals_the_numpy_rule():
     dict(seed=4, lam=0.1, drying__redistribution="false", stop__at="saturation",
          stop__saturation=0.2),
     dict(seed=5, lam=0.3, mechanics__model="paper", grains__eps0=0.05),
+    dict(seed=6, lam=0.3, mechanics__model="paper", grains__eps0=0.05,
+         vapour__radius_tolerance=1e-3),
+    dict(seed=7, lam=0.2, vapour__factorisation="superlu", stop__at="saturation",
+         stop__saturation=0.3),
 ])
-def test_runs_with_and_without_the_compiled_stage_are_identical(monkeypatch, sets):
-    """Whole runs (rigid dried out, rigid with pinned curvatures, paper): every series and
-    field the same with the compiled stage (ii) and with NumPy's."""
+def test_runs_with_and_without_the_compiled_loops_are_identical(monkeypatch, sets):
+    """Whole runs (rigid dried out, rigid with pinned curvatures, paper, paper with a
+    radius tolerance (radius changes in the low-rank update), rigid on SuperLU): every
+    series and field the same with the compiled event loops and with NumPy's."""
     scene = small_scene(nx=20, ny=18, rows=10, **sets)
-    compiled = DryingModel(scene).run()
-    monkeypatch.setattr(drying, "_advance", None)
+    fast_run = DryingModel(scene).run()
+    monkeypatch.setattr(compiled, "events", None)
     plain = DryingModel(scene).run()
-    assert compiled.timing["advance_backend"] == "compiled"
-    assert plain.timing["advance_backend"] == "numpy"
-    assert compiled.events == plain.events > 100
-    for name in compiled.series:
-        np.testing.assert_array_equal(compiled.series[name], plain.series[name], err_msg=name)
-    np.testing.assert_array_equal(compiled.final["cluster"], plain.final["cluster"])
+    assert fast_run.timing["event_kernels"] == "compiled"
+    assert plain.timing["event_kernels"] == "numpy"
+    assert fast_run.events == plain.events > 100
+    for name in fast_run.series:
+        np.testing.assert_array_equal(fast_run.series[name], plain.series[name], err_msg=name)
+    np.testing.assert_array_equal(fast_run.final["cluster"], plain.final["cluster"])
+    np.testing.assert_array_equal(fast_run.final["liquid"], plain.final["liquid"])

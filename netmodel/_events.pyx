@@ -1,0 +1,307 @@
+# cython: language_level=3, boundscheck=False, wraparound=False, cdivision=True
+# cython: initializedcheck=False
+"""Compiled per-event loops of the engine (optional; built by ``pip install``).
+
+Stage (ii) of an event is a few dozen NumPy calls on arrays of a few hundred to a few
+thousand menisci and clusters, and stage (iii) a few dozen Python-level steps on the <= 4
+throats of the emptied pore, each paying its own call; these loops do the same arithmetic
+in one pass each: the rigid runs' critical deficits, the next event and the invasion
+throat (stage ii), the interface's and the vapour update's change when a pore empties
+(stage iii), and the low-rank vapour update's bookkeeping and the cluster rates (stage i). They compute what the NumPy rules they stand for compute,
+operation by operation and in the same order (no contraction into fused multiply-adds:
+the module is built with ``-ffp-contract=off``), so the engine gives the same numbers bit
+for bit with or without them (tested; :mod:`netmodel.drying` falls back to NumPy where
+the module is not built).
+"""
+
+from libc.math cimport sqrt
+from libc.stdint cimport int64_t, uint8_t
+
+cdef double INF = float("inf")
+
+
+def critical_deficits(const int64_t[::1] owner, const double[::1] radius,
+                      const int64_t[::1] throat, const double[::1] throat_radius4,
+                      const int64_t[::1] n_pores, const uint8_t[::1] alive,
+                      double pore_volume, double pi_6, double[::1] rmax, double[::1] out):
+    """:func:`netmodel.clusters.critical_deficits` of menisci with owners ``owner``, radii
+    ``radius`` (m) in throats ``throat`` whose r^4 is ``throat_radius4`` (m^4, per
+    throat): V*_c (m^3) per cluster id into ``out``; ``rmax`` (per id, zeros on entry)
+    receives the largest meniscus radius; ``pi_6`` = np.pi / 6. Per meniscus
+    meniscus_volume(2 / rmax, r) as :mod:`netmodel.meniscus` evaluates it, summed per
+    cluster in meniscus order (as np.bincount does)."""
+    cdef Py_ssize_t k, c, n = owner.shape[0], n_ids = n_pores.shape[0]
+    cdef double r, x, cap, s, one_s
+    for k in range(n):
+        if radius[k] > rmax[owner[k]]:
+            rmax[owner[k]] = radius[k]
+    for c in range(n_ids):
+        out[c] = 0.0
+    for k in range(n):
+        r = radius[k]
+        x = (2.0 / rmax[owner[k]]) * r / 2.0
+        if x < 0.0:  # np.maximum / np.minimum, which keep a nan
+            x = 0.0
+        if x > 1.0:
+            x = 1.0
+        cap = 2.0 * x / r
+        s = sqrt((1.0 - x) * (1.0 + x))
+        one_s = 1.0 + s
+        out[owner[k]] += pi_6 * cap * throat_radius4[throat[k]] * (2.0 + s) / (one_s * one_s)
+    for c in range(n_ids):
+        if not alive[c]:
+            out[c] = INF
+        elif n_pores[c] == 1:
+            out[c] = pore_volume
+        elif n_pores[c] * pore_volume < out[c]:
+            out[c] = n_pores[c] * pore_volume
+
+
+def next_event(const uint8_t[::1] alive, const double[::1] deficit,
+               const double[::1] threshold, const double[::1] q, double critical_factor):
+    """(burst, c_next, dt): whether any live cluster is at its threshold (deficit >=
+    threshold * critical_factor, :func:`netmodel.drying.critical_clusters`), else the
+    cluster that reaches its threshold first at rates ``q`` (m^3/s) and the time (s) until
+    then (:func:`netmodel.drying.time_to_thresholds` and its first minimum; inf when no
+    cluster evaporates)."""
+    cdef Py_ssize_t c, n = alive.shape[0], best = 0
+    cdef double tau, dt = INF
+    for c in range(n):
+        if alive[c] and deficit[c] >= threshold[c] * critical_factor:
+            return True, -1, 0.0
+    for c in range(n):
+        if alive[c] and q[c] > 0:
+            tau = (threshold[c] - deficit[c]) / q[c]
+            if tau < dt:
+                dt, best = tau, c
+    return False, best, dt
+
+
+def invasion_pore(const uint8_t[::1] alive, const double[::1] deficit,
+                  const double[::1] threshold, double critical_factor, Py_ssize_t forced,
+                  const int64_t[::1] owner, const double[::1] radius,
+                  const int64_t[::1] key, const int64_t[::1] liquid_pore):
+    """(c, pore) when exactly one cluster is critical (``forced``, if >= 0, counts as
+    critical): that cluster and the liquid pore behind its largest meniscus (tie: the
+    smallest key), as :meth:`netmodel.drying.DryingModel.advance` picks it; (-1, -1)
+    when several are (or none has a meniscus), for the general rule."""
+    cdef Py_ssize_t c, k, n = alive.shape[0], found = -1, best = -1
+    cdef double r_best = -INF
+    for c in range(n):
+        if c == forced or (alive[c] and deficit[c] >= threshold[c] * critical_factor):
+            if found >= 0:
+                return -1, -1
+            found = c
+    if found < 0:
+        return -1, -1
+    for k in range(owner.shape[0]):
+        if owner[k] == found and (radius[k] > r_best or (
+                best >= 0 and radius[k] == r_best and key[k] < key[best])):
+            r_best, best = radius[k], k
+    if best < 0:
+        return -1, -1
+    return found, liquid_pore[best]
+
+
+def interface_empty(Py_ssize_t pore, const uint8_t[::1] liquid,
+                    const int64_t[:, ::1] pore_throat, const int64_t[:, ::1] pore_other,
+                    int64_t[::1] slot, int64_t[::1] throat, int64_t[::1] liquid_pore,
+                    int64_t[::1] air_pore, int64_t[::1] bl_column, Py_ssize_t count,
+                    int64_t bl_code, int64_t wall_code):
+    """:meth:`netmodel.interface.Interface.empty` on its arrays: pore ``pore`` just emptied
+    (``liquid`` says so already); its menisci to air and the BL go (swapped with the
+    last), its throats to liquid neighbours become menisci, throat by throat in the
+    pore's order. The arrays must have room for 4 more; returns the new count."""
+    cdef Py_ssize_t j, t, o, k, last
+    if throat.shape[0] < count + 4:
+        raise ValueError("the interface arrays need room for 4 more menisci")
+    for j in range(4):
+        t = pore_throat[pore, j]
+        o = pore_other[pore, j]
+        if t < 0 or o == wall_code:
+            continue
+        if o == bl_code or not liquid[o]:
+            k, last = slot[t], count - 1
+            if k != last:
+                throat[k] = throat[last]
+                liquid_pore[k] = liquid_pore[last]
+                air_pore[k] = air_pore[last]
+                bl_column[k] = bl_column[last]
+                slot[throat[k]] = k
+            slot[t] = -1
+            count = last
+        else:
+            throat[count], liquid_pore[count] = t, o
+            air_pore[count], bl_column[count] = pore, -1
+            slot[t] = count
+            count += 1
+    return count
+
+
+def air_neighbours(Py_ssize_t pore, const int64_t[::1] throats, const int64_t[::1] t_u,
+                   const int64_t[::1] t_w, const uint8_t[::1] air, int64_t[::1] others):
+    """The other ends of ``throats`` (a pore's, in its order) that are air, into
+    ``others`` (room for each throat); returns how many."""
+    cdef Py_ssize_t j, o, n = 0
+    if others.shape[0] < throats.shape[0]:
+        raise ValueError("air_neighbours needs room for every throat")
+    for j in range(throats.shape[0]):
+        o = t_w[throats[j]] if t_u[throats[j]] == pore else t_u[throats[j]]
+        if air[o]:
+            others[n] = o
+            n += 1
+    return n
+
+
+def emptied_change(Py_ssize_t pore, const int64_t[::1] throats, const int64_t[::1] t_u,
+                   const int64_t[::1] t_w, const double[::1] radius, const uint8_t[::1] air,
+                   double scale, double two_a, double liquid_diagonal, int64_t[::1] rows,
+                   int64_t[::1] cols, double[::1] values):
+    """The vapour update's change of A when liquid pore ``pore`` empties
+    (:meth:`netmodel.vapour.IncrementalVapour._emptied_change`: entries in its order, each
+    throat's conductance g = scale r^2 / two_a as _link_conductance computes it) into
+    ``rows``, ``cols``, ``values`` (room for 5 per throat and the liquid row); ``air``
+    says the pore is air already. Returns the number of entries."""
+    cdef Py_ssize_t j, t, u, w, n = 0, n_link = 0, n_au = 0, n_aw = 0, n_bu = 0, n_bw = 0
+    cdef int64_t link_u[4]
+    cdef int64_t link_w[4]
+    cdef int64_t after_u[4]
+    cdef int64_t after_w[4]
+    cdef int64_t before_u[4]
+    cdef int64_t before_w[4]
+    cdef double link_g[4]
+    cdef double after_ug[4]
+    cdef double after_wg[4]
+    cdef double before_ug[4]
+    cdef double before_wg[4]
+    cdef double g, r
+    if throats.shape[0] > 4 or min(rows.shape[0], cols.shape[0], values.shape[0]) < \
+            5 * throats.shape[0] + 1:
+        raise ValueError("emptied_change takes <= 4 throats and room for 5 entries each + 1")
+    for j in range(throats.shape[0]):
+        t = throats[j]
+        u, w = t_u[t], t_w[t]
+        r = radius[t]
+        g = scale * (r * r) / two_a
+        if air[u] and air[w]:
+            link_u[n_link], link_w[n_link], link_g[n_link] = u, w, g
+            n_link += 1
+        elif air[u]:
+            after_u[n_au], after_ug[n_au] = u, 2.0 * g
+            n_au += 1
+        elif air[w]:
+            after_w[n_aw], after_wg[n_aw] = w, 2.0 * g
+            n_aw += 1
+        if u != pore and air[u]:
+            before_u[n_bu], before_ug[n_bu] = u, -(2.0 * g)
+            n_bu += 1
+        if w != pore and air[w]:
+            before_w[n_bw], before_wg[n_bw] = w, -(2.0 * g)
+            n_bw += 1
+    for j in range(n_link):  # link: (u, u, g), (w, w, g), (u, w, -g), (w, u, -g) blocks
+        rows[n], cols[n], values[n] = link_u[j], link_u[j], link_g[j]
+        rows[n + n_link], cols[n + n_link], values[n + n_link] = link_w[j], link_w[j], link_g[j]
+        rows[n + 2 * n_link], cols[n + 2 * n_link] = link_u[j], link_w[j]
+        values[n + 2 * n_link] = -link_g[j]
+        rows[n + 3 * n_link], cols[n + 3 * n_link] = link_w[j], link_u[j]
+        values[n + 3 * n_link] = -link_g[j]
+        n += 1
+    n = 4 * n_link
+    for j in range(n_au):
+        rows[n], cols[n], values[n] = after_u[j], after_u[j], after_ug[j]
+        n += 1
+    for j in range(n_aw):
+        rows[n], cols[n], values[n] = after_w[j], after_w[j], after_wg[j]
+        n += 1
+    for j in range(n_bu):
+        rows[n], cols[n], values[n] = before_u[j], before_u[j], before_ug[j]
+        n += 1
+    for j in range(n_bw):
+        rows[n], cols[n], values[n] = before_w[j], before_w[j], before_wg[j]
+        n += 1
+    rows[n], cols[n], values[n] = pore, pore, -liquid_diagonal
+    return n + 1
+
+
+def add_changes(double[:, ::1] d, const int64_t[::1] position, const int64_t[::1] rows,
+                const int64_t[::1] cols, const double[::1] values):
+    """D[position[row], position[col]] += value, entry by entry in order (np.add.at)."""
+    cdef Py_ssize_t k
+    for k in range(rows.shape[0]):
+        d[position[rows[k]], position[cols[k]]] += values[k]
+
+
+def psi_at(const int64_t[::1] nodes, const double[::1] psi0, const int64_t[::1] front_pos,
+           const double[::1] front_correction, const int64_t[::1] position,
+           const int64_t[::1] s_row, const double[::1] z, double liquid_diagonal,
+           double[::1] out):
+    """psi at ``nodes`` from the low-rank update, as IncrementalVapour.psi assembles it:
+    psi0 minus the correction, which is ``front_correction`` at A0's fronts (``front_pos``:
+    their place, -1 elsewhere; empty when no unknown of S was air in A0), z_j /
+    liquid_diagonal at the unknowns of S that were liquid rows (``s_row`` -1), 0
+    elsewhere."""
+    cdef Py_ssize_t k, node, p
+    cdef double correction
+    for k in range(nodes.shape[0]):
+        node = nodes[k]
+        correction = 0.0
+        if front_pos[node] >= 0 and front_correction.shape[0] > 0:
+            correction = front_correction[front_pos[node]]
+        else:
+            p = position[node]
+            if p >= 0 and s_row[p] < 0:
+                correction = z[p] / liquid_diagonal
+        out[k] = psi0[node] - correction
+
+
+def cluster_rates(const double[::1] radius, const double[::1] psi, const int64_t[::1] owner,
+                  double scale, double a, double liquid_density, double[::1] out):
+    """Q_c (m^3/s) per cluster id into ``out`` (zeros on entry): each meniscus's rate
+    max(g_m psi, 0) / rho_l with g_m = scale r r / a (:func:`netmodel.vapour.meniscus_rates`,
+    ``scale`` = rho_v_sat D pi), summed per cluster in meniscus order (np.bincount)."""
+    cdef Py_ssize_t k
+    cdef double rate
+    for k in range(radius.shape[0]):
+        rate = scale * radius[k] * radius[k] / a * psi[k]
+        if rate < 0.0:  # np.maximum(rate, 0.0), which keeps a nan
+            rate = 0.0
+        out[owner[k]] += rate / liquid_density
+
+
+def fill_update(const int64_t[::1] new, const uint8_t[::1] base_air,
+                const int64_t[::1] compact, list solutions, Py_ssize_t k,
+                int64_t[::1] s_row, double[:, ::1] g, double[:, ::1] wf,
+                const int64_t[::1] front_row, Py_ssize_t n_wf, double inverse_diagonal,
+                int64_t[::1] s_air):
+    """IncrementalVapour._touch's bookkeeping after its solves: unknowns ``new`` join S
+    at positions k, k + 1, ...; for one that was air in A0 (the next of ``solutions``, its
+    A0^-1 e_row over the factor's rows) its row in the factor, its column and row of G
+    and its row of W at A0's fronts (the n_wf-th); for one that was a liquid row, -1 and
+    the unit column inverse_diagonal. Returns (k, n_wf) after them."""
+    cdef Py_ssize_t j, i, node, row, next_solution = 0
+    cdef const double[:] x
+    cdef double value
+    for j in range(new.shape[0]):
+        node = new[j]
+        if base_air[node]:
+            row = compact[node]
+            s_row[k] = row
+            x = solutions[next_solution]
+            next_solution += 1
+            for i in range(k + 1):
+                value = x[s_row[i]] if s_row[i] >= 0 else 0.0
+                g[i, k] = value
+                if i < k:
+                    g[k, i] = value
+            for i in range(front_row.shape[0]):
+                wf[n_wf, i] = x[front_row[i]]
+            s_air[n_wf] = k
+            n_wf += 1
+        else:
+            s_row[k] = -1
+            for i in range(k):
+                g[i, k] = 0.0
+                g[k, i] = 0.0
+            g[k, k] = inverse_diagonal
+        k += 1
+    return k, n_wf
