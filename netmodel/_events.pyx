@@ -15,7 +15,7 @@ the module is not built).
 """
 
 from libc.math cimport sqrt
-from libc.stdint cimport int64_t, uint8_t
+from libc.stdint cimport int32_t, int64_t, uint8_t
 
 cdef double INF = float("inf")
 
@@ -153,6 +153,16 @@ def air_neighbours(Py_ssize_t pore, const int64_t[::1] throats, const int64_t[::
     return n
 
 
+cdef Py_ssize_t _diagonal(int64_t[::1] rows, int64_t[::1] cols, double[::1] values,
+                          Py_ssize_t n, int64_t* nodes, double* terms, Py_ssize_t count):
+    """Write ``count`` diagonal entries (nodes[j], nodes[j], terms[j]) from place ``n``."""
+    cdef Py_ssize_t j
+    for j in range(count):
+        rows[n], cols[n], values[n] = nodes[j], nodes[j], terms[j]
+        n += 1
+    return n
+
+
 def emptied_change(Py_ssize_t pore, const int64_t[::1] throats, const int64_t[::1] t_u,
                    const int64_t[::1] t_w, const double[::1] radius, const uint8_t[::1] air,
                    double scale, double two_a, double liquid_diagonal, int64_t[::1] rows,
@@ -206,19 +216,10 @@ def emptied_change(Py_ssize_t pore, const int64_t[::1] throats, const int64_t[::
         rows[n + 3 * n_link], cols[n + 3 * n_link] = link_w[j], link_u[j]
         values[n + 3 * n_link] = -link_g[j]
         n += 1
-    n = 4 * n_link
-    for j in range(n_au):
-        rows[n], cols[n], values[n] = after_u[j], after_u[j], after_ug[j]
-        n += 1
-    for j in range(n_aw):
-        rows[n], cols[n], values[n] = after_w[j], after_w[j], after_wg[j]
-        n += 1
-    for j in range(n_bu):
-        rows[n], cols[n], values[n] = before_u[j], before_u[j], before_ug[j]
-        n += 1
-    for j in range(n_bw):
-        rows[n], cols[n], values[n] = before_w[j], before_w[j], before_wg[j]
-        n += 1
+    n = _diagonal(rows, cols, values, 4 * n_link, after_u, after_ug, n_au)
+    n = _diagonal(rows, cols, values, n, after_w, after_wg, n_aw)
+    n = _diagonal(rows, cols, values, n, before_u, before_ug, n_bu)
+    n = _diagonal(rows, cols, values, n, before_w, before_wg, n_bw)
     rows[n], cols[n], values[n] = pore, pore, -liquid_diagonal
     return n + 1
 
@@ -305,3 +306,75 @@ def fill_update(const int64_t[::1] new, const uint8_t[::1] base_air,
             g[k, k] = inverse_diagonal
         k += 1
     return k, n_wf
+
+
+def kept_values(const double[::1] radius, double prefactor_pi, double length,
+                const double[::1] bl_values, const int32_t[::1] entry_source,
+                const int32_t[::1] stored_entries, const int32_t[:, ::1] diag_throat,
+                const int32_t[:, ::1] diag_other, const uint8_t[::1] air,
+                const double[::1] bl_diagonal, const int32_t[::1] column_first,
+                const int64_t[::1] order, double[::1] out):
+    """IncrementalVapour._kept_values (the kept factor's stored entries) into ``out``, as
+    netmodel.kernels.kept_values computes them: an off-diagonal entry -g of its throat
+    (g = prefactor_pi r r / length) or a BL constant, a diagonal g per throat to an air
+    neighbour and 2 g per meniscus, summed slot by slot, then its BL diagonal."""
+    cdef Py_ssize_t k, u, slot, t, n_throats = radius.shape[0], n_bl = bl_values.shape[0]
+    cdef int32_t source
+    cdef double r, diagonal, term
+    for k in range(stored_entries.shape[0]):
+        source = entry_source[stored_entries[k]]
+        if source < n_throats:
+            r = radius[source]
+            out[k] = -(prefactor_pi * (r * r) / length)
+        elif source < n_throats + n_bl:
+            out[k] = bl_values[source - n_throats]
+        else:
+            out[k] = 0.0
+    for k in range(order.shape[0]):
+        u = order[k]
+        for slot in range(4):
+            t = diag_throat[u, slot]
+            if t >= n_throats:
+                term = 0.0
+            else:
+                r = radius[t]
+                term = (prefactor_pi * (r * r) / length) * (1.0 if air[diag_other[u, slot]]
+                                                            else 2.0)
+            diagonal = term if slot == 0 else diagonal + term
+        out[column_first[k]] = diagonal + bl_diagonal[u]
+
+
+def put_in_front(const int64_t[::1] nodes, const int64_t[::1] lattice_indptr,
+                 const int64_t[::1] entry_col, int64_t[::1] rank, int32_t[::1] rows,
+                 int32_t[::1] entry, int32_t[::1] column_start, Py_ssize_t first,
+                 Py_ssize_t start):
+    """_KeptOrder._put_in_front for each of ``nodes`` in turn: the node gets the next
+    lower rank, and its column of the lower triangle (its lattice entries to unknowns of
+    this rank or later, by rank) is written in front of the stored ones. Returns
+    (first, start) after them."""
+    cdef Py_ssize_t j, e, i, k, node
+    cdef int64_t r
+    cdef int64_t col_rank[8]
+    cdef int64_t col_entry[8]
+    for j in range(nodes.shape[0]):
+        node = nodes[j]
+        first -= 1
+        rank[node] = first
+        k = 0
+        for e in range(lattice_indptr[node], lattice_indptr[node + 1]):
+            r = rank[entry_col[e]]
+            if r >= first:
+                if k == 8:
+                    raise ValueError("put_in_front: more than 8 entries in a column")
+                i = k  # insertion by rank (the ranks of one column are distinct)
+                while i > 0 and col_rank[i - 1] > r:
+                    col_rank[i], col_entry[i] = col_rank[i - 1], col_entry[i - 1]
+                    i -= 1
+                col_rank[i], col_entry[i] = r, e
+                k += 1
+        start -= k
+        for i in range(k):
+            rows[start + i] = col_rank[i]
+            entry[start + i] = col_entry[i]
+        column_start[first] = start
+    return first, start

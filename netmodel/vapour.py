@@ -363,8 +363,14 @@ class _KeptOrder:
 
     def put_in_front(self, nodes: np.ndarray) -> None:
         """Unknowns ``nodes`` became air: eliminate them first, the last one first."""
-        for node in nodes:
-            self._put_in_front(int(node))
+        fast = compiled.events
+        if fast is not None:  # the same columns, compiled
+            self.first, self.start = fast.put_in_front(
+                np.asarray(nodes, dtype=np.int64), self.lattice_indptr, self.entry_col,
+                self.rank, self.rows, self.entry, self.column_start, self.first, self.start)
+        else:
+            for node in nodes:
+                self._put_in_front(int(node))
         self.order = np.concatenate([np.asarray(nodes, dtype=np.int64)[::-1], self.order])
         self.prepended += len(nodes)
 
@@ -676,6 +682,14 @@ class IncrementalVapour:
                 radius, self.prefactor * np.pi, 2.0 * self.network.a, self._bl[2],
                 self._entry_source, kept.stored_entries(), self._diag_throat,
                 self._diag_other, air, self._bl_diagonal, kept.indptr()[:-1], kept.order)
+        fast = compiled.events
+        if fast is not None:  # the same numbers as the kernel above, compiled
+            data = np.empty(kept.stored_entries().size)
+            fast.kept_values(radius, self.prefactor * np.pi, 2.0 * self.network.a,
+                             self._bl[2], self._entry_source, kept.stored_entries(),
+                             self._diag_throat, self._diag_other, air.view(np.uint8),
+                             self._bl_diagonal, kept.indptr()[:-1], kept.order, data)
+            return data
         g = self._link_conductance(radius)
         sources = np.concatenate([-g, self._bl[2], [0.0]])
         data = sources.take(self._entry_source.take(kept.stored_entries()))
