@@ -7,12 +7,15 @@ thousand menisci and clusters, and stage (iii) a few dozen Python-level steps on
 throats of the emptied pore, each paying its own call; these loops do the same arithmetic
 in one pass each: the rigid runs' critical deficits, the next event and the invasion
 throat (stage ii), the interface's and the vapour update's change when a pore empties
-(stage iii), and the low-rank vapour update's bookkeeping and the cluster rates (stage i). They compute what the NumPy rules they stand for compute,
-operation by operation and in the same order (no contraction into fused multiply-adds:
-the module is built with ``-ffp-contract=off``), so the engine gives the same numbers bit
-for bit with or without them (tested; :mod:`netmodel.drying` falls back to NumPy where
-the module is not built).
+(stage iii), and the low-rank vapour update's bookkeeping and the cluster rates (stage
+i). They compute what the NumPy rules they stand for compute, operation by operation and
+in the same order (no contraction into fused multiply-adds: the module is built with
+``-ffp-contract=off``), so the engine gives the same numbers bit for bit with or without
+them (tested; where the module is not built, :mod:`netmodel.compiled` holds None and the
+engine runs the NumPy rules).
 """
+
+import numpy as np
 
 from libc.math cimport sqrt
 from libc.stdint cimport int32_t, int64_t, uint8_t
@@ -23,15 +26,15 @@ cdef double INF = float("inf")
 def critical_deficits(const int64_t[::1] owner, const double[::1] radius,
                       const int64_t[::1] throat, const double[::1] throat_radius4,
                       const int64_t[::1] n_pores, const uint8_t[::1] alive,
-                      double pore_volume, double pi_6, double[::1] rmax, double[::1] out):
+                      double pore_volume, double pi_6, double[::1] out):
     """:func:`netmodel.clusters.critical_deficits` of menisci with owners ``owner``, radii
     ``radius`` (m) in throats ``throat`` whose r^4 is ``throat_radius4`` (m^4, per
-    throat): V*_c (m^3) per cluster id into ``out``; ``rmax`` (per id, zeros on entry)
-    receives the largest meniscus radius; ``pi_6`` = np.pi / 6. Per meniscus
+    throat): V*_c (m^3) per cluster id into ``out``; ``pi_6`` = np.pi / 6. Per meniscus
     meniscus_volume(2 / rmax, r) as :mod:`netmodel.meniscus` evaluates it, summed per
     cluster in meniscus order (as np.bincount does)."""
     cdef Py_ssize_t k, c, n = owner.shape[0], n_ids = n_pores.shape[0]
     cdef double r, x, cap, s, one_s
+    cdef double[::1] rmax = np.zeros(n_ids)  # the largest meniscus radius per id
     for k in range(n):
         if radius[k] > rmax[owner[k]]:
             rmax[owner[k]] = radius[k]

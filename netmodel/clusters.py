@@ -16,7 +16,8 @@ def critical_deficits(owner, radius, n_pores, alive, pore_volume: float,
     """V*_c (m^3) per cluster id; V_p for single-pore clusters; inf for dead ids.
 
     owner, radius: the cluster id and throat radius of every meniscus (``radius4``: its
-    fourth power, m^4, if the caller keeps it); n_pores, alive: per cluster id. V*_c is the deficit at which the cluster's largest meniscus is a hemisphere.
+    fourth power, m^4, if the caller keeps it); n_pores, alive: per cluster id. V*_c is
+    the deficit at which the cluster's largest meniscus is a hemisphere.
     A cluster cannot lose more than the liquid it holds, so V*_c is capped at n_c V_p: if
     its menisci could take up more than that (throats comparable to the pore size, which
     deformation can produce), it dries out pore by pore before any meniscus reaches its

@@ -54,7 +54,6 @@ from .meniscus import (CURVATURE_MAX_ITERATIONS, CURVATURE_RTOL, cluster_curvatu
 from .network import Network, Topology, initial_throat_radii
 from .vapour import Menisci, find_menisci, make_vapour, meniscus_rates
 
-
 if TYPE_CHECKING:
     from .result import Result
 
@@ -483,10 +482,10 @@ class DryingModel:
                                      self.network.pore_volume)
         fast = compiled.events
         if fast is not None:  # the same numbers, one compiled pass
-            out, rmax = np.empty(s.n_ids), np.zeros(s.n_ids)
+            out = np.empty(s.n_ids)
             fast.critical_deficits(owner, m.radius, m.throat, self._radius4, s.n_pores,
-                                       s.alive.view(np.uint8), self.network.pore_volume,
-                                       np.pi / 6.0, rmax, out)
+                                   s.alive.view(np.uint8), self.network.pore_volume,
+                                   np.pi / 6.0, out)
             return out
         return critical_deficits(owner, m.radius, s.n_pores, s.alive, self.network.pore_volume,
                                  self._radius4[m.throat])
@@ -526,18 +525,18 @@ class DryingModel:
             return np.zeros(s.n_ids)
         t = _time.perf_counter()
         psi = self.vapour.front_psi(m)
+        radius = self.vapour.conductance_radius(m)
         fast = compiled.events
         if fast is not None:  # meniscus_rates and the bincount in one compiled pass
             q = np.zeros(s.n_ids)
-            fast.cluster_rates(self.vapour.conductance_radius(m), psi, owner,
-                               self.vapour.prefactor * np.pi, self.network.a,
-                               self.liquid_density, q)
-            s.vapour_seconds += _time.perf_counter() - t
-            return q
-        q_m = meniscus_rates(self.vapour.conductance_radius(m), psi, self.vapour.prefactor,
-                             self.network.a, self.liquid_density)
+            fast.cluster_rates(radius, psi, owner, self.vapour.prefactor * np.pi,
+                               self.network.a, self.liquid_density, q)
+        else:
+            q = np.bincount(owner, meniscus_rates(radius, psi, self.vapour.prefactor,
+                                                  self.network.a, self.liquid_density),
+                            minlength=s.n_ids)
         s.vapour_seconds += _time.perf_counter() - t
-        return np.bincount(owner, q_m, minlength=s.n_ids)
+        return q
 
     # ---------------------------------------------------- (ii) advance time
     def advance(self, pattern: Pattern, q: np.ndarray) -> Step:

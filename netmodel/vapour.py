@@ -754,8 +754,7 @@ class IncrementalVapour:
                 new.append(int(node))
         if not new:
             return
-        solution = {}  # factor row -> A0^-1 e_row
-        solutions = []  # the same, in the order of ``rows``
+        solutions = []  # A0^-1 e_row for each of ``rows`` (the new unknowns air in A0)
         rows = [int(self.compact[node]) for node in new if self.base_air[node]]
         batch = SOLVE_BATCH if self.factor.name == "cholmod" else 1
         for first in range(0, len(rows), batch):
@@ -768,9 +767,10 @@ class IncrementalVapour:
                 e[chunk, np.arange(len(chunk))] = 1.0
             x = self.factor.solve(e)
             self.solves += len(chunk)
-            for j, row in enumerate(chunk):
-                solution[row] = x[:, j] if len(chunk) > 1 else x
-                solutions.append(solution[row])
+            if len(chunk) == 1:
+                solutions.append(x)
+            else:
+                solutions.extend(x[:, j] for j in range(len(chunk)))
         g = self._g
         if self._wf is None:
             self._front_rows()
@@ -784,16 +784,17 @@ class IncrementalVapour:
                 solutions, k, self._s_row, g, wf, front_row, self._n_air,
                 1.0 / self.liquid_diagonal, self._s_air)
             return
+        joined = 0  # the new unknowns air in A0 so far: their rows and solutions
         for node in new:
             k = len(self.update_nodes)
             self.update_nodes.append(node)
             self._used = k + 1
             if self.base_air[node]:
-                row = int(self.compact[node])
-                self._s_row[k] = row
+                x, self._s_row[k] = solutions[joined], rows[joined]
+                joined += 1
                 s_rows = self._s_row[:k + 1]
-                column = np.where(s_rows >= 0, solution[row][np.maximum(s_rows, 0)], 0.0)
-                wf[self._n_air] = solution[row][front_row]
+                column = np.where(s_rows >= 0, x[np.maximum(s_rows, 0)], 0.0)
+                wf[self._n_air] = x[front_row]
                 self._s_air[self._n_air] = k
                 self._n_air += 1
             else:  # a liquid row of A0: A0^-1 e = e / liquid_diagonal

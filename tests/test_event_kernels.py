@@ -44,9 +44,9 @@ def test_critical_deficits_equal_the_numpy_rule_bit_for_bit():
         n_pores = rng.integers(1, 6, n_ids)
         alive = rng.random(n_ids) < 0.8
         pore_volume = rng.choice([1e-15, 8e-15, 1e-14])
-        out, rmax = np.empty(n_ids), np.zeros(n_ids)
+        out = np.empty(n_ids)
         fast.critical_deficits(owner, radius, throat, throat_radius ** 4, n_pores,
-                               alive.view(np.uint8), pore_volume, np.pi / 6.0, rmax, out)
+                               alive.view(np.uint8), pore_volume, np.pi / 6.0, out)
         ref = critical_deficits(owner, radius, n_pores, alive, pore_volume)
         np.testing.assert_array_equal(out, ref)
 
