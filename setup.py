@@ -1,15 +1,25 @@
-"""Build hook for the one compiled module, netmodel._events (per-event loops of the engine).
+"""Build hook for the compiled modules: netmodel._events (per-event loops of the engine)
+and netmodel._chains / _chains_avx2 (the ``paper`` model's per-event arithmetic).
 
-Everything else is in pyproject.toml. The extension is optional: where it cannot be
-compiled the package installs without it and the engine runs the same arithmetic in
-NumPy (bit for bit the same numbers; tests/test_event_kernels.py). ``-ffp-contract=off``:
-no fused multiply-adds, so that each operation rounds as NumPy's does.
+Everything else is in pyproject.toml. The extensions are optional: where they cannot be
+compiled the package installs without them and the engine runs the same arithmetic in
+NumPy (bit for bit the same numbers; tests/test_event_kernels.py) or, for ``paper``, in
+numba (tests/mechanics/test_chain_kernels.py). ``-ffp-contract=off``: no fused
+multiply-adds, so that each operation rounds as NumPy's (and numba's) does.
 """
 
 from Cython.Build import cythonize
 from setuptools import Extension, setup
 
+STRICT = ["-ffp-contract=off"]
+#: (module, flags): _chains twice, for the baseline and for AVX2 (netmodel.compiled picks
+#: the second where the CPU has AVX2; where the compiler cannot target it, it is skipped);
+#: -fno-math-errno lets sqrt vectorise (errno is never read; the values are the same)
+MODULES = [("_events", ["-O2"]), ("_chains", ["-O3", "-fno-math-errno"]),
+           ("_chains_avx2", ["-O3", "-fno-math-errno", "-mavx2"])]
+
 setup(ext_modules=cythonize(
-    [Extension("netmodel._events", ["netmodel/_events.pyx"],
-               extra_compile_args=["-O2", "-ffp-contract=off"], optional=True)],
+    [Extension(f"netmodel.{name}", [f"netmodel/{name}.pyx"], extra_compile_args=flags + STRICT,
+               optional=True)
+     for name, flags in MODULES],
     compiler_directives={"language_level": "3"}))

@@ -77,7 +77,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=100)
     ap.add_argument("--models", nargs="+", default=["rigid", "paper"])
     ap.add_argument("--factorisation", default="auto", choices=("auto", "cholmod", "superlu"))
-    ap.add_argument("--kernels", default="auto", choices=("auto", "numba", "numpy"))
+    ap.add_argument("--kernels", default="auto", choices=("auto", "compiled", "numba", "numpy"))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scene setting for every model, as for `netmodel run --set` "
                          "(e.g. vapour.radius_tolerance=3e-3)")

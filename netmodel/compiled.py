@@ -1,12 +1,100 @@
-"""The optional compiled per-event loops, :mod:`netmodel._events` (``setup.py``), or None.
+"""The optional compiled modules (``setup.py``), or None where they were not built.
 
-The engine looks ``events`` up at each use, so setting it to None (as the tests do) runs
-the NumPy rules everywhere; where the extension was not built it is None from the start.
+``events``: :mod:`netmodel._events`, the engine's per-event loops. The engine looks it up at
+each use, so setting it to None (as the tests do) runs the NumPy rules everywhere.
+
+``chains``: the ``paper`` model's per-event arithmetic (:mod:`netmodel._chains`, or its
+AVX2 build :mod:`netmodel._chains_avx2` where the CPU has AVX2: the same numbers, with the
+critical deficits and the vapour factor's entries from :mod:`netmodel._events`) behind the
+interface of the numba kernels (:mod:`netmodel.kernels`), which ``mechanics.kernels``
+selects ("compiled", or "auto" where built); None where either module is not built.
 """
+
+from __future__ import annotations
+
+import numpy as np
 
 try:
     from . import _events as events
 except ImportError:  # pragma: no cover - a build without a C compiler
     events = None
 
-__all__ = ["events"]
+
+def _has_avx2() -> bool:
+    """Does this CPU run AVX2 (as NumPy's dispatcher found at its start)?"""
+    try:
+        from numpy._core._multiarray_umath import __cpu_features__
+    except ImportError:  # NumPy 1.x
+        try:
+            from numpy.core._multiarray_umath import __cpu_features__
+        except ImportError:  # pragma: no cover
+            return False
+    return bool(__cpu_features__.get("AVX2", False))
+
+
+_chains = None
+if _has_avx2():
+    try:
+        from . import _chains_avx2 as _chains
+    except ImportError:  # pragma: no cover - built without it
+        pass
+if _chains is None:
+    try:
+        from . import _chains
+    except ImportError:  # pragma: no cover - a build without a C compiler
+        _chains = None
+
+
+class ChainKernels:
+    """:mod:`netmodel.kernels`' functions, compiled without numba: the same arguments, the
+    same results bit for bit (tests/mechanics/test_chain_kernels.py). A function this
+    module lacks (the exact chain solves of ``chain_exact`` and of ``paper``'s fallback)
+    is numba's, which is then loaded at its first use."""
+
+    name = "compiled"
+
+    def __init__(self, module) -> None:
+        #: the build this object runs (netmodel._chains or netmodel._chains_avx2)
+        self.module = module
+        for function in ("chain_loads", "paper_steps", "chain_state", "publish",
+                         "eq7_update_throats", "cluster_curvature"):
+            setattr(self, function, getattr(module, function))
+
+    @staticmethod
+    def critical_deficits(owner, radius, radius4, n_pores, alive, pore_volume):
+        """V*_c (m^3) per cluster id, as :func:`netmodel.kernels.critical_deficits`
+        (``radius4`` = radius**4 per meniscus, m^4)."""
+        out = np.empty(n_pores.size)
+        _EVENTS.critical_deficits(owner, radius, np.arange(owner.size), radius4, n_pores,
+                                 alive.view(np.uint8), pore_volume, np.pi / 6.0, out)
+        return out
+
+    @staticmethod
+    def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_entries,
+                    diag_throat, diag_other, air, bl_diagonal, column_first, order):
+        """The kept vapour factor's stored entries, as :func:`netmodel.kernels.kept_values`."""
+        out = np.empty(stored_entries.size)
+        _EVENTS.kept_values(radius, prefactor_pi, length, bl_values, entry_source,
+                           stored_entries, diag_throat, diag_other, air.view(np.uint8),
+                           bl_diagonal, column_first, order, out)
+        return out
+
+    def __getattr__(self, name: str):
+        if name.startswith("__"):
+            raise AttributeError(name)
+        from . import kernels  # numba, for what is not compiled here
+
+        return getattr(kernels, name)
+
+
+def kernels_name(kernels) -> str:
+    """"compiled", "numba" or "numpy": which chain kernels ``kernels`` are (None: NumPy)."""
+    return "numpy" if kernels is None else getattr(kernels, "name", "numba")
+
+
+#: the events module as built (the tests set ``events`` to None for the NumPy rules; the
+#: chain kernels keep theirs, as the numba kernels they stand for keep theirs)
+_EVENTS = events
+chains = ChainKernels(_chains) if _chains is not None and events is not None else None
+
+__all__ = ["chains", "events", "ChainKernels", "kernels_name"]

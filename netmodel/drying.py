@@ -981,7 +981,7 @@ class DryingModel:
             result.mechanics = Record(self.coupling.fields())
             result.mechanics_flags = Record(self.coupling.flags())
             result.timing["mechanics_solve_s"] = s.mechanics_seconds
-            result.timing["mechanics_kernels"] = "numpy" if self.kernels is None else "numba"
+            result.timing["mechanics_kernels"] = compiled.kernels_name(self.kernels)
         if s.stop_reason == "interrupted":  # stopped after a recorded event: resumable
             result.resume_state = self.checkpoint()
         return result

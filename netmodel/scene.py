@@ -130,16 +130,19 @@ KEYS: tuple[Key, ...] = (
         "re-solved per trial, about 10-16 solves per event; 'paper' and 'chain_exact' "
         "only)",
         choices=("after_event", "quasi_static")),
-    Key("mechanics", "kernels", "str", "auto", "-", "auto, numba, numpy",
+    Key("mechanics", "kernels", "str", "auto", "-", "auto, compiled, numba, numpy",
         "'paper' and 'chain_exact': where their per-event arithmetic runs (the chain steps, "
         "the Eq. 7 aperture rule, the critical deficits and cluster curvatures, the vapour "
         "factor's entries); "
-        "'numba' = compiled kernels (numba compiles them at a machine's first deformable "
-        "run, about 5 s here, and caches them), 'numpy' = the same arithmetic in NumPy (the "
-        "two agree to rounding, tested), 'auto' = numba from 64 x 64 pores up when it is "
-        "installed (below, loading it costs more than it saves); /timing@mechanics_kernels "
-        "records which ran",
-        choices=("auto", "numba", "numpy")),
+        "'compiled' = netmodel's compiled module (built by pip install; numba's numbers bit "
+        "for bit without loading numba, which only the exact chain solves of 'chain_exact' "
+        "and of a flagged 'paper' chain still load), "
+        "'numba' = numba's kernels (compiled at a machine's first deformable run, about 5 s "
+        "here, and cached), 'numpy' = the same arithmetic in NumPy (it agrees with the "
+        "kernels to rounding, tested), 'auto' = from 64 x 64 pores up the compiled module "
+        "where built, else numba where installed (NumPy below: loading numba costs more than "
+        "it saves there); /timing@mechanics_kernels records which ran",
+        choices=("auto", "compiled", "numba", "numpy")),
     Key("mechanics", "substeps", "int", 1, "-", ">= 1 and <= 1024",
         "'paper' only: split each event's load increment into this many Taylor steps",
         lambda v: 1 <= v <= 1024),
@@ -361,6 +364,15 @@ def _check_ranges(scene: dict[str, dict[str, Any]]) -> None:
             raise SceneError(
                 "vapour.factorisation = 'cholmod' needs scikit-sparse, which is not "
                 "importable here; allowed: 'auto', 'superlu' (or install scikit-sparse)"
+            )
+    if mech["kernels"] == "compiled" and mech["model"] in ("paper", "chain_exact"):
+        from . import compiled
+
+        if compiled.chains is None:
+            raise SceneError(
+                "mechanics.kernels = 'compiled' needs netmodel's compiled modules, which are "
+                "not built here; allowed: 'auto', 'numba', 'numpy' (or reinstall with a C "
+                "compiler)"
             )
     if mech["kernels"] == "numba" and mech["model"] in ("paper", "chain_exact"):
         from .mechanics.solvers import numba_available

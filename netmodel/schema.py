@@ -231,8 +231,8 @@ FIELDS: tuple[Field, ...] = (
     Field("/timing@mechanics_solve_s", "", "float", "s",
           "wall time of steps (iv)-(v): pressures, mechanics, radius update", DEF),
     Field("/timing@mechanics_kernels", "", "str", "-",
-          "where the deformable per-event arithmetic ran (`mechanics.kernels`): `numba` "
-          "(compiled kernels) or `numpy`", DEF),
+          "where the deformable per-event arithmetic ran (`mechanics.kernels`): `compiled` "
+          "(netmodel's compiled module), `numba` (numba's kernels) or `numpy`", DEF),
     # ---- mechanics-only runs
     Field("/input/pressure", "(ny, nx)", "float", "Pa", "the pore gauge pressures applied", M),
     Field("/mechanics@converged", "", "bool", "-", "the solver met its tolerance", M),

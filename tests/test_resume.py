@@ -50,6 +50,7 @@ SCENES = {
     "chain_exact": {"mechanics__model": "chain_exact"},
     "paper_kernels": {"mechanics__model": "paper", "mechanics__kernels": "numba"},
     "chain_exact_kernels": {"mechanics__model": "chain_exact", "mechanics__kernels": "numba"},
+    "paper_compiled": {"mechanics__model": "paper", "mechanics__kernels": "compiled"},
     "newton_2d": {"mechanics__model": "newton_2d"},
     "no_redistribution": {"drying__redistribution": "false"},
     "to_saturation": {"stop__at": "saturation", "stop__saturation": 0.1,

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.sparse.linalg import splu
 import scipy.sparse as sp
 
+from .. import compiled
 from .chains import (TIE_TOLERANCE, ChainSolution, chain_displacement, chain_force_residual,
                      indeterminate_particles, solve_chains_exact, taylor_chain_increment)
 from .hertz import hertz_coefficient, hertz_energy, hertz_stiffness
@@ -155,18 +156,22 @@ def finite_state(*arrays) -> bool:
     return all(bool(np.all(np.isfinite(a))) for a in arrays)
 
 
-#: where the chain models' per-event arithmetic runs: "numba" (the compiled kernels of
-#: :mod:`netmodel.kernels`), "numpy" (the reference path; the two agree to rounding,
-#: tested), "auto" (numba for lattices of at least KERNEL_MIN_PORES pores when importable)
-KERNELS = ("auto", "numba", "numpy")
+#: where the chain models' per-event arithmetic runs: "compiled" (the Cython module
+#: netmodel._chains, see :mod:`netmodel.compiled`: numba's kernels bit for bit, without
+#: loading numba), "numba" (the kernels of :mod:`netmodel.kernels`), "numpy" (the reference
+#: path; it agrees with the other two to rounding, tested), "auto" (from KERNEL_MIN_PORES
+#: pores up: compiled where built, else numba where importable; NumPy below)
+KERNELS = ("auto", "compiled", "numba", "numpy")
 #: "auto" uses the kernels from this many pores up (64 x 64): loading numba and its cached
 #: kernels takes ~0.5 s a process, which smaller lattices do not win back (the break-even
-#: of a `paper` run to breakthrough lies near 50 x 50, benchmarks/kernels.py)
+#: of a `paper` run to breakthrough lies near 50 x 50, benchmarks/kernels.py). The compiled
+#: module costs no such load, but below this size "auto" keeps the NumPy path it always
+#: ran, whose numbers differ from the kernels' by rounding
 KERNEL_MIN_PORES = 64 * 64
 
 
 def numba_available() -> bool:
-    """Can the compiled kernels (:mod:`netmodel.kernels`, numba) be imported here?"""
+    """Can the numba kernels (:mod:`netmodel.kernels`) be imported here?"""
     try:
         from .. import kernels  # noqa: F401
     except ImportError:
@@ -175,12 +180,16 @@ def numba_available() -> bool:
 
 
 def _kernels(kernel: str, pores: int):
-    """The module of compiled kernels ``kernel`` names for a lattice of ``pores`` pores,
-    or None for NumPy."""
+    """The kernels ``kernel`` names for a lattice of ``pores`` pores (an object with the
+    functions of :mod:`netmodel.kernels`), or None for NumPy."""
     if kernel not in KERNELS:
         raise ValueError(f"kernel must be one of {KERNELS}, got {kernel!r}")
     if kernel == "numpy" or (kernel == "auto" and pores < KERNEL_MIN_PORES):
         return None
+    if kernel in ("auto", "compiled") and compiled.chains is not None:
+        return compiled.chains
+    if kernel == "compiled":  # scenes check it first
+        raise ImportError("netmodel's compiled module netmodel._chains is not built")
     if kernel == "auto" and not numba_available():
         return None
     from .. import kernels  # "numba" without numba: ImportError (scenes check it first)
@@ -249,9 +258,9 @@ class _ChainSolverBase(_Resumable):
         if not isinstance(lattice, Lattice):
             raise ValueError(f"lattice must be a netmodel.mechanics.Lattice, got {type(lattice)!r}")
         self.lattice = lattice
-        #: the compiled kernels (:mod:`netmodel.kernels`), or None: NumPy
+        #: the compiled kernels (see :func:`_kernels`), or None: NumPy
         self.kernels = _kernels(kernel, lattice.nx * lattice.ny)
-        self.kernel = "numpy" if self.kernels is None else "numba"
+        self.kernel = compiled.kernels_name(self.kernels)
         nx, ny = lattice.nx, lattice.ny
         n_x, n_y = ny + 1, nx + 1           # number of x- and y-chains
         if nx == ny:

@@ -274,10 +274,18 @@ def test_critical_deficits_kernel_is_the_numpy_rule_bit_for_bit():
         assert np.any(ref[alive & (n_pores > 1)] == (n_pores * pore_volume)[alive & (n_pores > 1)])
 
 
-def test_auto_uses_the_kernels_from_the_size_where_they_pay():
+def test_auto_uses_the_kernels_from_the_size_where_they_pay(monkeypatch):
+    """From KERNEL_MIN_PORES up, auto runs the compiled module where it is built
+    (numba's numbers bit for bit, tests/mechanics/test_chain_kernels.py), else numba."""
+    from netmodel import compiled
+
     small = int(np.sqrt(KERNEL_MIN_PORES)) - 1
     assert make_solver("paper", make_lattice(small, 0.05)).kernel == "numpy"
     big = make_lattice(int(np.sqrt(KERNEL_MIN_PORES)), 0.05)
+    assert make_solver("paper", big).kernel == ("numba" if compiled.chains is None
+                                                else "compiled")
+    assert make_solver("paper", big, kernel="numba").kernel == "numba"
+    monkeypatch.setattr(compiled, "chains", None)
     assert make_solver("paper", big).kernel == "numba"
     assert make_solver("chain_exact", big, kernel="numpy").kernel == "numpy"
     with pytest.raises(ValueError, match="kernel must be one of"):
@@ -377,9 +385,12 @@ def test_the_kernel_option_is_validated_once_per_scene(scene_factory, monkeypatc
 
     with pytest.raises(SceneError, match="mechanics.kernels"):
         scene_factory(mechanics__kernels="fortran")
+    from netmodel import compiled
+
     monkeypatch.setattr(solvers, "numba_available", lambda: False)
     with pytest.raises(SceneError, match=r"mechanics.kernels = 'numba' needs numba"):
         scene_factory(mechanics__model="paper", mechanics__kernels="numba")
+    monkeypatch.setattr(compiled, "chains", None)  # nor the compiled module
     big = make_lattice(int(np.sqrt(KERNEL_MIN_PORES)), 0.05)
     assert make_solver("paper", big).kernel == "numpy"
 

@@ -1,0 +1,318 @@
+# The body of netmodel._chains and netmodel._chains_avx2 (the same source, built for the
+# x86-64 baseline and with AVX2; netmodel.compiled loads the second where the CPU has it).
+"""Compiled per-event arithmetic of the ``paper`` model (optional; built by ``pip install``).
+
+The same loops as the numba kernels of :mod:`netmodel.kernels` that a ``paper`` run calls
+at every event (the chain loads, the Taylor steps, the chain state, the published state,
+the Eq. 7 aperture rule and the cluster curvatures), written operation by operation in the
+same order, so that they give the numba kernels' numbers bit for bit (tested): the module
+is built with ``-ffp-contract=off`` (no fused multiply-adds, as numba does not fuse
+without ``fastmath``), and sqrt, sin, cos and asin come from the C library, as numba's do.
+A run that uses them does not load numba (its import and the loading of its cached
+kernels take ~0.6 s a process); numba is still loaded where a chain needs the exact
+fallback (:func:`netmodel.kernels.chain_exact`), which this module does not hold.
+
+``min`` and ``max`` follow Python's rule as numba does (``max(a, b)`` is ``b`` only where
+``b > a``), so a nan stays where it stays there.
+"""
+
+import numpy as np
+
+from libc.math cimport asin, cos, fabs, isfinite, sin, sqrt
+from libc.stdint cimport int64_t, uint8_t
+
+cdef double PI = np.pi
+
+
+cdef inline double _max(double a, double b) noexcept nogil:
+    return b if b > a else a
+
+
+cdef inline double _min(double a, double b) noexcept nogil:
+    return b if b < a else a
+
+
+def chain_loads(const double[:, ::1] pressure, double scale, double[:, ::1] out_x,
+                double[:, ::1] out_y):
+    """:func:`netmodel.kernels.chain_loads`: cumulative chain loads (N) of pore pressures
+    ``pressure`` (ny, nx) Pa into ``out_x`` (ny+1, nx) and ``out_y`` (nx+1, ny);
+    ``scale`` = A_p / sqrt 2 (m^2)."""
+    cdef Py_ssize_t ny = pressure.shape[0], nx = pressure.shape[1], J, I, b
+    cdef double above, below, left, right
+    for J in range(ny + 1):
+        for b in range(nx):
+            above = pressure[J - 1, 0] - pressure[J - 1, b] if J >= 1 else 0.0
+            below = pressure[J, 0] - pressure[J, b] if J < ny else 0.0
+            out_x[J, b] = scale * (above + below)
+    for I in range(nx + 1):
+        for b in range(ny):
+            left = pressure[0, I - 1] - pressure[b, I - 1] if I >= 1 else 0.0
+            right = pressure[0, I] - pressure[b, I] if I < nx else 0.0
+            out_y[I, b] = scale * (left + right)
+
+
+def paper_steps(overlap, const double[:, ::1] new,
+                const double[:, ::1] old, long substeps, double linear_range, double E,
+                double R):
+    """:func:`netmodel.kernels.paper_steps`: the Taylor steps (Eqs. 5-6) of every chain
+    whose cumulative loads changed; returns (overlap after (n, m) in m, changed (n,),
+    flagged (n,))."""
+    after_array = np.array(overlap, dtype=np.float64, order="C")  # copied
+    cdef Py_ssize_t n = after_array.shape[0], m = after_array.shape[1], i, b, k
+    changed_array = np.zeros(n, dtype=bool)
+    flagged_array = np.zeros(n, dtype=bool)
+    cdef double[:, ::1] after = after_array
+    cdef uint8_t[::1] changed = changed_array.view(np.uint8)
+    cdef uint8_t[::1] flagged = flagged_array.view(np.uint8)
+    cdef double[::1] scratch = np.empty(3 * m + 3)  # the rows' compliances, steps, dh
+    cdef double *compliance = &scratch[0]
+    cdef double *step = &scratch[m + 1]
+    cdef double *increment = &scratch[2 * m + 2]
+    cdef double *row
+    cdef const double *new_row
+    cdef const double *old_row
+    cdef double half_R = R / 2.0, weighted, total, df0
+    cdef Py_ssize_t count
+    cdef bint differs
+    for i in range(n):
+        new_row, old_row = &new[i, 0], &old[i, 0]
+        differs = False
+        for b in range(m):
+            if new_row[b] != old_row[b]:
+                differs = True
+                break
+        changed[i] = differs
+        if not differs:
+            continue
+        row = &after[i, 0]
+        for b in range(m):
+            step[b] = (new_row[b] - old_row[b]) / <double>substeps
+        for k in range(substeps):
+            # each loop apart, so that the compiler vectorises the element-wise ones
+            for b in range(m):
+                compliance[b] = 2.0 * E * sqrt(_max(row[b], 0.0) * half_R)  # K
+            count = 0
+            for b in range(m):
+                count += not compliance[b] > 0.0
+            if count:  # an open contact
+                flagged[i] = True
+                break
+            for b in range(m):
+                compliance[b] = 1.0 / compliance[b]
+            weighted = 0.0
+            total = 0.0
+            for b in range(m):
+                weighted += step[b] * compliance[b]
+                total += compliance[b]
+            df0 = -weighted / total
+            for b in range(m):
+                increment[b] = (step[b] + df0) * compliance[b]
+            count = 0
+            for b in range(m):
+                count += fabs(increment[b]) >= linear_range * row[b]
+            if count:  # a step beyond the linear range
+                flagged[i] = True
+                break
+            for b in range(m):
+                row[b] = row[b] + increment[b]
+    return after_array, changed_array, flagged_array
+
+
+def chain_state(const double[:, ::1] overlap, const double[:, ::1] cumulative, double h0,
+                double coefficient):
+    """:func:`netmodel.kernels.chain_state`: interior displacements (n, m-1) in m and the
+    largest exact-Hertz force residual per chain (n,) in N."""
+    cdef Py_ssize_t n = overlap.shape[0], m = overlap.shape[1], i, b
+    u_array = np.empty((n, m - 1))
+    residual_array = np.zeros(n)
+    cdef double[:, ::1] u = u_array
+    cdef double[::1] residual = residual_array
+    cdef double[::1] free_view = np.empty(m)
+    cdef double *free = &free_view[0]
+    cdef double *u_row
+    cdef const double *h_row
+    cdef const double *c_row
+    cdef double total, h, r, worst
+    for i in range(n):
+        u_row, h_row, c_row = &u[i, 0], &overlap[i, 0], &cumulative[i, 0]
+        total = 0.0
+        for b in range(m - 1):
+            total += h0 - h_row[b]
+            u_row[b] = total
+        for b in range(m):
+            h = _max(h_row[b], 0.0)
+            free[b] = coefficient * h * sqrt(h) - c_row[b]
+        worst = 0.0
+        for b in range(1, m):
+            r = fabs(free[b - 1] - free[b])
+            worst = r if (r > worst or r != r) else worst  # a nan stays
+        residual[i] = worst
+    return u_array, residual_array
+
+
+cdef Py_ssize_t _copy_overlaps(const double[:, ::1] overlap, double[:, :] out,
+                               bint *finite) noexcept:
+    """Copy ``overlap`` (m) into ``out`` (any layout); return the contacts with h <= 0
+    and clear ``finite`` where an h is not finite."""
+    cdef Py_ssize_t i, b, count = 0
+    cdef double h
+    for i in range(overlap.shape[0]):
+        for b in range(overlap.shape[1]):
+            h = overlap[i, b]
+            out[i, b] = h
+            count += h <= 0.0
+            finite[0] = finite[0] & isfinite(h)
+    return count
+
+
+def publish(const double[:, ::1] u_x, const double[:, ::1] u_y, const double[:, ::1] h_x,
+            const double[:, ::1] h_y):
+    """:func:`netmodel.kernels.publish`: (displacement (ny+1, nx+1, 2), overlap_horizontal
+    (ny+1, nx), overlap_vertical (ny, nx+1), open contacts, max particle |u|^2 in m^2,
+    every value finite)."""
+    cdef Py_ssize_t n_x = h_x.shape[0], nx = h_x.shape[1], n_y = h_y.shape[0]
+    cdef Py_ssize_t ny = h_y.shape[1], I, J
+    displacement_array = np.zeros((n_x, n_y, 2))
+    cdef double[:, :, ::1] displacement = displacement_array
+    cdef double ux, uy, square, largest = 0.0
+    cdef bint finite = True, finite_x = True, finite_y = True
+    for J in range(n_x):
+        for I in range(1, nx):
+            displacement[J, I, 0] = u_x[J, I - 1]
+    for I in range(n_y):
+        for J in range(1, ny):
+            displacement[J, I, 1] = u_y[I, J - 1]
+    for J in range(n_x):
+        for I in range(n_y):
+            ux = displacement[J, I, 0]
+            uy = displacement[J, I, 1]
+            finite = finite & (isfinite(ux) & isfinite(uy))
+            square = ux * ux + uy * uy
+            largest = square if (square > largest or square != square) else largest
+    horizontal = np.empty((n_x, nx))
+    vertical = np.empty((ny, n_y))
+    cdef Py_ssize_t open_x = _copy_overlaps(h_x, horizontal, &finite_x)
+    cdef Py_ssize_t open_y = _copy_overlaps(h_y, vertical.T, &finite_y)
+    return (displacement_array, horizontal, vertical, open_x + open_y, largest,
+            bool(finite and finite_x and finite_y))
+
+
+cdef Py_ssize_t _eq7(double[:, ::1] radius, const double[:, :] after,
+                     const double[:, :] before, double a, double min_radius) noexcept:
+    cdef Py_ssize_t j, i, clipped = 0
+    cdef double one_minus_eps, r
+    for j in range(radius.shape[0]):
+        for i in range(radius.shape[1]):
+            one_minus_eps = 1.0 - before[j, i] / (2.0 * a)
+            r = radius[j, i] + (-(after[j, i] - before[j, i]) * one_minus_eps
+                                / (2.0 * sqrt(1.0 + one_minus_eps * one_minus_eps)))
+            if r < min_radius:
+                r = min_radius
+                clipped += 1
+            radius[j, i] = r
+    return clipped
+
+
+def eq7_update_throats(double[:, ::1] radius_vertical, const double[:, :] overlap_horizontal,
+                       const double[:, :] previous_horizontal, double[:, ::1] radius_horizontal,
+                       const double[:, :] overlap_vertical, const double[:, :] previous_vertical,
+                       double a, double min_radius):
+    """:func:`netmodel.kernels.eq7_update_throats`: Eq. 7 in place for both throat
+    families (vertical throats cross the horizontal contacts [:-1], horizontal throats the
+    vertical contacts [:, 1:-1]); returns the number of radii raised to ``min_radius``."""
+    cdef Py_ssize_t rows = overlap_horizontal.shape[0] - 1
+    cdef Py_ssize_t cols = overlap_vertical.shape[1] - 1
+    return _eq7(radius_vertical, overlap_horizontal[:rows], previous_horizontal[:rows],
+                a, min_radius) \
+        + _eq7(radius_horizontal, overlap_vertical[:, 1:cols], previous_vertical[:, 1:cols],
+               a, min_radius)
+
+
+cdef inline double _cap_volume(double curvature, double r, double r4) noexcept nogil:
+    cdef double x = _min(_max(curvature * r / 2.0, 0.0), 1.0)
+    cdef double c = 2.0 * x / r
+    cdef double s = sqrt((1.0 - x) * (1.0 + x))
+    return (PI / 6.0) * c * r4 * (2.0 + s) / ((1.0 + s) * (1.0 + s))
+
+
+def cluster_curvature(const double[::1] deficit, const int64_t[::1] owner,
+                      const double[::1] radius, const double[::1] radius4,
+                      const double[::1] rmax, const double[::1] guess, double rtol,
+                      long max_iter):
+    """:func:`netmodel.kernels.cluster_curvature`: C (1/m) per cluster id, the safeguarded
+    Newton iteration in theta (C = C* sin theta) cluster by cluster, each cluster's sums
+    over its menisci in meniscus order."""
+    cdef Py_ssize_t n = rmax.shape[0], m = owner.shape[0], k, c, j, it
+    cdef int64_t[::1] start = np.zeros(n + 1, dtype=np.int64)
+    cdef int64_t[::1] fill = np.empty(n, dtype=np.int64)
+    cdef int64_t[::1] order = np.empty(m, dtype=np.int64)
+    out_array = np.zeros(n)
+    cdef double[::1] out = out_array
+    cdef double half_pi = 0.5 * PI, c_hi, v_star, r4_sum, d, ci, g, tol, th, lo, hi
+    cdef double v, dv, r, r4, x, s, one_s, shape, f, df, step
+    for k in range(m):
+        start[owner[k] + 1] += 1
+    for c in range(n):
+        start[c + 1] += start[c]
+    for c in range(n):
+        fill[c] = start[c]
+    for k in range(m):
+        order[fill[owner[k]]] = k
+        fill[owner[k]] += 1
+    for c in range(n):
+        if not rmax[c] > 0.0:
+            continue
+        c_hi = 2.0 / rmax[c]
+        v_star = 0.0
+        r4_sum = 0.0
+        for j in range(start[c], start[c + 1]):
+            k = order[j]
+            v_star += _cap_volume(c_hi, radius[k], radius4[k])
+            r4_sum += radius4[k]
+        d = deficit[c]
+        if d >= v_star:
+            out[c] = c_hi
+            continue
+        if not d > 0.0:
+            continue
+        ci = _min(8.0 * d / (PI * (r4_sum if r4_sum > 0.0 else 1.0)), c_hi)
+        g = guess[c]
+        if g > 0.0 and g < c_hi:
+            ci = g
+        tol = 4e-16 * d * <double>(start[c + 1] - start[c] if start[c + 1] - start[c] > 1
+                                   else 1)
+        th = asin(_min(ci / c_hi, 1.0))
+        lo, hi = 0.0, half_pi
+        ci = c_hi * sin(th)
+        for it in range(max_iter):
+            v = 0.0
+            dv = 0.0
+            for j in range(start[c], start[c + 1]):
+                r = radius[order[j]]
+                r4 = (PI / 6.0) * radius4[order[j]]
+                x = _min(ci * (0.5 * r), 1.0)
+                s = sqrt((1.0 - x) * (1.0 + x))
+                one_s = 1.0 + s
+                shape = (2.0 + s) / (one_s * one_s)
+                v += r4 * ci * shape
+                dv += r4 * (shape + ci * (3.0 + s) / (one_s * one_s * one_s)
+                            * (ci * (0.25 * (r * r))) / s)
+            f = v - d
+            if fabs(f) <= tol:
+                break
+            df = dv * (c_hi * cos(th))
+            if f <= 0.0:
+                lo = th
+            elif f > 0.0:
+                hi = th
+            step = th - f / df
+            if not isfinite(step) or step <= lo or step >= hi:
+                step = 0.5 * (lo + hi)
+            if hi - lo <= rtol:  # a bracket narrower than rtol: its midpoint
+                th = 0.5 * (lo + hi)
+                ci = c_hi * sin(th)
+                break
+            th = step
+            ci = c_hi * sin(th)
+        out[c] = ci
+    return out_array

@@ -1,0 +1,226 @@
+"""The compiled chain kernels (netmodel._chains, netmodel._chains_avx2 behind
+netmodel.compiled.chains) against numba's (netmodel.kernels), which they stand for.
+
+They are written operation by operation as numba's, so every result must be the same bit
+for bit (the numba kernels are themselves tested against NumPy in
+test_mechanics_kernels.py): on random states with the cases that take the other branches
+(unchanged chains, open contacts, steps past the linear range, nan and inf), and on whole
+drying runs, where every dataset of the result must be the same. Both builds (baseline
+and AVX2) are compared where the CPU runs the second. ``NETMODEL_REQUIRE_COMPILED=1``
+(set by .ci/run) turns a missing build into a failure instead of a skip.
+"""
+
+import importlib
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from mech_helpers import A, E, P_LIQUID, R, SEED, make_lattice
+
+from netmodel import compiled
+from netmodel.drying import DryingModel
+from netmodel.mechanics.hertz import hertz_coefficient
+from netmodel.scene import SceneError
+
+kernels = pytest.importorskip("netmodel.kernels")
+
+if compiled.chains is None and os.environ.get("NETMODEL_REQUIRE_COMPILED") == "1":
+    raise RuntimeError("netmodel's compiled chain kernels are not built "
+                       "(NETMODEL_REQUIRE_COMPILED=1)")
+pytestmark = pytest.mark.skipif(compiled.chains is None,
+                                reason="netmodel._chains is not built")
+
+
+def _builds():
+    """Every build of the chain module that this machine can run."""
+    out = []
+    for name in ("_chains", "_chains_avx2"):
+        try:
+            module = importlib.import_module(f"netmodel.{name}")
+        except ImportError:
+            continue
+        if name.endswith("avx2") and not compiled._has_avx2():
+            continue
+        out.append(compiled.ChainKernels(module))
+    return out
+
+
+BUILDS = _builds() if compiled.chains is not None else []
+BUILD_IDS = [b.module.__name__.split(".")[-1] for b in BUILDS]
+
+
+def same(a, b):
+    """The same values bit for bit (nan where nan), the same shape and dtype."""
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.shape == b.shape and a.dtype == b.dtype
+    assert a.tobytes() == b.tobytes()
+
+
+def test_the_avx2_build_is_loaded_where_the_cpu_has_avx2():
+    names = {b.module.__name__ for b in BUILDS}
+    assert "netmodel._chains" in names
+    if compiled._has_avx2() and "netmodel._chains_avx2" in names:
+        assert compiled.chains.module.__name__ == "netmodel._chains_avx2"
+
+
+def _states(rng, n, m, h0):
+    """Overlaps (n, m) near h0 with the special cases in given rows: 1 unchanged, 2 an
+    open contact (h = 0), 3 a negative overlap, 4 a nan, 5 a load step far past the
+    linear range; loads now and before (N)."""
+    h = h0 * rng.uniform(0.5, 1.5, (n, m))
+    old = rng.normal(0.0, 1e-9, (n, m)).cumsum(axis=1)
+    # steps of ~0.1 % of h (K ~ 50 N/m): their rounding shows in the overlaps after
+    new = old + rng.normal(0.0, 1e-8, (n, m))
+    new[1] = old[1]
+    h[2, 7] = 0.0
+    h[3, 4] = -1e-12
+    h[4, 9] = np.nan
+    new[5] = old[5] + 1e-3 * np.arange(m)  # a uniform shift would go to the wall force
+    return h, new, old
+
+
+@pytest.mark.parametrize("build", BUILDS, ids=BUILD_IDS)
+@pytest.mark.parametrize("substeps", [1, 4])
+def test_paper_steps_are_numbas_bit_for_bit(build, substeps):
+    lat = make_lattice(20, 0.05)
+    h, new, old = _states(np.random.default_rng(SEED), 40, 21, lat.h0)
+    got = build.paper_steps(h, new, old, substeps, 0.25, E, R)
+    ref = kernels.paper_steps(h, new, old, substeps, 0.25, E, R)
+    for a, b in zip(got, ref):
+        same(a, b)
+    changed, flagged = ref[1], ref[2]
+    # the special rows take their branches (so the comparison covers them)
+    assert not changed[1] and flagged[2] and flagged[4] and flagged[5] and not flagged[0]
+
+
+@pytest.mark.parametrize("build", BUILDS, ids=BUILD_IDS)
+def test_chain_state_and_publish_are_numbas_bit_for_bit(build):
+    rng = np.random.default_rng(SEED + 1)
+    lat = make_lattice(12, 0.05, ny=9)
+    coefficient = hertz_coefficient(lat.R, lat.E)
+    h, new, _ = _states(rng, 23, 12, lat.h0)
+    for a, b in zip(build.chain_state(h, new, lat.h0, coefficient),
+                    kernels.chain_state(h, new, lat.h0, coefficient)):
+        same(a, b)
+    nx, ny = 12, 9
+    u_x, u_y = rng.normal(0, A, (ny + 1, nx - 1)), rng.normal(0, A, (nx + 1, ny - 1))
+    h_x, h_y = lat.h0 * rng.uniform(-0.1, 1, (ny + 1, nx)), lat.h0 * rng.uniform(-0.1, 1, (nx + 1, ny))
+    for case in ("finite", "nan", "inf"):
+        if case != "finite":
+            u_x[2, 3] = np.nan if case == "nan" else np.inf
+        got = build.publish(u_x, u_y, h_x, h_y)
+        ref = kernels.publish(u_x, u_y, h_x, h_y)
+        for a, b in zip(got[:3], ref[:3]):
+            same(a, b)
+        assert got[3] == ref[3] and got[5] == ref[5]
+        assert type(got[3]) is int and type(got[5]) is bool
+        same(got[4], ref[4])  # the largest |u|^2, nan where a displacement is
+        assert got[3] > 0 and got[5] == (case == "finite")
+
+
+@pytest.mark.parametrize("build", BUILDS, ids=BUILD_IDS)
+def test_chain_loads_and_eq7_are_numbas_bit_for_bit(build):
+    rng = np.random.default_rng(SEED + 2)
+    nx, ny = 11, 8
+    lat = make_lattice(nx, 0.05, ny=ny)
+    p = P_LIQUID * rng.uniform(0.5, 1.5, (ny, nx))
+    p[rng.random((ny, nx)) < 0.3] = 0.0
+    outs = [(np.empty((ny + 1, nx)), np.empty((nx + 1, ny))) for _ in range(2)]
+    build.chain_loads(p, lat.pressure_area / np.sqrt(2.0), *outs[0])
+    kernels.chain_loads(p, lat.pressure_area / np.sqrt(2.0), *outs[1])
+    same(outs[0][0], outs[1][0])
+    same(outs[0][1], outs[1][1])
+    oh, ph = lat.h0 * rng.uniform(0.5, 1.5, (2, ny + 1, nx))
+    ov, pv = lat.h0 * rng.uniform(0.5, 1.5, (2, ny, nx + 1))
+    oh[0, 0] = 50 * lat.h0  # closes the throat past the minimum radius
+    rv0, rh0 = 0.4 * A * rng.uniform(0.5, 1.5, (ny, nx)), 0.4 * A * rng.uniform(0.5, 1.5, (ny, nx - 1))
+    results = []
+    for k in (build, kernels):
+        rv, rh = rv0.copy(), rh0.copy()
+        clipped = k.eq7_update_throats(rv, oh, ph, rh, ov, pv, A, 1e-3 * A)
+        results.append((rv, rh, clipped))
+    same(results[0][0], results[1][0])
+    same(results[0][1], results[1][1])
+    assert results[0][2] == results[1][2] >= 1
+
+
+@pytest.mark.parametrize("build", BUILDS, ids=BUILD_IDS)
+def test_curvatures_and_critical_deficits_are_numbas_bit_for_bit(build):
+    rng = np.random.default_rng(SEED + 3)
+    n_ids, menisci = 30, 400
+    owner = rng.integers(0, n_ids, menisci).astype(np.int64)
+    radius = 0.4 * A * rng.uniform(0.3, 1.7, menisci)
+    radius4 = radius ** 4
+    rmax = np.zeros(n_ids)
+    np.maximum.at(rmax, owner, radius)
+    rmax[3] = 0.0  # a dead id
+    vstar = kernels.critical_deficits(owner, radius, radius4, np.full(n_ids, 5, dtype=np.int64),
+                                      np.ones(n_ids, dtype=bool), 1e-18)
+    deficit = vstar * rng.uniform(-0.1, 1.2, n_ids)  # some past V*, some negative
+    guess = np.where(rng.random(n_ids) < 0.5, 0.0, 1.0 / A)
+    for args in ((deficit, owner, radius, radius4, rmax, guess, 1e-15, 60),
+                 (deficit, owner, radius, radius4, rmax, np.zeros(n_ids), 1e-3, 2)):
+        same(build.cluster_curvature(*args), kernels.cluster_curvature(*args))
+    n_pores = rng.integers(1, 4, n_ids).astype(np.int64)
+    alive = rng.random(n_ids) < 0.8
+    same(build.critical_deficits(owner, radius, radius4, n_pores, alive, 1e-19),
+         kernels.critical_deficits(owner, radius, radius4, n_pores, alive, 1e-19))
+
+
+def _datasets(path):
+    import h5py
+
+    out = {}
+    with h5py.File(path, "r") as f:
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and not name.startswith("timing"):
+                out[name] = obj[()]
+        f.visititems(visit)
+    return out
+
+
+@pytest.mark.parametrize("model, extra", [
+    ("paper", dict(grains__eps0=0.005)),  # contacts open: the exact fallback runs
+    ("chain_exact", dict(grains__eps0=0.05)),
+])
+def test_a_drying_run_with_compiled_kernels_writes_numbas_file(scene_factory, tmp_path,
+                                                               model, extra):
+    """Every dataset of the result (series, final fields, mechanics state) the same."""
+    from netmodel.results import write_result
+
+    base = dict(nx=20, ny=20, rows=20, seed=3, lam=0.1, mechanics__model=model, **extra)
+    files = {}
+    for kernel in ("compiled", "numba"):
+        result = DryingModel(scene_factory(mechanics__kernels=kernel, **base)).run()
+        assert result.timing["mechanics_kernels"] == kernel
+        files[kernel] = tmp_path / f"{kernel}.h5"
+        write_result(files[kernel], result)
+    if model == "paper":
+        assert result.series["mechanics_fallbacks"].sum() > 0
+    a, b = _datasets(files["compiled"]), _datasets(files["numba"])
+    assert a.keys() == b.keys() and len(a) > 10
+    for name in a:
+        assert np.asarray(a[name]).tobytes() == np.asarray(b[name]).tobytes(), name
+
+
+def test_auto_runs_the_compiled_kernels_without_loading_numba(tmp_path):
+    """A fresh process: a 64 x 64 `paper` run (auto) never imports numba while no chain
+    needs the exact fallback."""
+    code = ("import sys, netmodel; r = netmodel.run(None, network__nx=64, network__ny=64, "
+            "boundary_layer__rows=8, mechanics__model='paper', stop__at='saturation', "
+            "stop__saturation=0.97); "
+            "print(r.timing['mechanics_kernels'], 'numba' in sys.modules, "
+            "int(r.series.mechanics_fallbacks.sum()))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert out == ["compiled", "False", "0"]
+
+
+def test_compiled_is_refused_where_it_is_not_built(scene_factory, monkeypatch):
+    monkeypatch.setattr(compiled, "chains", None)
+    with pytest.raises(SceneError, match=r"mechanics.kernels = 'compiled' needs"):
+        scene_factory(mechanics__model="paper", mechanics__kernels="compiled")
+    scene_factory(mechanics__model="rigid", mechanics__kernels="compiled")  # not used there
