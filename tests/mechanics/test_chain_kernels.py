@@ -72,8 +72,9 @@ def _states(rng, n, m, h0):
     linear range; loads now and before (N)."""
     h = h0 * rng.uniform(0.5, 1.5, (n, m))
     old = rng.normal(0.0, 1e-9, (n, m)).cumsum(axis=1)
-    # steps of ~0.1 % of h (K ~ 50 N/m): their rounding shows in the overlaps after
-    new = old + rng.normal(0.0, 1e-8, (n, m))
+    # steps dh of a few % of h (K ~ 50 N/m, dh ~ dC / K), within the linear range for
+    # most chains: the rounding of dh reaches h + dh in a share ~ dh / h of the bonds
+    new = old + rng.normal(0.0, 1e-7, (n, m))
     new[1] = old[1]
     h[2, 7] = 0.0
     h[3, 4] = -1e-12
@@ -92,8 +93,10 @@ def test_paper_steps_are_numbas_bit_for_bit(build, substeps):
     for a, b in zip(got, ref):
         same(a, b)
     changed, flagged = ref[1], ref[2]
-    # the special rows take their branches (so the comparison covers them)
-    assert not changed[1] and flagged[2] and flagged[4] and flagged[5] and not flagged[0]
+    # the special rows take their branches (so the comparison covers them), and most
+    # chains take every step
+    assert not changed[1] and flagged[2] and flagged[4] and flagged[5]
+    assert np.count_nonzero(changed & ~flagged) >= 20
 
 
 @pytest.mark.parametrize("build", BUILDS, ids=BUILD_IDS)
