@@ -27,19 +27,12 @@ _LAZY = {"run": ".api", "load": ".results", "Scene": ".scene", "Result": ".resul
          "Medium": ".medium", "DryingModel": ".drying"}
 
 
-def _package_version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("netmodel")
-    except PackageNotFoundError:  # a source tree that was never installed
-        return "0+unknown"
-
-
 def __getattr__(name):
-    if name == "__version__":  # looked up on first use: ``python -m netmodel`` starts light
-        globals()["__version__"] = value = _package_version()
-        return value
+    if name == "__version__":  # read on first use (netmodel/_version.py)
+        from ._version import __version__
+
+        globals()["__version__"] = __version__
+        return __version__
     if name in _LAZY:
         return getattr(import_module(_LAZY[name], __name__), name)
     raise AttributeError(f"module 'netmodel' has no attribute {name!r}")
