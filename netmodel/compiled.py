@@ -45,6 +45,18 @@ if _chains is None:
         _chains = None
 
 
+def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_entries,
+                diag_throat, diag_other, air, bl_diagonal, column_first, order):
+    """The kept vapour factor's stored entries from :mod:`netmodel._events`, with the
+    arguments and result of :func:`netmodel.kernels.kept_values` (``air``: bool per
+    unknown)."""
+    out = np.empty(stored_entries.size)
+    _EVENTS.kept_values(radius, prefactor_pi, length, bl_values, entry_source,
+                        stored_entries, diag_throat, diag_other, air.view(np.uint8),
+                        bl_diagonal, column_first, order, out)
+    return out
+
+
 class ChainKernels:
     """:mod:`netmodel.kernels`' functions, compiled without numba: the same arguments, the
     same results bit for bit (tests/mechanics/test_chain_kernels.py). A function this
@@ -69,15 +81,7 @@ class ChainKernels:
                                  alive.view(np.uint8), pore_volume, np.pi / 6.0, out)
         return out
 
-    @staticmethod
-    def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_entries,
-                    diag_throat, diag_other, air, bl_diagonal, column_first, order):
-        """The kept vapour factor's stored entries, as :func:`netmodel.kernels.kept_values`."""
-        out = np.empty(stored_entries.size)
-        _EVENTS.kept_values(radius, prefactor_pi, length, bl_values, entry_source,
-                           stored_entries, diag_throat, diag_other, air.view(np.uint8),
-                           bl_diagonal, column_first, order, out)
-        return out
+    kept_values = staticmethod(kept_values)
 
     def __getattr__(self, name: str):
         if name.startswith("__"):
@@ -97,4 +101,4 @@ def kernels_name(kernels) -> str:
 _EVENTS = events
 chains = ChainKernels(_chains) if _chains is not None and events is not None else None
 
-__all__ = ["chains", "events", "ChainKernels", "kernels_name"]
+__all__ = ["chains", "events", "ChainKernels", "kept_values", "kernels_name"]

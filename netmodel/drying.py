@@ -296,6 +296,13 @@ class ProgressObserver:
         self.callback(model.state.events, record.saturation, record.time_nd, fraction)
 
 
+def _four_neighbours(p: int, ny: int, nx: int):
+    """The 4 throat neighbours of flat pore ``p`` of an ny x nx lattice, each as (flat
+    index, inside the lattice); an outside one's index is meaningless."""
+    j, i = divmod(p, nx)
+    return ((p - nx, j > 0), (p + nx, j < ny - 1), (p - 1, i > 0), (p + 1, i < nx - 1))
+
+
 def front_depth(liquid: np.ndarray) -> np.ndarray:
     """Per column, the deepest air pore connected to the open face through air (-1: none)."""
     ny, nx = liquid.shape
@@ -305,9 +312,7 @@ def front_depth(liquid: np.ndarray) -> np.ndarray:
     connected[queue] = True
     while queue:  # flood the air through the throats (4-neighbours)
         p = queue.popleft()
-        j, i = divmod(p, nx)
-        for q, inside in ((p - nx, j > 0), (p + nx, j < ny - 1), (p - 1, i > 0),
-                          (p + 1, i < nx - 1)):
+        for q, inside in _four_neighbours(p, ny, nx):
             if inside and air[q] and not connected[q]:
                 connected[q] = True
                 queue.append(q)
@@ -644,9 +649,7 @@ class DryingModel:
                         break
                     continue
                 p = queue.popleft()
-                j, i = divmod(p, nx)
-                for q, inside in ((p - nx, j > 0), (p + nx, j < ny - 1), (p - 1, i > 0),
-                                  (p + 1, i < nx - 1)):
+                for q, inside in _four_neighbours(p, ny, nx):
                     if inside and flat[q] == c:
                         flat[q] = -2 - k
                         queue.append(q)

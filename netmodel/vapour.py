@@ -677,19 +677,15 @@ class IncrementalVapour:
         meniscus (l = a).
         """
         kept = self._kept
-        if self.kernels is not None:  # the same numbers, one compiled pass
-            return self.kernels.kept_values(
-                radius, self.prefactor * np.pi, 2.0 * self.network.a, self._bl[2],
-                self._entry_source, kept.stored_entries(), self._diag_throat,
-                self._diag_other, air, self._bl_diagonal, kept.indptr()[:-1], kept.order)
-        fast = compiled.events
-        if fast is not None:  # the same numbers as the kernel above, compiled
-            data = np.empty(kept.stored_entries().size)
-            fast.kept_values(radius, self.prefactor * np.pi, 2.0 * self.network.a,
-                             self._bl[2], self._entry_source, kept.stored_entries(),
-                             self._diag_throat, self._diag_other, air.view(np.uint8),
-                             self._bl_diagonal, kept.indptr()[:-1], kept.order, data)
-            return data
+        # the same numbers in one compiled pass: the deformable run's kernels, else
+        # netmodel._events (where built)
+        compute = self.kernels.kept_values if self.kernels is not None else \
+            compiled.kept_values if compiled.events is not None else None
+        if compute is not None:
+            return compute(radius, self.prefactor * np.pi, 2.0 * self.network.a, self._bl[2],
+                           self._entry_source, kept.stored_entries(), self._diag_throat,
+                           self._diag_other, air, self._bl_diagonal, kept.indptr()[:-1],
+                           kept.order)
         g = self._link_conductance(radius)
         sources = np.concatenate([-g, self._bl[2], [0.0]])
         data = sources.take(self._entry_source.take(kept.stored_entries()))
