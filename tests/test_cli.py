@@ -216,6 +216,41 @@ def test_a_failing_run_keeps_its_work(tmp_path, monkeypatch):
     assert sorted(os.listdir(tmp_path)) == ["r.h5"]
 
 
+_LAZY_PROBE = """
+import sys
+from netmodel._startup import defer_unused_imports
+print(defer_unused_imports())
+import scipy.sparse  # noqa: F401  (its import probes numpy's submodules)
+print('numpy.f2py.crackfortran' in sys.modules, 'unittest' in sys.modules)
+import numpy
+numpy.testing.assert_allclose(1.0, 1.0)  # the modules still work where used
+from numpy.f2py import crackfortran  # noqa: F401
+print(numpy.polynomial.Polynomial([1.0, 2.0])(3.0), 'unittest' in sys.modules)
+print(defer_unused_imports())  # loaded now: left alone
+"""
+
+
+def test_numpy_modules_no_run_uses_are_loaded_only_where_used():
+    out = subprocess.run([sys.executable, "-c", _LAZY_PROBE], capture_output=True, text=True,
+                         check=True).stdout.splitlines()
+    assert out == ["['numpy.f2py', 'numpy.testing', 'numpy.polynomial']", "False False",
+                   "7.0 True", "[]"]
+
+
+def test_the_command_line_does_not_load_numpys_fortran_wrapper_generator(tmp_path):
+    """python -m netmodel run: SciPy's import no longer runs numpy.f2py (~0.15 s a
+    process); -X importtime lists every module the process imported."""
+    done = subprocess.run([sys.executable, "-X", "importtime", "-m", "netmodel", "run", "-q",
+                           "--out", str(tmp_path / "r.h5"), *SMALL],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    imported = {line.rsplit("|", 1)[-1].strip() for line in done.stderr.splitlines()
+                if line.startswith("import time:")}
+    assert "scipy.sparse" in imported and "h5py" in imported
+    assert not imported & {"numpy.f2py.crackfortran", "numpy.testing._private.utils",
+                           "unittest"}
+
+
 _BLAS_THREADS = """
 import runpy, sys
 sys.argv = ["netmodel", "--version"]
