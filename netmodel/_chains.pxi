@@ -242,12 +242,60 @@ def cluster_curvature(const double[::1] deficit, const int64_t[::1] owner,
     """:func:`netmodel.kernels.cluster_curvature`: C (1/m) per cluster id, the safeguarded
     Newton iteration in theta (C = C* sin theta) cluster by cluster, each cluster's sums
     over its menisci in meniscus order."""
+    out_array = np.zeros(rmax.shape[0])
+    _curvatures(deficit, owner, radius, radius4, rmax, guess, rtol, max_iter, out_array)
+    return out_array
+
+
+def cluster_pressures(const double[::1] deficit, const int64_t[::1] owner,
+                      const double[::1] radius, const double[::1] radius4,
+                      const int64_t[::1] n_pores, const uint8_t[::1] alive,
+                      const double[::1] guess, double rtol, long max_iter,
+                      const int64_t[::1] cluster, double minus_gamma):
+    """The engine's stage (iv) in one call (:meth:`netmodel.drying.DryingModel.pressures`
+    with the compiled kernels): returns (C (1/m) per cluster id, the pore gauge pressures
+    (Pa) per pore of ``cluster``).
+
+    The same numbers as its NumPy composition: the largest meniscus radius per cluster
+    (``np.maximum.at``), single-pore clusters left out of the solve (zero deficit) and
+    pinned at 2 / r_max, :func:`cluster_curvature` for the others, dead ids 0, and
+    ``minus_gamma`` C of its cluster in every liquid pore (``cluster`` >= 0), 0 in air."""
+    cdef Py_ssize_t n = guess.shape[0], m = owner.shape[0], k, c, p
+    rmax_array = np.zeros(n)
+    solve_array = np.empty(n)
+    out_array = np.zeros(n)
+    pressure_array = np.empty(cluster.shape[0])
+    cdef double[::1] rmax = rmax_array, solve = solve_array, out = out_array
+    cdef double[::1] pressure = pressure_array
+    cdef double r
+    cdef int64_t owner_id
+    for k in range(m):
+        r = radius[k]
+        owner_id = owner[k]
+        if r > rmax[owner_id] or r != r:  # np.maximum: a nan stays
+            rmax[owner_id] = r
+    for c in range(n):  # a single pore's curvature is pinned below: no solve for it
+        solve[c] = 0.0 if (n_pores[c] == 1 and rmax[c] > 0.0) else deficit[c]
+    _curvatures(solve, owner, radius, radius4, rmax, guess, rtol, max_iter, out_array)
+    for c in range(n):
+        if not alive[c]:
+            out[c] = 0.0
+        elif n_pores[c] == 1 and rmax[c] > 0.0:
+            out[c] = 2.0 / rmax[c]
+    for p in range(cluster.shape[0]):
+        pressure[p] = minus_gamma * out[cluster[p]] if cluster[p] >= 0 else 0.0
+    return out_array, pressure_array
+
+
+cdef void _curvatures(const double[::1] deficit, const int64_t[::1] owner,
+                      const double[::1] radius, const double[::1] radius4,
+                      const double[::1] rmax, const double[::1] guess, double rtol,
+                      long max_iter, double[::1] out):
+    """cluster_curvature's iteration into ``out`` (zeros on entry)."""
     cdef Py_ssize_t n = rmax.shape[0], m = owner.shape[0], k, c, j, it
     cdef int64_t[::1] start = np.zeros(n + 1, dtype=np.int64)
     cdef int64_t[::1] fill = np.empty(n, dtype=np.int64)
     cdef int64_t[::1] order = np.empty(m, dtype=np.int64)
-    out_array = np.zeros(n)
-    cdef double[::1] out = out_array
     cdef double half_pi = 0.5 * PI, c_hi, v_star, r4_sum, d, ci, g, tol, th, lo, hi
     cdef double v, dv, r, r4, x, s, one_s, shape, f, df, step
     for k in range(m):
@@ -315,4 +363,3 @@ def cluster_curvature(const double[::1] deficit, const int64_t[::1] owner,
             th = step
             ci = c_hi * sin(th)
         out[c] = ci
-    return out_array

@@ -71,6 +71,9 @@ class ChainKernels:
         for function in ("chain_loads", "paper_steps", "chain_state", "publish",
                          "eq7_update_throats", "cluster_curvature"):
             setattr(self, function, getattr(module, function))
+        #: this module's own: the engine's stage (iv), curvatures and pressures in one call
+        #: (the numba kernels have no such function; the engine composes it there)
+        self.cluster_pressures = module.cluster_pressures
 
     @staticmethod
     def critical_deficits(owner, radius, radius4, n_pores, alive, pore_volume):

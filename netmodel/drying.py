@@ -769,7 +769,21 @@ class DryingModel:
 
     def pressures(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:
         """Stage (iv): gauge pressure of every pore (Pa, (ny, nx)): -gamma C_c in liquid, 0 in air."""
-        return self.pressures_of(self.curvatures(m, owner))
+        fused = getattr(self.kernels, "cluster_pressures", None)
+        if fused is None:
+            return self.pressures_of(self.curvatures(m, owner))
+        # the compiled module: curvatures_of and pressures_of in one call, the same numbers
+        s = self.state
+        if m is None:
+            m, owner = self.pattern()
+        guess = s.curvature_guess
+        if len(guess) < s.n_ids:
+            guess = np.concatenate([guess, np.zeros(s.n_ids - len(guess))])
+        s.curvature_guess, pressure = fused(
+            s.deficit, owner, m.radius, m.radius ** 4, s.n_pores, s.alive.view(np.uint8),
+            guess, CURVATURE_RTOL, CURVATURE_MAX_ITERATIONS, s.cluster.reshape(-1),
+            -self.surface_tension)
+        return pressure.reshape(s.cluster.shape)
 
     def pressures_of(self, curvature: np.ndarray) -> np.ndarray:
         """Gauge pressure of every pore (Pa, (ny, nx)) for cluster curvatures ``curvature``

@@ -173,6 +173,38 @@ def test_curvatures_and_critical_deficits_are_numbas_bit_for_bit(build):
          kernels.critical_deficits(owner, radius, radius4, n_pores, alive, 1e-19))
 
 
+@pytest.mark.parametrize("build", BUILDS, ids=BUILD_IDS)
+def test_cluster_pressures_is_the_engines_composition_bit_for_bit(build):
+    """Stage (iv) in one call: the engine's NumPy steps around numba's curvature solve
+    (largest radius per cluster, single-pore clusters pinned at 2 / r_max, dead ids 0,
+    -gamma C per liquid pore, 0 in air)."""
+    rng = np.random.default_rng(SEED + 4)
+    n_ids, menisci, shape = 25, 300, (12, 10)
+    owner = rng.integers(0, n_ids, menisci).astype(np.int64)
+    radius = 0.4 * A * rng.uniform(0.3, 1.7, menisci)
+    owner[owner == 7] = 8  # id 7 has no meniscus (r_max 0)
+    n_pores = rng.integers(1, 4, n_ids).astype(np.int64)   # about a third single pores
+    alive = rng.random(n_ids) < 0.8
+    vstar = kernels.critical_deficits(owner, radius, radius ** 4, n_pores, alive, 1e-19)
+    deficit = vstar * rng.uniform(-0.1, 1.2, n_ids)
+    guess = np.where(rng.random(n_ids) < 0.5, 0.0, 1.0 / A)
+    cluster = rng.integers(-1, n_ids, shape).astype(np.int64)  # -1: air
+    gamma = 0.072
+    rmax = np.zeros(n_ids)
+    np.maximum.at(rmax, owner, radius)
+    single = (n_pores == 1) & (rmax > 0)
+    c = kernels.cluster_curvature(np.where(single, 0.0, deficit), owner, radius, radius ** 4,
+                                  rmax, guess, 1e-13, 100)
+    c = np.where(alive, np.where(single, 2.0 / np.where(rmax > 0, rmax, 1.0), c), 0.0)
+    pressure = np.append(-gamma * c, 0.0)[cluster]
+    assert single.any() and (~alive).any() and (cluster < 0).any()
+    got_c, got_p = build.cluster_pressures(deficit, owner, radius, radius ** 4, n_pores,
+                                           alive.view(np.uint8), guess, 1e-13, 100,
+                                           cluster.reshape(-1), -gamma)
+    same(got_c, c)
+    same(got_p.reshape(shape), pressure)
+
+
 def _datasets(path):
     import h5py
 
