@@ -381,3 +381,108 @@ def put_in_front(const int64_t[::1] nodes, const int64_t[::1] lattice_indptr,
             entry[start + i] = col_entry[i]
         column_start[first] = start
     return first, start
+
+
+def tolerance_radii(const double[::1] actual, const double[::1] base,
+                    const double[::1] current, double tolerance, double[::1] effective,
+                    int64_t[::1] changed):
+    """IncrementalVapour.set_radii's radii under a radius tolerance: ``effective`` = the
+    ``actual`` radius where it moved from ``base`` by more than ``tolerance`` of it
+    (|actual - base| > tolerance base), ``base`` elsewhere; ``changed`` gets the throats
+    whose effective radius differs from ``current``, in increasing order. Returns their
+    number."""
+    cdef Py_ssize_t t, n = 0
+    cdef double value, difference
+    for t in range(actual.shape[0]):
+        difference = actual[t] - base[t]
+        if difference < 0.0:
+            difference = -difference
+        value = actual[t] if difference > tolerance * base[t] else base[t]
+        effective[t] = value
+        if value != current[t]:
+            changed[n] = t
+            n += 1
+    return n
+
+
+cdef Py_ssize_t _throat_entries(const int64_t[::1] throats, const int64_t[::1] t_u,
+                                const int64_t[::1] t_w, const double[::1] radius,
+                                const uint8_t[::1] air, double scale, double two_a,
+                                double sign, int64_t[::1] rows, int64_t[::1] cols,
+                                double[::1] values, Py_ssize_t n):
+    """_contributions(throats, air, radius) times ``sign``, written from place ``n``:
+    the air-air links' (u, u, g), then (w, w, g), (u, w, -g), (w, u, -g) blocks, then the
+    menisci's (u, u, 2 g) with the air on the u side and (w, w, 2 g) on the w side."""
+    cdef Py_ssize_t j, t, u, w, kind
+    cdef double g
+    for kind in range(6):
+        for j in range(throats.shape[0]):
+            t = throats[j]
+            u, w = t_u[t], t_w[t]
+            if kind < 4:
+                if not (air[u] and air[w]):
+                    continue
+            elif kind == 4:
+                if not (air[u] and not air[w]):
+                    continue
+            elif not (air[w] and not air[u]):
+                continue
+            g = scale * (radius[t] * radius[t]) / two_a
+            if kind == 0:
+                rows[n], cols[n], values[n] = u, u, sign * g
+            elif kind == 1:
+                rows[n], cols[n], values[n] = w, w, sign * g
+            elif kind == 2:
+                rows[n], cols[n], values[n] = u, w, sign * -g
+            elif kind == 3:
+                rows[n], cols[n], values[n] = w, u, sign * -g
+            elif kind == 4:
+                rows[n], cols[n], values[n] = u, u, sign * (2 * g)
+            else:
+                rows[n], cols[n], values[n] = w, w, sign * (2 * g)
+            n += 1
+    return n
+
+
+def radius_change(const int64_t[::1] throats, const int64_t[::1] t_u, const int64_t[::1] t_w,
+                  const double[::1] radius, const double[::1] radius_before,
+                  const uint8_t[::1] air, double scale, double two_a, int64_t[::1] rows,
+                  int64_t[::1] cols, double[::1] values):
+    """IncrementalVapour._record_change's entries (the change of A on ``throats`` from
+    ``radius_before`` to ``radius``, m, with occupancy ``air``): _contributions with the
+    new radii, then with the old ones negated, in its order (each conductance g = scale
+    r^2 / two_a as _link_conductance computes it), into ``rows``, ``cols``, ``values``
+    (room for 8 entries a throat). Returns the number of entries."""
+    cdef Py_ssize_t n
+    if min(rows.shape[0], cols.shape[0], values.shape[0]) < 8 * throats.shape[0]:
+        raise ValueError("radius_change needs room for 8 entries a throat")
+    n = _throat_entries(throats, t_u, t_w, radius, air, scale, two_a, 1.0, rows, cols,
+                        values, 0)
+    return _throat_entries(throats, t_u, t_w, radius_before, air, scale, two_a, -1.0, rows,
+                           cols, values, n)
+
+
+def air_ends(const int64_t[::1] throats, const int64_t[::1] t_u, const int64_t[::1] t_w,
+             const uint8_t[::1] air, uint8_t[::1] mark, int64_t[::1] out):
+    """The ends of ``throats`` that are air, each once, into ``out`` (room for two a
+    throat) in increasing order (np.unique of them); ``mark`` (one per node, all 0) is
+    used and left all 0. Returns their number."""
+    cdef Py_ssize_t j, i, node, n = 0, end
+    cdef int64_t key
+    for j in range(throats.shape[0]):
+        for end in range(2):
+            node = t_u[throats[j]] if end == 0 else t_w[throats[j]]
+            if air[node] and not mark[node]:
+                mark[node] = 1
+                out[n] = node
+                n += 1
+    for j in range(n):
+        mark[out[j]] = 0
+    for j in range(1, n):  # insertion sort: a few to a few hundred ends
+        key = out[j]
+        i = j - 1
+        while i >= 0 and out[i] > key:
+            out[i + 1] = out[i]
+            i -= 1
+        out[i + 1] = key
+    return n

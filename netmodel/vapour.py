@@ -483,6 +483,10 @@ class IncrementalVapour:
         self._radii_renew = False
         self._emptied: list[int] | None = None
         self._others = np.empty(4, dtype=np.int64)  #: an emptied pore's air neighbours
+        #: set_radii's scratch with the compiled loops: the changed throats, and a mark per
+        #: unknown (all 0 between calls) for their air ends
+        self._changed_buffer = np.empty(self.t_u.size, dtype=np.int64)
+        self._mark = np.zeros(n, dtype=np.uint8)
         self._set_base(liquid, np.concatenate([r_v.ravel(), r_h.ravel()]))
 
     # ------------------------------------------------------------------ base
@@ -917,6 +921,16 @@ class IncrementalVapour:
     def _record_change(self, throats, radius_before) -> None:
         """Queue the change of A on ``throats`` (their entries now minus their entries for
         ``radius_before``), to be added to D at the next evaluation (see :meth:`psi`)."""
+        fast = compiled.events
+        if fast is not None:  # the same entries in the same order, compiled
+            size = 8 * throats.size
+            rows, cols = np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64)
+            values = np.empty(size)
+            n = fast.radius_change(throats, self.t_u, self.t_w, self.radius, radius_before,
+                                   self.air.view(np.uint8), self.prefactor * np.pi,
+                                   2.0 * self.network.a, rows, cols, values)
+            self._changes.append((rows[:n], cols[:n], values[:n]))
+            return
         r1, c1, v1 = self._contributions(throats, self.air, self.radius)
         r0, c0, v0 = self._contributions(throats, self.air, radius_before)
         self._changes.append((np.concatenate([r1, r0]), np.concatenate([c1, c0]),
@@ -935,15 +949,29 @@ class IncrementalVapour:
             self._stale = True
             self._radii_renew = True
             return
-        moved = np.abs(self.actual_radius - self.base_radius) \
-            > self.radius_tolerance * self.base_radius
-        effective = np.where(moved, self.actual_radius, self.base_radius)
-        changed = np.flatnonzero(effective != self.radius)
+        fast = compiled.events
+        if fast is not None:  # the same radii, throats, ends and entries in one pass each
+            effective = np.empty_like(self.actual_radius)
+            changed = self._changed_buffer
+            changed = changed[:fast.tolerance_radii(self.actual_radius, self.base_radius,
+                                                    self.radius, self.radius_tolerance,
+                                                    effective, changed)]
+        else:
+            moved = np.abs(self.actual_radius - self.base_radius) \
+                > self.radius_tolerance * self.base_radius
+            effective = np.where(moved, self.actual_radius, self.base_radius)
+            changed = np.flatnonzero(effective != self.radius)
         previous, self.radius = self.radius, effective
         if changed.size == 0 or self._stale:
             return
-        ends = np.concatenate([self.t_u[changed], self.t_w[changed]])
-        ends = np.unique(ends[self.air[ends]])
+        air = self.air
+        if fast is not None:
+            ends = np.empty(2 * changed.size, dtype=np.int64)
+            ends = ends[:fast.air_ends(changed, self.t_u, self.t_w, air.view(np.uint8),
+                                       self._mark, ends)]
+        else:
+            ends = np.concatenate([self.t_u[changed], self.t_w[changed]])
+            ends = np.unique(ends[air[ends]])
         if self._due(len(ends)):
             self._stale = True
             return

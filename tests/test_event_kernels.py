@@ -134,3 +134,68 @@ def test_runs_with_and_without_the_compiled_loops_are_identical(monkeypatch, set
         np.testing.assert_array_equal(fast_run.series[name], plain.series[name], err_msg=name)
     np.testing.assert_array_equal(fast_run.final["cluster"], plain.final["cluster"])
     np.testing.assert_array_equal(fast_run.final["liquid"], plain.final["liquid"])
+
+
+def _vapour_rules(n_nodes, n_throats, rng, a=1e-4, prefactor=3.7e-10):
+    """An IncrementalVapour's throat rules (_contributions) on a random graph (no solver)."""
+    from types import SimpleNamespace
+
+    from netmodel.vapour import IncrementalVapour
+
+    rules = SimpleNamespace(t_u=rng.integers(0, n_nodes, n_throats),
+                            t_w=rng.integers(0, n_nodes, n_throats), prefactor=prefactor,
+                            network=SimpleNamespace(a=a))
+    for name in ("_throat_terms", "_link_conductance", "_contributions"):
+        method = getattr(IncrementalVapour, name)
+        setattr(rules, name, lambda *args, _m=method: _m(rules, *args))
+    return rules
+
+
+def test_radius_tolerance_loops_equal_set_radiis_numpy_rules_bit_for_bit():
+    """set_radii under a radius tolerance, compiled: the effective radii and the throats
+    that changed (moved past the tolerance, back inside it, a nan, exactly at it), their
+    air ends once each in increasing order (np.unique), and the change of A on them
+    (_record_change: _contributions with the new radii, then minus with the old ones) in
+    the same order, so that D sums the same terms."""
+    rng = np.random.default_rng(11)
+    n_nodes, n_throats, tolerance = 300, 1000, 2.0 ** -9  # a power of 2: exact steps
+    rules = _vapour_rules(n_nodes, n_throats, rng)
+    base = 1e-5 * rng.uniform(0.5, 1.5, n_throats)
+    step = tolerance * rng.choice([0.0, 0.5, 1.0, 1.5, -2.0], n_throats)
+    actual = base * (1 + step)
+    actual[:5] = np.nan
+    base[5:10], actual[5:10] = 2.0 ** -17, 2.0 ** -17 * (1 + tolerance)  # exactly at it
+    current = np.where(rng.random(n_throats) < 0.5, base, actual)
+    air = rng.random(n_nodes) < 0.6
+    effective = np.empty(n_throats)
+    changed = np.empty(n_throats, dtype=np.int64)
+    changed = changed[:fast.tolerance_radii(actual, base, current, tolerance, effective,
+                                            changed)]
+    moved = np.abs(actual - base) > tolerance * base
+    want = np.where(moved, actual, base)
+    np.testing.assert_array_equal(effective, want)
+    np.testing.assert_array_equal(changed, np.flatnonzero(want != current))
+    assert 0 < changed.size < n_throats and moved.any() and (~moved).any()
+    assert np.abs(actual - base)[5] == tolerance * base[5] and not moved[5]
+
+    mark = np.zeros(n_nodes, dtype=np.uint8)
+    ends = np.empty(2 * changed.size, dtype=np.int64)
+    ends = ends[:fast.air_ends(changed, rules.t_u, rules.t_w, air.view(np.uint8), mark,
+                               ends)]
+    every = np.concatenate([rules.t_u[changed], rules.t_w[changed]])
+    np.testing.assert_array_equal(ends, np.unique(every[air[every]]))
+    assert not mark.any() and ends.size < every.size  # shared ends listed once
+
+    size = 8 * changed.size
+    rows, cols = np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64)
+    values = np.empty(size)
+    n = fast.radius_change(changed, rules.t_u, rules.t_w, effective, current,
+                           air.view(np.uint8), rules.prefactor * np.pi,
+                           2.0 * rules.network.a, rows, cols, values)
+    r1, c1, v1 = rules._contributions(changed, air, effective)
+    r0, c0, v0 = rules._contributions(changed, air, current)
+    np.testing.assert_array_equal(rows[:n], np.concatenate([r1, r0]))
+    np.testing.assert_array_equal(cols[:n], np.concatenate([c1, c0]))
+    np.testing.assert_array_equal(values[:n], np.concatenate([v1, -v0]))
+    au, aw = air[rules.t_u][changed], air[rules.t_w][changed]
+    assert (au & aw).any() and (au & ~aw).any() and (~au & aw).any() and (~au & ~aw).any()
