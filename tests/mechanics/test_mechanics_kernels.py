@@ -399,8 +399,13 @@ def test_cube_root_from_a_start_is_np_cbrt_to_rounding_or_np_cbrt_itself():
     """The chain solve's cube roots: from starts up to 1e-2 off, two Halley steps land
     within 4 ulp of np.cbrt (the error left, (2/3) e^3 per step, is below 1e-18 once a
     correction is within 1e-6, so what remains is the rounding of the step's few
-    operations, about 3 ulp; np.cbrt is correctly rounded); from starts 3e-2 off, two steps
-    leave ~2e-5 and the kernel falls back to np.cbrt exactly; no start (<= 0) is np.cbrt."""
+    operations, about 3 ulp); from starts 3e-2 off, two steps leave ~2e-5 and the kernel
+    falls back to np.cbrt exactly as numba computes it; no start (<= 0) is that np.cbrt.
+
+    numba's np.cbrt is the C library's cbrt (math.cbrt); NumPy's is the same function
+    except where NumPy dispatches its own SIMD cube root (AVX-512 machines, this one
+    included), which differs from it by 1-3 ulp in about half the cases: the fallback is
+    compared with numba's own np.cbrt."""
     from numba import njit
 
     cube_root = kernels._cube_root
@@ -412,6 +417,13 @@ def test_cube_root_from_a_start_is_np_cbrt_to_rounding_or_np_cbrt_itself():
             out[k] = cube_root(y[k], start[k])
         return out
 
+    @njit(cache=False)
+    def library_roots(y):
+        out = np.empty(y.size)
+        for k in range(y.size):
+            out[k] = np.cbrt(y[k])
+        return out
+
     rng = np.random.default_rng(SEED)
     y = 10.0 ** rng.uniform(-30.0, 5.0, 200_000)
     exact = np.cbrt(y)
@@ -419,5 +431,6 @@ def test_cube_root_from_a_start_is_np_cbrt_to_rounding_or_np_cbrt_itself():
         start = exact * (1.0 + off * rng.uniform(-1.0, 1.0, y.size))
         assert np.max(np.abs(roots(y, start) - exact) / np.spacing(exact)) <= 4.0
     far = exact * (1.0 + 3e-2 * rng.choice([-1.0, 1.0], y.size))
-    np.testing.assert_array_equal(roots(y, far), exact)
-    np.testing.assert_array_equal(roots(y, np.zeros(y.size)), exact)
+    fallback = library_roots(y)
+    np.testing.assert_array_equal(roots(y, far), fallback)
+    np.testing.assert_array_equal(roots(y, np.zeros(y.size)), fallback)
