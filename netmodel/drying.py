@@ -736,14 +736,21 @@ class DryingModel:
     def curvatures(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:
         """C_c (1/m) per cluster id; single-pore clusters pin at 2 / max r (spec §3)."""
         s = self.state
+        m, owner, guess = self._warm_start(m, owner)
+        c = self.curvatures_of(s.deficit, owner, m.radius, guess)
+        s.curvature_guess = c
+        return c
+
+    def _warm_start(self, m: Menisci | None, owner: np.ndarray | None):
+        """(menisci, owners, guess): the current pattern's menisci where ``m`` is None, and
+        the curvature Newton warm start (the last curvatures, 0 for newer ids; 1/m)."""
+        s = self.state
         if m is None:
             m, owner = self.pattern()
         guess = s.curvature_guess
         if len(guess) < s.n_ids:
             guess = np.concatenate([guess, np.zeros(s.n_ids - len(guess))])
-        c = self.curvatures_of(s.deficit, owner, m.radius, guess)
-        s.curvature_guess = c
-        return c
+        return m, owner, guess
 
     def curvatures_of(self, deficit: np.ndarray, owner: np.ndarray, radius: np.ndarray,
                       guess: np.ndarray | None = None) -> np.ndarray:
@@ -774,11 +781,7 @@ class DryingModel:
             return self.pressures_of(self.curvatures(m, owner))
         # the compiled module: curvatures_of and pressures_of in one call, the same numbers
         s = self.state
-        if m is None:
-            m, owner = self.pattern()
-        guess = s.curvature_guess
-        if len(guess) < s.n_ids:
-            guess = np.concatenate([guess, np.zeros(s.n_ids - len(guess))])
+        m, owner, guess = self._warm_start(m, owner)
         s.curvature_guess, pressure = fused(
             s.deficit, owner, m.radius, m.radius ** 4, s.n_pores, s.alive.view(np.uint8),
             guess, CURVATURE_RTOL, CURVATURE_MAX_ITERATIONS, s.cluster.reshape(-1),
