@@ -2,15 +2,15 @@
 # x86-64 baseline and with AVX2; netmodel.compiled loads the second where the CPU has it).
 """Compiled per-event arithmetic of the ``paper`` model (optional; built by ``pip install``).
 
-The same loops as the numba kernels of :mod:`netmodel.kernels` that a ``paper`` run calls
-at every event (the chain loads, the Taylor steps, the chain state, the published state,
-the Eq. 7 aperture rule and the cluster curvatures), written operation by operation in the
-same order, so that they give the numba kernels' numbers bit for bit (tested): the module
-is built with ``-ffp-contract=off`` (no fused multiply-adds, as numba does not fuse
-without ``fastmath``), and sqrt, sin, cos and asin come from the C library, as numba's do.
-A run that uses them does not load numba (its import and the loading of its cached
-kernels take ~0.6 s a process); numba is still loaded where a chain needs the exact
-fallback (:func:`netmodel.kernels.chain_exact`), which this module does not hold.
+The same loops as the numba kernels of :mod:`netmodel.kernels` that a ``paper`` or
+``chain_exact`` run calls at every event (the chain loads, the Taylor steps, the exact
+chain solves of ``chain_exact`` and of ``paper``'s fallback, the chain state, the
+published state, the Eq. 7 aperture rule and the cluster curvatures), written operation by
+operation in the same order, so that they give the numba kernels' numbers bit for bit
+(tested): the module is built with ``-ffp-contract=off`` (no fused multiply-adds, as numba
+does not fuse without ``fastmath``), and sqrt, cbrt, pow, sin, cos and asin come from the
+C library, as numba's do. A run that uses them does not load numba (its import and the
+loading of its cached kernels take ~0.6 s a process).
 
 ``min`` and ``max`` follow Python's rule as numba does (``max(a, b)`` is ``b`` only where
 ``b > a``), so a nan stays where it stays there.
@@ -18,7 +18,7 @@ fallback (:func:`netmodel.kernels.chain_exact`), which this module does not hold
 
 import numpy as np
 
-from libc.math cimport asin, cos, fabs, isfinite, sin, sqrt
+from libc.math cimport asin, cbrt, cos, fabs, isfinite, pow, sin, sqrt
 from libc.stdint cimport int64_t, uint8_t
 
 cdef double PI = np.pi
@@ -363,3 +363,207 @@ cdef void _curvatures(const double[::1] deficit, const int64_t[::1] owner,
             th = step
             ci = c_hi * sin(th)
         out[c] = ci
+
+
+# ------------------------------------------------------------------ exact chain solves
+#: :data:`netmodel.kernels.HALLEY_STEPS`
+cdef int HALLEY_STEPS = 2
+
+
+cdef inline double _cube_root(double y, double start) noexcept nogil:
+    """:func:`netmodel.kernels._cube_root`: Halley steps from ``start`` where they reach
+    the root to rounding within HALLEY_STEPS, else the C library's cbrt (numba's
+    np.cbrt)."""
+    cdef double q, q3, correction
+    cdef int k
+    if start > 0.0:
+        q = start
+        for k in range(HALLEY_STEPS):
+            q3 = q * q * q
+            correction = q * (y - q3) / (q3 + q3 + y)
+            q += correction
+            if fabs(correction) <= 1e-6 * q:
+                return q
+    return cbrt(y)
+
+
+cdef struct ChainOutcome:
+    double wall_force
+    bint open_chain
+    long iterations
+    bint converged
+
+
+cdef ChainOutcome _solve_chain(const double *cumulative, const double *start, bint use_start,
+                               double guess, bint use_guess, Py_ssize_t m, double inv_c,
+                               double force_h0, double target, double accept,
+                               double tolerance_tie, long max_iterations, double *overlap,
+                               double *compliance, uint8_t *tied, double *spread,
+                               double *q) noexcept:
+    """:func:`netmodel.kernels._solve_chain` (one chain, row pointers), operation by
+    operation."""
+    cdef ChainOutcome out
+    cdef double two_thirds_inv_c = 2.0 / 3.0 * inv_c
+    cdef double c_min = cumulative[0], total = 0.0, g0, q0, scale, leftover, lo, hi, x
+    cdef double g, inverse_sum, step, slope, x_new, qb
+    cdef Py_ssize_t b, n_tied
+    cdef long it
+    for b in range(1, m):
+        c_min = _min(c_min, cumulative[b])
+    for b in range(m):
+        spread[b] = cumulative[b] - c_min
+        total += spread[b]
+        compliance[b] = 0.0
+        tied[b] = False
+    if total >= m * force_h0:  # Jensen's bound allows an open bond: evaluate g(0)
+        g0 = 0.0
+        for b in range(m):
+            q0 = cbrt(spread[b] * inv_c)
+            q[b] = q0 * q0
+            g0 += q[b]
+        if g0 >= target:
+            scale = 0.0
+            for b in range(m):
+                scale = _max(scale, fabs(cumulative[b]))
+            scale += force_h0
+            leftover = target
+            n_tied = 0
+            for b in range(m):
+                tied[b] = spread[b] <= tolerance_tie * scale
+                if tied[b]:
+                    n_tied += 1
+                else:
+                    leftover -= q[b]
+            for b in range(m):
+                overlap[b] = leftover / n_tied if tied[b] else q[b]
+            out.wall_force, out.open_chain, out.iterations, out.converged = \
+                -c_min, True, 0, True
+            return out
+    lo, hi = 0.0, force_h0
+    if use_guess:
+        x = guess + c_min
+    else:
+        x = force_h0 - total / m
+    if not (x > 1e-6 * hi and x <= hi):
+        x = 0.5 * hi
+    for b in range(m):  # the cube roots' starts: the last solve's, or none
+        q[b] = sqrt(start[b]) if use_start and start[b] > 0.0 else 0.0
+    for it in range(1, max_iterations + 1):
+        g = 0.0
+        inverse_sum = 0.0
+        for b in range(m):
+            q[b] = _cube_root((x + spread[b]) * inv_c, q[b])
+            g += q[b] * q[b]
+            inverse_sum += 1.0 / q[b]
+        step = (target - g) / (two_thirds_inv_c * inverse_sum)
+        if fabs(step) <= accept * x:
+            for b in range(m):
+                slope = two_thirds_inv_c * (1.0 / q[b])
+                overlap[b] = q[b] * q[b] + slope * step
+                compliance[b] = slope
+            out.wall_force, out.open_chain, out.iterations, out.converged = \
+                (x + step) - c_min, False, it, True
+            return out
+        if g > target:
+            hi = x
+        else:
+            lo = x
+        x_new = x + step
+        x = x_new if (x_new > lo and x_new < hi) else 0.5 * (lo + hi)
+    # not converged: keep the last finite iterate, reported as such
+    for b in range(m):
+        qb = cbrt((x + spread[b]) * inv_c)
+        overlap[b] = qb * qb
+        compliance[b] = two_thirds_inv_c / qb
+    out.wall_force, out.open_chain, out.iterations, out.converged = \
+        x - c_min, False, max_iterations, False
+    return out
+
+
+cdef tuple _solve_chains(const uint8_t[::1] solve, const double[:, ::1] cumulative,
+                         const double[:, ::1] start, bint use_start, const double[::1] guess,
+                         bint use_guess, double h0, double coefficient, double tolerance,
+                         long max_iterations, double tie_tolerance, double[:, ::1] overlap,
+                         double[:, ::1] compliance, double[::1] wall_force,
+                         uint8_t[::1] open_chain, uint8_t[:, ::1] tied):
+    """:func:`netmodel.kernels._solve_chains`: every chain i with ``solve[i]``; returns
+    (iterations, max over them; converged, all of them)."""
+    cdef Py_ssize_t n = cumulative.shape[0], m = cumulative.shape[1], i
+    cdef double[::1] scratch = np.empty(2 * m + 2)
+    # _chain_constants
+    cdef double inv_c = 1.0 / coefficient, force_h0 = coefficient * pow(h0, 1.5)
+    cdef double target = m * h0, accept = 3.0 * sqrt(tolerance)
+    cdef long iterations = 0
+    cdef bint converged = True
+    cdef ChainOutcome outcome
+    for i in range(n):
+        if solve[i]:
+            outcome = _solve_chain(&cumulative[i, 0], &start[i, 0], use_start, guess[i],
+                                   use_guess, m, inv_c, force_h0, target, accept,
+                                   tie_tolerance, max_iterations, &overlap[i, 0],
+                                   &compliance[i, 0], &tied[i, 0], &scratch[0],
+                                   &scratch[m + 1])
+            wall_force[i] = outcome.wall_force
+            open_chain[i] = outcome.open_chain
+            iterations = outcome.iterations if outcome.iterations > iterations else iterations
+            converged = converged and outcome.converged
+    return iterations, bool(converged)
+
+
+def chain_exact(cumulative_array, double h0, double coefficient, guess_array,
+                bint use_guess, double tolerance, long max_iterations, double tie_tolerance):
+    """:func:`netmodel.kernels.chain_exact`: every chain's exact Hertz equilibrium under
+    its loads ``cumulative`` (n, m) N; returns (overlap (n, m) m, wall force (n,) N, bond
+    compliance (n, m) m/N, open chain (n,), tied bonds (n, m), iterations, converged)."""
+    cdef const double[:, ::1] cumulative = cumulative_array
+    cdef Py_ssize_t n = cumulative.shape[0], m = cumulative.shape[1]
+    overlap = np.empty((n, m))
+    compliance = np.empty((n, m))
+    wall_force = np.zeros(n)
+    open_chain = np.zeros(n, dtype=bool)
+    tied = np.empty((n, m), dtype=bool)
+    iterations, converged = _solve_chains(
+        np.ones(n, dtype=np.uint8), cumulative, cumulative, False,
+        np.ascontiguousarray(guess_array, dtype=np.float64), use_guess, h0, coefficient,
+        tolerance, max_iterations, tie_tolerance, overlap, compliance, wall_force,
+        open_chain.view(np.uint8), tied.view(np.uint8))
+    return overlap, wall_force, compliance, open_chain, tied, iterations, converged
+
+
+def chain_exact_step(const double[:, ::1] new, const double[:, ::1] old, overlap,
+                     compliance, wall_force, double h0, double coefficient, double tolerance,
+                     long max_iterations, double tie_tolerance):
+    """:func:`netmodel.kernels.chain_exact_step`: the chains whose loads changed solved
+    from the linear prediction of their wall force; returns (overlap, compliance, wall
+    force, changed (n,), iterations, converged), fresh arrays."""
+    cdef Py_ssize_t n = new.shape[0], m = new.shape[1], i, b
+    cdef const double[:, ::1] h = overlap
+    cdef const double[:, ::1] c = compliance
+    cdef const double[::1] f = wall_force
+    changed_array = np.zeros(n, dtype=bool)
+    cdef uint8_t[::1] changed = changed_array.view(np.uint8)
+    cdef double[::1] guess = np.empty(n)
+    cdef bint finite = True
+    cdef double total, weighted
+    for i in range(n):
+        for b in range(m):
+            if new[i, b] != old[i, b]:
+                changed[i] = True
+                break
+        if not changed[i]:
+            continue
+        total = 0.0
+        weighted = 0.0
+        for b in range(m):
+            total += c[i, b]
+            weighted += c[i, b] * (new[i, b] - old[i, b])
+        guess[i] = f[i] - weighted / total if total > 0.0 else f[i]
+        finite = finite and isfinite(guess[i])
+    out_overlap = np.array(overlap, dtype=np.float64, order="C")
+    out_compliance = np.array(compliance, dtype=np.float64, order="C")
+    out_wall = np.array(wall_force, dtype=np.float64)
+    iterations, converged = _solve_chains(
+        changed, new, h, True, guess, finite, h0, coefficient, tolerance, max_iterations,
+        tie_tolerance, out_overlap, out_compliance, out_wall, np.zeros(n, dtype=np.uint8),
+        np.empty((n, m), dtype=np.uint8))
+    return out_overlap, out_compliance, out_wall, changed_array, iterations, converged

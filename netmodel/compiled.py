@@ -59,9 +59,9 @@ def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_en
 
 class ChainKernels:
     """:mod:`netmodel.kernels`' functions, compiled without numba: the same arguments, the
-    same results bit for bit (tests/mechanics/test_chain_kernels.py). A function this
-    module lacks (the exact chain solves of ``chain_exact`` and of ``paper``'s fallback)
-    is numba's, which is then loaded at its first use."""
+    same results bit for bit (tests/mechanics/test_chain_kernels.py), the exact chain
+    solves of ``chain_exact`` and of ``paper``'s fallback included. A function this module
+    lacks is numba's, which is then loaded at its first use."""
 
     name = "compiled"
 
@@ -69,7 +69,8 @@ class ChainKernels:
         #: the build this object runs (netmodel._chains or netmodel._chains_avx2)
         self.module = module
         for function in ("chain_loads", "paper_steps", "chain_state", "publish",
-                         "eq7_update_throats", "cluster_curvature"):
+                         "eq7_update_throats", "cluster_curvature", "chain_exact",
+                         "chain_exact_step"):
             setattr(self, function, getattr(module, function))
         #: this module's own: the engine's stage (iv), curvatures and pressures in one call
         #: (the numba kernels have no such function; the engine composes it there)

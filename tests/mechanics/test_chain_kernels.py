@@ -205,6 +205,58 @@ def test_cluster_pressures_is_the_engines_composition_bit_for_bit(build):
     same(got_p.reshape(shape), pressure)
 
 
+def _exact_loads(rng, lat, n=120, m=12):
+    """Chain loads (N) for the exact solves: most chains closed, strong loads (open
+    chains) in the first 20, two tied weakest bonds in chain 0."""
+    f0 = lat.initial_contact_force
+    cumulative = rng.normal(0.0, 0.5, (n, m)) * f0
+    cumulative[:20] *= 8.0
+    cumulative[0, [3, 7]] = cumulative[0].min() - f0
+    return cumulative
+
+
+@pytest.mark.parametrize("build", BUILDS, ids=BUILD_IDS)
+def test_exact_chain_solves_are_numbas_bit_for_bit(build):
+    """chain_exact (with and without a wall-force guess, and stopped after 2 iterations:
+    not converged) and chain_exact_step (unchanged chains kept, the others from the linear
+    prediction and the last overlaps' cube roots; a nan prediction drops every guess):
+    every output the same bit for bit, including the open chains' tied bonds."""
+    assert build.chain_exact is build.module.chain_exact  # not numba's, through __getattr__
+    assert build.chain_exact_step is build.module.chain_exact_step
+    lat = make_lattice(12, 0.01)
+    rng = np.random.default_rng(SEED + 5)
+    f0, coefficient = lat.initial_contact_force, hertz_coefficient(lat.R, lat.E)
+    cumulative = _exact_loads(rng, lat)
+    guess = rng.normal(f0, 0.1 * f0, len(cumulative))
+    for use_guess, iterations in ((False, 60), (True, 60), (False, 2)):
+        got = build.chain_exact(cumulative, lat.h0, coefficient, guess, use_guess, 1e-14,
+                                iterations, 1e-12)
+        ref = kernels.chain_exact(cumulative, lat.h0, coefficient, guess, use_guess, 1e-14,
+                                  iterations, 1e-12)
+        for a, b in zip(got[:5], ref[:5]):
+            same(a, b)
+        assert (got[5], got[6]) == (ref[5], ref[6])
+        assert type(got[5]) is int and type(got[6]) is bool
+    assert ref[6] is False and ref[5] == 2  # the last call: not converged
+    overlap, wall, compliance, open_chain, tied, _, converged = kernels.chain_exact(
+        cumulative, lat.h0, coefficient, guess, False, 1e-14, 60, 1e-12)
+    assert converged and open_chain[0] and tied[0].sum() == 2 and 0 < open_chain.sum() < 120
+    new = cumulative + rng.normal(0.0, 1e-3, cumulative.shape) * f0
+    new[30] = cumulative[30]  # unchanged
+    new[40:60] += rng.normal(0.0, 0.3, (20, 12)) * f0  # far moves: Halley falls back to cbrt
+    for case in ("finite", "nan"):
+        if case == "nan":
+            wall = wall.copy()
+            wall[50] = np.nan
+        args = (new, cumulative, overlap, compliance, wall, lat.h0, coefficient, 1e-14, 60,
+                1e-12)
+        got, ref = build.chain_exact_step(*args), kernels.chain_exact_step(*args)
+        for a, b in zip(got[:4], ref[:4]):
+            same(a, b)
+        assert (got[4], got[5]) == (ref[4], ref[5]) and ref[5]
+        assert not ref[3][30] and ref[3].sum() == len(new) - 1
+
+
 def _datasets(path):
     import h5py
 
@@ -241,17 +293,21 @@ def test_a_drying_run_with_compiled_kernels_writes_numbas_file(scene_factory, tm
         assert np.asarray(a[name]).tobytes() == np.asarray(b[name]).tobytes(), name
 
 
-def test_auto_runs_the_compiled_kernels_without_loading_numba(tmp_path):
-    """A fresh process: a 64 x 64 `paper` run (auto) never imports numba while no chain
-    needs the exact fallback."""
+@pytest.mark.parametrize("model, eps0, fallbacks", [
+    ("paper", 0.05, False), ("paper", 0.002, True), ("chain_exact", 0.05, False)])
+def test_auto_runs_the_compiled_kernels_without_loading_numba(tmp_path, model, eps0,
+                                                              fallbacks):
+    """A fresh process: a 64 x 64 run (auto) never imports numba, with `paper` chains
+    falling back to the exact solve (a small eps0 opens contacts) or without, and with
+    `chain_exact`."""
     code = ("import sys, netmodel; r = netmodel.run(None, network__nx=64, network__ny=64, "
-            "boundary_layer__rows=8, mechanics__model='paper', stop__at='saturation', "
-            "stop__saturation=0.97); "
+            f"boundary_layer__rows=8, mechanics__model={model!r}, grains__eps0={eps0}, "
+            "stop__at='saturation', stop__saturation=0.97); "
             "print(r.timing['mechanics_kernels'], 'numba' in sys.modules, "
-            "int(r.series.mechanics_fallbacks.sum()))")
+            "int(r.series.mechanics_fallbacks.sum()) > 0)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
-    assert out == ["compiled", "False", "0"]
+    assert out == ["compiled", "False", str(fallbacks)]
 
 
 def test_compiled_is_refused_where_it_is_not_built(scene_factory, monkeypatch):
