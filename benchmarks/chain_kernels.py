@@ -3,8 +3,8 @@
     python benchmarks/chain_kernels.py [--n 100] [--kernels avx2 baseline numba]
                                        [--rounds 2] [--set KEY=VALUE ...]
 
-Runs the default scene at n x n pores with n BL rows, ``mechanics.model = paper``, to
-breakthrough, in this process, once per implementation per round (in turn, so that the
+Runs the default scene at n x n pores with n BL rows, ``mechanics.model = paper`` (or
+the model a ``--set mechanics.model=...`` names, e.g. chain_exact), to breakthrough, in this process, once per implementation per round (in turn, so that the
 machine's drift reaches each alike): ``avx2`` and ``baseline`` are the two builds of the
 compiled module (netmodel._chains_avx2, netmodel._chains, behind
 netmodel.compiled.ChainKernels), ``numba`` netmodel.kernels. Each kernel call is timed
@@ -27,8 +27,9 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-KERNELS = ("chain_loads", "paper_steps", "chain_state", "publish", "eq7_update_throats",
-           "cluster_curvature", "critical_deficits", "kept_values")
+KERNELS = ("chain_loads", "paper_steps", "chain_exact_step", "chain_exact", "chain_state",
+           "publish", "eq7_update_throats", "cluster_curvature", "critical_deficits",
+           "kept_values")
 
 
 class Timed:
@@ -106,7 +107,9 @@ def main() -> None:
             for kernel in KERNELS:
                 per_event[name][kernel].append(1e3 * spent[kernel] / count)
             per_event[name]["sum"].append(1e3 * sum(spent.values()) / count)
-    print(f"paper, {args.n} x {args.n} pores, {args.n} BL rows"
+    model = ([s.split("=", 1)[1] for s in args.set if s.startswith("mechanics.model=")]
+             or ["paper"])[-1]
+    print(f"{model}, {args.n} x {args.n} pores, {args.n} BL rows"
           f"{''.join(', ' + s for s in args.set)}; medians of {args.rounds} rounds; "
           f"ms per event ({', '.join(f'{k}: {events[k]} events' for k in args.kernels)})")
     print(f"{'kernel':>20} " + " ".join(f"{k:>10}" for k in args.kernels))
