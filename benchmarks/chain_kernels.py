@@ -4,8 +4,9 @@
                                        [--rounds 2] [--set KEY=VALUE ...]
 
 Runs the default scene at n x n pores with n BL rows, ``mechanics.model = paper`` (or
-the model a ``--set mechanics.model=...`` names, e.g. chain_exact), to breakthrough, in this process, once per implementation per round (in turn, so that the
-machine's drift reaches each alike): ``avx2`` and ``baseline`` are the two builds of the
+the model a ``--set mechanics.model=...`` names, e.g. chain_exact), to breakthrough, in
+this process, once per implementation per round (in turn, so that the machine's drift
+reaches each alike): ``avx2`` and ``baseline`` are the two builds of the
 compiled module (netmodel._chains_avx2, netmodel._chains, behind
 netmodel.compiled.ChainKernels), ``numba`` netmodel.kernels. Each kernel call is timed
 with perf_counter (~0.2 us a call of overhead, the same for each), and the median over the

@@ -108,3 +108,45 @@ def test_front_size_counts_the_menisci_a_run_reads_at_every_event():
     assert events == result.events > 0
     assert model.interface.count == len(model.menisci()[0])
     assert 1.0 <= mean <= 4 * 10 * 10 + 10  # at most every throat of the lattice
+
+
+SAME = Path(__file__).resolve().parents[1] / "benchmarks" / "same_result.py"
+
+
+def test_same_result_script_tells_equal_files_from_one_changed_bit(tmp_path):
+    """benchmarks/same_result.py, the check behind the speed tables' "identical files": two
+    runs of one scene (their /timing differs) are the same; one value moved by one ulp, a
+    -0.0 for a 0.0 and a dataset missing are each found, with exit code 1."""
+    import shutil
+    import subprocess
+    import sys
+
+    import h5py
+
+    first, second = tmp_path / "a.h5", tmp_path / "b.h5"
+    for path in (first, second):
+        subprocess.run([sys.executable, "-m", "netmodel", "run", "-q", "--out", str(path),
+                        "--set", "network.nx=6", "--set", "network.ny=5",
+                        "--set", "boundary_layer.rows=3"], check=True)
+    mod = runpy.run_path(str(SAME))
+    assert mod["differences"](mod["datasets"](str(first)), mod["datasets"](str(second))) == []
+    done = subprocess.run([sys.executable, str(SAME), str(first), str(second)],
+                          capture_output=True, text=True)
+    assert done.returncode == 0 and done.stdout.startswith("same (")
+    changed = tmp_path / "c.h5"
+    shutil.copy(first, changed)
+    with h5py.File(changed, "r+") as h5:
+        time = h5["series/time_nd"]
+        time[-1] = np.nextafter(time[-1], np.inf)
+        pressure = h5["snapshots/0/pressure"]
+        flat = pressure[()].ravel()
+        air = np.flatnonzero(flat == 0.0)[0]  # an air pore's 0 Pa, its sign flipped
+        flat[air] = np.copysign(0.0, -np.copysign(1.0, flat[air]))
+        pressure[...] = flat.reshape(pressure.shape)
+        del h5["final/liquid"]
+    lines = mod["differences"](mod["datasets"](str(first)), mod["datasets"](str(changed)))
+    assert lines == ["only in the first: final/liquid", "series/time_nd: 1 values differ",
+                     "snapshots/0/pressure: 1 values differ"]
+    done = subprocess.run([sys.executable, str(SAME), str(first), str(changed)],
+                          capture_output=True, text=True)
+    assert done.returncode == 1 and done.stdout.splitlines() == lines
