@@ -195,6 +195,15 @@ AUTO_PORES = 10_000
 AUTO_MAX_INTERVAL = 96
 #: largest low-rank update (changed unknowns) before a refactorisation
 MAX_UPDATE = 192
+#: ``vapour.radius_tolerance``: a set_radii whose moved throats would bring more than this
+#: many unknowns that were air in the kept factor into the update (each a solve with that
+#: factor, in batches of SOLVE_BATCH) renews the factor instead: at 100 x 100 three columns
+#: in one solve cost 110-166 us and a refactorisation 1.0-3.0 ms
+#: (benchmarks/factorisation_parts.py), so 64 such unknowns cost about one refactorisation,
+#: and an update that grows by that much in one event reaches MAX_UPDATE within a few.
+#: Strongly deforming runs meet it (eps0 0.005: a median of 105 such unknowns an event);
+#: the default scene's events bring at most 64
+MAX_JOINS = 64
 #: CHOLMOD: unknowns put in front of the kept elimination order (see :class:`_KeptOrder`)
 #: before a fresh fill-reducing ordering is computed (100 x 100 `paper`: 16, 64 and 256
 #: cost the same within the noise of a loaded machine; 1024 left 2.6x the fill)
@@ -826,6 +835,11 @@ class IncrementalVapour:
         self._front_row = self.compact[front]
         self._wf = np.empty((self.max_update, front.size))
 
+    def _joins(self, nodes: np.ndarray) -> int:
+        """How many of ``nodes`` (distinct unknowns) would join S with a solve: not in S
+        yet, and air in the kept factor (see :meth:`_touch`)."""
+        return int(np.count_nonzero((self.position[nodes] < 0) & self.base_air[nodes]))
+
     def _due(self, extra: int) -> bool:
         """Is a refactorisation due (age, or the update would grow past max_update)?"""
         return (self._stale or self.events >= self.refactor_every
@@ -972,7 +986,7 @@ class IncrementalVapour:
         else:
             ends = np.concatenate([self.t_u[changed], self.t_w[changed]])
             ends = np.unique(ends[air[ends]])
-        if self._due(len(ends)):
+        if self._due(len(ends)) or self._joins(ends) > MAX_JOINS:
             self._stale = True
             return
         self._pending.extend(ends.tolist())

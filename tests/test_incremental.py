@@ -109,13 +109,20 @@ def test_front_psi_matches_direct_to_1e12_every_event(sets, factorisation):
     assert worst < 1e-12, worst
 
 
-def test_radius_tolerance_is_exactly_old_conductances_for_unmoved_throats():
+@pytest.mark.parametrize("max_joins", [None, 8])
+def test_radius_tolerance_is_exactly_old_conductances_for_unmoved_throats(monkeypatch,
+                                                                          max_joins):
     """vapour.radius_tolerance = 1e-3: the rates are those of a direct solve in which every
     throat whose radius moved by less than 1e-3 since the last factorisation keeps its old
     radius, and no other approximation (1e-12, at every event); the effective radii stay
-    within the tolerance of the real ones, and some do lag (the option is exercised)."""
+    within the tolerance of the real ones, and some do lag (the option is exercised). Also
+    with the factor renewed whenever more than 8 unknowns would join the update
+    (vapour.MAX_JOINS; this run's updates bring up to 57)."""
+    import netmodel.vapour as vapour
     from netmodel.vapour import DirectVapour
 
+    if max_joins is not None:
+        monkeypatch.setattr(vapour, "MAX_JOINS", max_joins)
     tol = 1e-3
     scene = small_scene(nx=20, ny=20, rows=20, seed=2, lam=0.1, mechanics__model="paper",
                         grains__eps0=0.02, vapour__radius_tolerance=tol)
@@ -148,6 +155,38 @@ def test_radius_tolerance_is_exactly_old_conductances_for_unmoved_throats():
     assert worst < 1e-12, worst
     assert lagging > res.events // 4
     assert res.timing["vapour_factorisations"] < res.events
+
+
+def test_an_update_that_would_need_many_solves_renews_the_factor_instead(monkeypatch):
+    """vapour.MAX_JOINS: a set_radii whose moved throats would bring more than that many
+    unknowns air in the kept factor into the update (a solve each) renews the factor
+    instead. With the bound at 8, no evaluation solves for more than 8 plus the emptied
+    pore's <= 4 air neighbours, and the run renews more often than without it, whose
+    updates bring up to 57 at once (so the rule is what bounds them)."""
+    import netmodel.vapour as vapour
+
+    scene = small_scene(nx=20, ny=20, rows=20, seed=2, lam=0.1, mechanics__model="paper",
+                        grains__eps0=0.02, vapour__radius_tolerance=1e-3)
+    touch = vapour.IncrementalVapour._touch
+
+    def run(bound):
+        monkeypatch.setattr(vapour, "MAX_JOINS", bound)
+        joins = []
+
+        def counting(self, nodes):
+            joins.append(len({int(n) for n in nodes
+                              if self.position[n] < 0 and self.base_air[n]}))
+            return touch(self, nodes)
+
+        monkeypatch.setattr(vapour.IncrementalVapour, "_touch", counting)
+        res = DryingModel(scene).run()
+        return max(joins), res.timing["vapour_factorisations"]
+
+    unbounded, renewals_unbounded = run(10**9)
+    bounded, renewals_bounded = run(8)
+    assert unbounded > 8 + 4
+    assert bounded <= 8 + 4
+    assert renewals_bounded > renewals_unbounded
 
 
 @needs_cholmod
