@@ -150,3 +150,53 @@ def test_same_result_script_tells_equal_files_from_one_changed_bit(tmp_path):
     done = subprocess.run([sys.executable, str(SAME), str(first), str(changed)],
                           capture_output=True, text=True)
     assert done.returncode == 1 and done.stdout.splitlines() == lines
+
+
+COMPARE = Path(__file__).resolve().parents[1] / "benchmarks" / "compare_sweeps.py"
+
+
+def test_compare_sweeps_pairs_runs_by_name_and_gives_the_paired_statistics(tmp_path):
+    """benchmarks/compare_sweeps.py on two summary.csv files written by hand: runs are
+    paired by name (a run missing or incomplete on one side drops out of its point), the
+    paired mean difference and its standard error are those of the differences (here
+    +0.01, +0.02, +0.03: mean 0.02, SE = their standard deviation 0.01 / sqrt 3), the largest
+    |difference| is the largest one, the flagged share is the worse side's mean, and the
+    wall times are summed per side."""
+    import pytest
+
+    fields = ["run", "mechanics.model", "grains.eps0", "seed", "complete", "stop_reason",
+              "events", "S_BT", "t_BT", "e_BT", "S_end", "t_end", "wall_time_s",
+              "large_displacement_share", "open_contact_share", "unstable_events",
+              "unconverged_events"]
+
+    def write(folder, rows):
+        folder.mkdir()
+        with open(folder / "summary.csv", "w", newline="") as fh:
+            w = csv.writer(fh)
+            w.writerow(fields)
+            for seed, s_bt, complete, flagged, wall in rows:
+                w.writerow([f"grains.eps0=0.05__mechanics.model=paper__seed={seed}", "paper",
+                            0.05, seed, "true" if complete else "false", "saturation", 10,
+                            s_bt, 1.0, 0.5, 0.05, 2.0, wall, flagged, 0.0, 0, 0])
+
+    write(tmp_path / "ref", [(0, 0.50, True, 0.0, 10.0), (1, 0.60, True, 0.0, 20.0),
+                             (2, 0.70, True, 0.1, 30.0), (3, 0.80, True, 0.0, 40.0),
+                             (4, 0.90, True, 0.0, 50.0)])
+    write(tmp_path / "approx", [(0, 0.51, True, 0.0, 1.0), (1, 0.62, True, 0.0, 2.0),
+                                (2, 0.73, True, 0.4, 3.0), (3, 0.00, False, 0.0, 4.0)])
+    mod = runpy.run_path(str(COMPARE))
+    rows = mod["compare"](mod["read_runs"](str(tmp_path / "ref" / "summary.csv")),
+                          mod["read_runs"](str(tmp_path / "approx" / "summary.csv")))
+    assert len(rows) == 1
+    row = rows[0]
+    assert row["pairs"] == 3  # seed 3 incomplete on one side, seed 4 missing there
+    mean, sem, worst = row["S_BT"]
+    assert mean == pytest.approx(0.02, abs=1e-15)
+    assert sem == pytest.approx(0.01 / np.sqrt(3.0), rel=1e-12)  # std 0.01 (ddof 1) / sqrt 3
+    assert worst == pytest.approx(0.03, abs=1e-15)
+    assert row["t_BT"][:2] == (0.0, 0.0)
+    assert row["flagged"] == pytest.approx(0.4 / 3)  # the approximation's side is worse
+    assert row["wall"] == (60.0, 6.0)
+    text = mod["markdown"](rows)
+    assert "| paper, eps0 0.05 | 3 | +2.00e-02 +- 5.8e-03 (3.0e-02) |" in text
+    assert "ratio 0.10." in text
