@@ -200,3 +200,15 @@ def test_compare_sweeps_pairs_runs_by_name_and_gives_the_paired_statistics(tmp_p
     text = mod["markdown"](rows)
     assert "| paper, eps0 0.05 | 3 | +2.00e-02 +- 5.8e-03 (3.0e-02) |" in text
     assert "ratio 0.10." in text
+
+
+def test_readme_tolerance_ensemble_table_is_compare_sweeps_of_the_published_summaries():
+    """README "Reproducing the paper": the paired differences of the radius-tolerance
+    ensemble against the published exact one are benchmarks/compare_sweeps.py's table of
+    reports/paper/summary.csv and reports/paper_tolerance/summary.csv, row for row."""
+    root = Path(__file__).resolve().parents[1]
+    mod = runpy.run_path(str(COMPARE))
+    table = mod["markdown"](mod["compare"](
+        mod["read_runs"](str(root / "reports" / "paper" / "summary.csv")),
+        mod["read_runs"](str(root / "reports" / "paper_tolerance" / "summary.csv"))))
+    assert table in (root / "README.md").read_text()

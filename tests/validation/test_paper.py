@@ -234,7 +234,7 @@ def test_a_trend_on_flagged_ends_is_retried_on_the_widest_valid_span(flagged_end
     assert len(trend(ens, "5g", "plateau", "S_BT", "S_BT", pts[0], pts[-1], 0, pts[1:-1])) == 1
 
 
-@pytest.mark.parametrize("report", ["paper", "paper_50"])
+@pytest.mark.parametrize("report", ["paper", "paper_50", "paper_tolerance"])
 def test_readme_verdict_tables_are_the_published_ones(report):
     # README "Reproducing the paper" prints each published report's verdicts; they must be
     # the report's paper.json as validation.paper.verdict_markdown renders it, row for row
