@@ -192,10 +192,10 @@ def test_compare_sweeps_pairs_runs_by_name_and_gives_the_paired_statistics(tmp_p
     assert row["pairs"] == 3  # seed 3 incomplete on one side, seed 4 missing there
     mean, sem, worst = row["S_BT"]
     assert mean == pytest.approx(0.02, abs=1e-15)
-    assert sem == pytest.approx(0.01 / np.sqrt(3.0), rel=1e-12)  # std 0.01 (ddof 1) / sqrt 3
+    assert sem == pytest.approx(0.01 / np.sqrt(3.0), rel=1e-12, abs=0)  # std 0.01 / sqrt 3
     assert worst == pytest.approx(0.03, abs=1e-15)
     assert row["t_BT"][:2] == (0.0, 0.0)
-    assert row["flagged"] == pytest.approx(0.4 / 3)  # the approximation's side is worse
+    assert row["flagged"] == pytest.approx(0.4 / 3, rel=1e-12, abs=0)  # the worse side
     assert row["wall"] == (60.0, 6.0)
     text = mod["markdown"](rows)
     assert "| paper, eps0 0.05 | 3 | +2.00e-02 +- 5.8e-03 (3.0e-02) |" in text
