@@ -10,9 +10,10 @@ them first, as ``netmodel sweep --resume`` would).
 
 For each grid point, over the seeds complete in both: per quantity (S_BT, t~_BT, e~_BT,
 t~ at the end of the run) the mean paired difference, approximation minus reference, with
-its standard error, and the largest |difference|; the larger of the two ensembles' shares
-of flagged events (a particle moved more than 0.5 R, or a contact opened: the mean over the
-point's runs of the worse of the two); and the two summed wall times with their ratio. The
+its standard error, and the largest |difference|; the larger of the two ensembles' flagged
+shares (per run the larger of its share of events with a particle moved more than 0.5 R and
+its share with an open contact, averaged over the point's runs: at least the share of
+events with either flag); and the two summed wall times with their ratio. The
 wall times are the result files' own clocks, so the ratio also holds whatever else differed
 between the two sweeps (code version, machine load): say so where it is quoted.
 """
@@ -32,18 +33,22 @@ def read_runs(source: str) -> dict[str, dict]:
     from netmodel.sweep import MANIFEST, read_summary, rebuild_tables
 
     path = Path(source)
-    if path.is_dir():
-        if (path / MANIFEST).exists():
-            rebuild_tables(path)
-        folder = path
-    else:
-        folder = path.parent
-    return {row["run"]: row for row in read_summary(folder)}
+    if path.is_dir() and (path / MANIFEST).exists():
+        rebuild_tables(path)
+    return {row["run"]: row for row in read_summary(path)}
 
 
 def point_of(name: str) -> str:
     """The grid point of a run name (the name without its seed)."""
     return "__".join(p for p in name.split("__") if not p.startswith("seed="))
+
+
+def _flagged(runs: list[dict]) -> float:
+    """The mean over ``runs`` of each run's larger flagged share (summary.csv keeps the
+    share of events with a particle past 0.5 R and that with an open contact apart, so
+    this is at least, not exactly, the share of events with either flag)."""
+    return sum(max(r["large_displacement_share"], r["open_contact_share"])
+               for r in runs) / len(runs)
 
 
 def compare(reference: dict[str, dict], approximation: dict[str, dict]) -> list[dict]:
@@ -65,10 +70,8 @@ def compare(reference: dict[str, dict], approximation: dict[str, dict]) -> list[
             finite = [d for d in diffs if math.isfinite(d)]
             mean, sem, _ = mean_sem(finite)
             row[key] = (mean, sem, max((abs(d) for d in finite), default=math.nan))
-        row["flagged"] = max(
-            (sum(max(r["large_displacement_share"], r["open_contact_share"]) for r in side)
-             / len(pairs) for side in ([a for a, _ in pairs], [b for _, b in pairs])),
-            default=math.nan) if pairs else math.nan
+        row["flagged"] = max(_flagged([a for a, _ in pairs]),
+                             _flagged([b for _, b in pairs])) if pairs else math.nan
         row["wall"] = (sum(a["wall_time_s"] for a, _ in pairs),
                        sum(b["wall_time_s"] for _, b in pairs))
         rows.append(row)
@@ -114,7 +117,12 @@ def main(argv=None) -> int:
     ap.add_argument("approximation", help="sweep folder or summary.csv of the other one")
     ap.add_argument("--out", default=None, help="also write the table to this Markdown file")
     args = ap.parse_args(argv)
-    text = markdown(compare(read_runs(args.reference), read_runs(args.approximation)))
+    try:
+        runs = [read_runs(source) for source in (args.reference, args.approximation)]
+    except OSError as exc:
+        print(f"error: cannot read a summary ({exc})", file=sys.stderr)
+        return 2
+    text = markdown(compare(*runs))
     sys.stdout.write(text)
     if args.out:
         Path(args.out).write_text(text)

@@ -603,9 +603,13 @@ def parse_run_name(name: str) -> dict[str, Any]:
 
 
 def read_summary(out: str | Path) -> list[dict[str, Any]]:
-    """summary.csv as dicts with numbers parsed (empty cells are NaN)."""
+    """summary.csv as dicts with numbers parsed (empty cells are NaN); ``out`` is a sweep
+    folder or the CSV file itself."""
+    path = Path(out)
+    if path.is_dir():
+        path = path / "summary.csv"
     rows = []
-    with open(Path(out) / "summary.csv", newline="") as fh:
+    with open(path, newline="") as fh:
         for row in csv.DictReader(fh):
             parsed: dict[str, Any] = {}
             for k, v in row.items():

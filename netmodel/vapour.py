@@ -202,7 +202,7 @@ MAX_UPDATE = 192
 #: (benchmarks/factorisation_parts.py), so 64 such unknowns cost about one refactorisation,
 #: and an update that grows by that much in one event reaches MAX_UPDATE within a few.
 #: Strongly deforming runs meet it (100 x 100, eps0 0.005: a median of 105 such unknowns
-#: an event; the bound took the run to 0.65-0.72 of its time, 32-96 alike within the
+#: an event; the bound took the run to 0.65-0.79 of its time, 32-96 alike within the
 #: noise, README Benchmarks); the default scene's events bring at most 64
 MAX_JOINS = 64
 #: CHOLMOD: unknowns put in front of the kept elimination order (see :class:`_KeptOrder`)

@@ -200,6 +200,12 @@ def test_compare_sweeps_pairs_runs_by_name_and_gives_the_paired_statistics(tmp_p
     text = mod["markdown"](rows)
     assert "| paper, eps0 0.05 | 3 | +2.00e-02 +- 5.8e-03 (3.0e-02) |" in text
     assert "ratio 0.10." in text
+    # a CSV path is read as itself, whatever its name and whatever lies beside it
+    renamed = tmp_path / "ref" / "approx_copy.csv"
+    renamed.write_text((tmp_path / "approx" / "summary.csv").read_text())
+    assert mod["read_runs"](str(renamed)) == mod["read_runs"](str(tmp_path / "approx"))
+    # a summary that is not there: one error line, exit code 2
+    assert mod["main"]([str(tmp_path / "ref"), str(tmp_path / "missing.csv")]) == 2
 
 
 def test_readme_tolerance_ensemble_table_is_compare_sweeps_of_the_published_summaries():
