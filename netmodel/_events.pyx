@@ -311,6 +311,42 @@ def fill_update(const int64_t[::1] new, const uint8_t[::1] base_air,
     return k, n_wf
 
 
+cdef inline double _stored_value(int32_t source, const double[::1] radius,
+                                 double prefactor_pi, double length,
+                                 const double[::1] bl_values) noexcept:
+    """A stored off-diagonal entry: -g of throat ``source`` (g = prefactor_pi r r /
+    length), the BL constant it names past the throats, or 0."""
+    cdef Py_ssize_t n_throats = radius.shape[0]
+    cdef double r
+    if source < n_throats:
+        r = radius[source]
+        return -(prefactor_pi * (r * r) / length)
+    if source < n_throats + bl_values.shape[0]:
+        return bl_values[source - n_throats]
+    return 0.0
+
+
+cdef inline double _throat_diagonal(const int32_t[:, ::1] diag_throat,
+                                    const int32_t[:, ::1] diag_other, Py_ssize_t row,
+                                    const double[::1] radius, double prefactor_pi,
+                                    double length, const uint8_t[::1] air) noexcept:
+    """The throat terms of a diagonal entry, summed slot by slot: g per throat to an air
+    neighbour, 2 g per meniscus (row ``row`` of the tables; a slot past the last throat
+    adds 0)."""
+    cdef Py_ssize_t slot, t
+    cdef double r, term, diagonal = 0.0
+    for slot in range(4):
+        t = diag_throat[row, slot]
+        if t >= radius.shape[0]:
+            term = 0.0
+        else:
+            r = radius[t]
+            term = (prefactor_pi * (r * r) / length) * (1.0 if air[diag_other[row, slot]]
+                                                        else 2.0)
+        diagonal = term if slot == 0 else diagonal + term
+    return diagonal
+
+
 def kept_values(const double[::1] radius, double prefactor_pi, double length,
                 const double[::1] bl_values, const int32_t[::1] entry_source,
                 const int32_t[::1] stored_entries, const int32_t[:, ::1] diag_throat,
@@ -321,30 +357,38 @@ def kept_values(const double[::1] radius, double prefactor_pi, double length,
     netmodel.kernels.kept_values computes them: an off-diagonal entry -g of its throat
     (g = prefactor_pi r r / length) or a BL constant, a diagonal g per throat to an air
     neighbour and 2 g per meniscus, summed slot by slot, then its BL diagonal."""
-    cdef Py_ssize_t k, u, slot, t, n_throats = radius.shape[0], n_bl = bl_values.shape[0]
-    cdef int32_t source
-    cdef double r, diagonal, term
+    cdef Py_ssize_t k, u
     for k in range(stored_entries.shape[0]):
-        source = entry_source[stored_entries[k]]
-        if source < n_throats:
-            r = radius[source]
-            out[k] = -(prefactor_pi * (r * r) / length)
-        elif source < n_throats + n_bl:
-            out[k] = bl_values[source - n_throats]
-        else:
-            out[k] = 0.0
+        out[k] = _stored_value(entry_source[stored_entries[k]], radius, prefactor_pi, length,
+                               bl_values)
     for k in range(order.shape[0]):
         u = order[k]
-        for slot in range(4):
-            t = diag_throat[u, slot]
-            if t >= n_throats:
-                term = 0.0
-            else:
-                r = radius[t]
-                term = (prefactor_pi * (r * r) / length) * (1.0 if air[diag_other[u, slot]]
-                                                            else 2.0)
-            diagonal = term if slot == 0 else diagonal + term
-        out[column_first[k]] = diagonal + bl_diagonal[u]
+        out[column_first[k]] = _throat_diagonal(diag_throat, diag_other, u, radius,
+                                                prefactor_pi, length, air) + bl_diagonal[u]
+
+
+def kept_arrays(const double[::1] radius, double prefactor_pi, double length,
+                const double[::1] bl_values, const int32_t[::1] sources,
+                const int32_t[::1] rows, Py_ssize_t first, Py_ssize_t start,
+                const int32_t[::1] column_start, const int32_t[:, ::1] diag_throat,
+                const int32_t[:, ::1] diag_other, const uint8_t[::1] air,
+                const double[::1] bl_diagonal, const int64_t[::1] order,
+                double[::1] data, int32_t[::1] indices, int32_t[::1] indptr):
+    """The kept factor's CSC arrays in one pass (IncrementalVapour._kept_matrix): the
+    values of kept_values above, from tables already in the kept order (``sources``: the
+    entry_source of each stored entry; ``diag_throat``, ``diag_other``: the rows of each
+    column's unknown; see _KeptOrder.tables), the row indices ``rows`` - ``first`` and
+    the column pointers ``column_start[first:]`` - ``start`` (_KeptOrder.csc's arrays).
+    The same operations in the same order as kept_values, so the same numbers."""
+    cdef Py_ssize_t k, n_air = order.shape[0]
+    for k in range(sources.shape[0]):
+        data[k] = _stored_value(sources[k], radius, prefactor_pi, length, bl_values)
+        indices[k] = <int32_t>(rows[k] - first)
+    for k in range(n_air + 1):
+        indptr[k] = <int32_t>(column_start[first + k] - start)
+    for k in range(n_air):
+        data[indptr[k]] = _throat_diagonal(diag_throat, diag_other, k, radius, prefactor_pi,
+                                           length, air) + bl_diagonal[order[k]]
 
 
 def put_in_front(const int64_t[::1] nodes, const int64_t[::1] lattice_indptr,

@@ -16,6 +16,7 @@ from .errors import SolverError
 from .medium import Medium
 from .mechanics import Lattice, make_solver, tangent_min_eigenvalue_over_K, update_throat_radii
 from .mechanics.newton2d import potential_energy
+from .mechanics.solvers import finite_state
 
 
 class MechanicsFailure(SolverError):
@@ -128,6 +129,18 @@ class MechanicsCoupling:
                     initial_radius_horizontal=model.throat_radius_initial_horizontal,
                     initial_overlap=self.lattice.h0, min_radius=self.min_radius)
 
+    def _finite(self, res) -> bool:
+        """Is every displacement and overlap of ``res`` finite? A chain solver says so of
+        the state it published (``res.finite``, found while building it), which is taken
+        when ``res`` still holds that state's arrays; otherwise every value is checked."""
+        state = getattr(self.solver, "state", None)
+        if res.finite is not None and state is not None \
+                and res.displacement is state.displacement \
+                and res.overlap_horizontal is state.overlap_horizontal \
+                and res.overlap_vertical is state.overlap_vertical:
+            return res.finite
+        return finite_state(res.displacement, res.overlap_horizontal, res.overlap_vertical)
+
     def deform(self, model, pressure: np.ndarray) -> None:
         """Solve the equilibrium under ``pressure`` (ny, nx) Pa; update ``model``'s radii.
 
@@ -143,9 +156,7 @@ class MechanicsCoupling:
                               kept[8]))
             self.unconverged_events += 1
             raise
-        if not (np.all(np.isfinite(res.displacement))
-                and np.all(np.isfinite(res.overlap_horizontal))
-                and np.all(np.isfinite(res.overlap_vertical))):
+        if not self._finite(res):
             kept = self.rows[-1]
             self.rows.append((kept[0], kept[1], res.fallbacks, 0, False, float("nan"),
                               res.min_tangent_eigenvalue_over_K, 0, kept[8]))

@@ -804,7 +804,8 @@ class DryingModel:
         finally:
             s.mechanics_seconds += _time.perf_counter() - t
         self._radius = self.topology.radius(s.throat_radius_vertical, s.throat_radius_horizontal)
-        self.vapour.set_radii(s.throat_radius_vertical, s.throat_radius_horizontal)
+        self.vapour.set_radii(s.throat_radius_vertical, s.throat_radius_horizontal,
+                              self._radius)  # replaced, never written into
 
     # ------------------------------------------------------------- recording
     def snapshot(self, kind: str, saturation: float, time_nd: float) -> Snapshot:

@@ -304,6 +304,59 @@ def make_vapour(network: Network, prefactor: float, liquid, r_v, r_h, solver: st
 
 
 
+def _csc_checked(data, indices, indptr, n: int) -> sp.csc_matrix:
+    """SciPy's constructor: an n x n CSC matrix of these arrays (32-bit indices, sorted)."""
+    matrix = sp.csc_matrix((data, indices, indptr), shape=(n, n))
+    matrix.has_sorted_indices = True
+    return matrix
+
+
+def _csc_direct(data, indices, indptr, n: int) -> sp.csc_matrix:
+    """The same matrix with the arrays set directly: SciPy's constructor checks and
+    converts them (about 16 us a call here, and several times that inside a run, where its
+    Python code is cold), which arrays built by this module in the right dtypes and order
+    do not need. It sets attributes that SciPy keeps private, so :func:`csc_from_arrays`
+    uses it only after checking that it gives what the constructor gives."""
+    matrix = sp.csc_matrix.__new__(sp.csc_matrix)
+    matrix.data, matrix.indices, matrix.indptr = data, indices, indptr
+    matrix._shape = (n, n)
+    matrix.maxprint = 50
+    matrix._has_sorted_indices = True
+    return matrix
+
+
+def _direct_works() -> bool:
+    """Does :func:`_csc_direct` give the constructor's matrix with this SciPy (its shape,
+    format, arrays, products and conversions)? Checked once, on a small matrix."""
+    data = np.array([4.0, -1.0, 4.0, -1.0, 4.0])
+    indices = np.array([0, 1, 1, 2, 2], dtype=np.int32)
+    indptr = np.array([0, 2, 4, 5], dtype=np.int32)
+    try:
+        a, b = _csc_checked(data, indices, indptr, 3), _csc_direct(data, indices, indptr, 3)
+        x = np.array([1.0, 2.0, 3.0])
+        return (type(a) is type(b) and a.shape == b.shape and a.format == b.format == "csc"
+                and a.nnz == b.nnz and a.dtype == b.dtype and b.has_sorted_indices
+                and b.indices.dtype == a.indices.dtype and b.indptr.dtype == a.indptr.dtype
+                and np.array_equal(a @ x, b @ x) and np.array_equal(a.toarray(), b.toarray())
+                and (a != b).nnz == 0)
+    except Exception:  # noqa: BLE001 - any failure: SciPy's internals differ
+        return False
+
+
+#: how the kept factor's matrix is built: directly where that gives the constructor's
+#: matrix with the SciPy installed (tests/test_incremental.py checks it does here)
+csc_from_arrays = None
+
+
+def _csc(data, indices, indptr, n: int) -> sp.csc_matrix:
+    """An n x n CSC matrix of arrays in SciPy's dtypes (float64 values, int32 indices and
+    pointers, rows sorted in each column), by :data:`csc_from_arrays`."""
+    global csc_from_arrays
+    if csc_from_arrays is None:
+        csc_from_arrays = _csc_direct if _direct_works() else _csc_checked
+    return csc_from_arrays(data, indices, indptr, n)
+
+
 class _KeptOrder:
     """The lower triangle of A on the air unknowns, in an elimination order kept from one
     factorisation to the next (CHOLMOD only), so that most factorisations skip the
@@ -335,6 +388,7 @@ class _KeptOrder:
         self.rank = np.full(n, -1, dtype=np.int64)  #: absolute rank per unknown, -1 = liquid
         self.order: np.ndarray | None = None  #: unknowns in elimination order (None: none yet)
         self.prepended = 0  #: unknowns put in front since the last renewal
+        self._sources = self._diag = None  #: see :meth:`tables`
 
     def renew(self, order: np.ndarray, prepended: int = 0) -> None:
         """Build the arrays for elimination order ``order`` (unknowns); the first
@@ -356,6 +410,8 @@ class _KeptOrder:
         self.column_start[self.first + 1:2 * n + 1] = self.start + np.cumsum(counts)
         self.order = np.array(order, dtype=np.int64)
         self.prepended = prepended
+        # the gathered tables of :meth:`tables` are rebuilt at their next use
+        self._sources = self._diag = None
 
     def _put_in_front(self, node: int) -> None:
         self.first -= 1
@@ -390,11 +446,9 @@ class _KeptOrder:
 
     def csc(self, data: np.ndarray) -> sp.csc_matrix:
         """The lower triangle of A in the kept order with ``data`` per stored entry."""
-        n_air = 2 * self.n - self.first
-        matrix = sp.csc_matrix((data, self.rows[self.start:] - np.int32(self.first),
-                                self.indptr()), shape=(n_air, n_air))
-        matrix.has_sorted_indices = True  # by construction (see renew, _put_in_front)
-        return matrix
+        # the rows of a column are sorted by construction (see renew, _put_in_front)
+        return _csc(data, self.rows[self.start:] - np.int32(self.first), self.indptr(),
+                    2 * self.n - self.first)
 
     def indptr(self) -> np.ndarray:
         """Column pointers of the stored entries (the kept order's CSC ``indptr``)."""
@@ -403,6 +457,35 @@ class _KeptOrder:
     def stored_entries(self) -> np.ndarray:
         """The lattice-pattern entry of every stored entry, in CSC order."""
         return self.entry[self.start:]
+
+    def tables(self, entry_source: np.ndarray, diag_throat: np.ndarray,
+               diag_other: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``entry_source`` of every stored entry (CSC order), and the rows of
+        ``diag_throat`` and ``diag_other`` (per unknown, (n, 4)) of every column's unknown
+        (elimination order): the tables a factorisation's values are written from, gathered
+        so that it reads them in order (in a run they are cold in the cache, and gathering
+        them through the lattice numbering entry by entry cost more than the arithmetic).
+
+        Each is kept in a buffer by absolute position (stored entry or rank), filled from
+        its end like the CSC arrays: a column put in front adds only its own rows, gathered
+        at the first use after it; a renewal rebuilds them."""
+        if self._sources is None:
+            self._sources = np.empty(len(self.entry), dtype=np.int32)
+            self._diag = (np.empty((2 * self.n, 4), dtype=np.int32),
+                          np.empty((2 * self.n, 4), dtype=np.int32))
+            self._tables_start, self._tables_first = len(self.entry), 2 * self.n
+        start, first = self.start, self.first
+        if start < self._tables_start:
+            stop = self._tables_start
+            self._sources[start:stop] = entry_source[self.entry[start:stop]]
+            self._tables_start = start
+        if first < self._tables_first:
+            unknowns = self.order[:self._tables_first - first]
+            self._diag[0][first:self._tables_first] = diag_throat[unknowns]
+            self._diag[1][first:self._tables_first] = diag_other[unknowns]
+            self._tables_first = first
+        end = 2 * self.n
+        return (self._sources[start:], self._diag[0][first:end], self._diag[1][first:end])
 
 
 #: right-hand sides solved together with the kept CHOLMOD factor when several unknowns join
@@ -541,7 +624,7 @@ class IncrementalVapour:
         air = self._node_air(liquid_flat)
         if self._kept is not None:
             kept = self._kept_order(air, radius, self._emptied)
-            self.factor = _Factor(kept.csc(self._kept_values(air, radius)), "cholmod",
+            self.factor = _Factor(self._kept_matrix(air, radius), "cholmod",
                                   ordering="natural")
             air_nodes = kept.order
             compact = None  # numbered when an update first needs it (see compact)
@@ -557,7 +640,9 @@ class IncrementalVapour:
         #: restore), so that the next one need not search the lattice for them
         self._emptied: list[int] | None = []
         self.base_air = air
-        self.base_radius = radius.copy()
+        # not copied: the radii handed to a factorisation are never written into later
+        # (set_radii and restore give new arrays, and so does the caller of set_radii)
+        self.base_radius = radius
         self.psi0 = np.zeros(self.n)
         self.psi0[air_nodes] = self.factor.solve(self.rhs[air_nodes])
         self.solves += 1
@@ -568,8 +653,11 @@ class IncrementalVapour:
         self.events = 0
         self._stale = False  #: a refactorisation is due before the next evaluation
         self._pending: list[int] = []  #: unknowns to join S before the next evaluation
+        if hasattr(self, "position"):  # only _touch sets a position: those of S
+            self.position[self.update_nodes] = -1
+        else:
+            self.position = np.full(self.n, -1, dtype=np.int64)
         self.update_nodes: list[int] = []
-        self.position = np.full(self.n, -1, dtype=np.int64)
         self._changes: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         if not hasattr(self, "_g"):
             #: G = W[S] = E_S^T A0^-1 E_S (k x k, symmetric) in position order. W itself is
@@ -677,6 +765,28 @@ class IncrementalVapour:
         off = bl_r != bl_c
         source[inverse[4 * n_throats:][off]] = n_throats + np.flatnonzero(off)
         self._entry_source = source
+
+    def _kept_matrix(self, air: np.ndarray, radius: np.ndarray) -> sp.csc_matrix:
+        """The kept factor's matrix (the lower triangle of A on the air unknowns in the kept
+        order) for occupancy ``air`` and radii ``radius`` (m): :meth:`_kept_values` in
+        :meth:`_KeptOrder.csc`'s arrays. Compiled, all three arrays come from one pass over
+        the kept order's gathered tables (:meth:`_KeptOrder.tables`), the same numbers bit
+        for bit (tested)."""
+        fast = compiled.events
+        kept = self._kept
+        if fast is None:
+            return kept.csc(self._kept_values(air, radius))
+        sources, diag_throat, diag_other = kept.tables(self._entry_source, self._diag_throat,
+                                                       self._diag_other)
+        n_air = len(kept.order)
+        data = np.empty(sources.size)
+        indices = np.empty(sources.size, dtype=np.int32)
+        indptr = np.empty(n_air + 1, dtype=np.int32)
+        fast.kept_arrays(radius, self.prefactor * np.pi, 2.0 * self.network.a, self._bl[2],
+                         sources, kept.rows[kept.start:], kept.first, kept.start,
+                         kept.column_start, diag_throat, diag_other, air.view(np.uint8),
+                         self._bl_diagonal, kept.order, data, indices, indptr)
+        return _csc(data, indices, indptr, n_air)  # sorted by construction (_KeptOrder)
 
     def _kept_values(self, air: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """The kept factor's stored entries (CHOLMOD, in its CSC order) for occupancy
@@ -951,14 +1061,18 @@ class IncrementalVapour:
         self._changes.append((np.concatenate([r1, r0]), np.concatenate([c1, c0]),
                               np.concatenate([v1, -v0])))
 
-    def set_radii(self, r_v: np.ndarray, r_h: np.ndarray) -> None:
-        """Throat radii changed (deformation).
+    def set_radii(self, r_v: np.ndarray, r_h: np.ndarray,
+                  radius: np.ndarray | None = None) -> None:
+        """Throat radii changed (deformation): ``r_v``, ``r_h`` (m); ``radius``, where the
+        caller has it, the same radii by throat number (:meth:`Topology.radius`), kept
+        without a copy (the caller never writes into it later).
 
         ``radius_tolerance = 0`` (exact): refactorise for the new conductances. Otherwise a
         throat keeps its conductance of the last factorisation until its radius has moved
         by more than that fraction of it; the throats past it enter the low-rank update.
         """
-        self.actual_radius = np.concatenate([r_v.ravel(), r_h.ravel()])
+        self.actual_radius = np.concatenate([r_v.ravel(), r_h.ravel()]) if radius is None \
+            else radius
         if self.radius_tolerance == 0.0:
             self.radius = self.actual_radius
             self._stale = True
@@ -1122,7 +1236,8 @@ class DirectVapour:
     def restore(self, state: dict[str, np.ndarray]) -> None:
         self.factorisations, self.solves = (int(v) for v in state["counters"])
 
-    def set_radii(self, r_v: np.ndarray, r_h: np.ndarray) -> None:
+    def set_radii(self, r_v: np.ndarray, r_h: np.ndarray,
+                  radius: np.ndarray | None = None) -> None:
         self.r_v, self.r_h = r_v, r_h
 
     def conductance_radius(self, menisci: Menisci) -> np.ndarray:

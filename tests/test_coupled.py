@@ -290,3 +290,42 @@ def test_coupling_moves_each_throat_by_eq7_of_its_own_contact(model):
                                atol=1e-12 * np.abs(dr_h).max())
     assert m.throat_radius_vertical[3, 4] > r_v0[3, 4]  # ahead of the tip: opens
     assert np.abs(dr_v).max() > 1e-4 * a  # the loads did move the grains
+
+
+@pytest.mark.parametrize("kernels", ["numpy", "compiled"])
+@pytest.mark.parametrize("model", CHAIN_SOLVERS)
+def test_the_coupling_takes_a_chain_solvers_finite_flag_only_for_its_own_state(
+        model, kernels, monkeypatch):
+    """A chain solver says whether its published state is finite (found while building it,
+    MechanicsResult.finite); the coupling takes that instead of checking every value again,
+    but only for a result that still holds the solver's own arrays: one whose arrays were
+    replaced (by a wrapper, say) is checked value by value, whatever its flag says."""
+    from dataclasses import replace
+
+    import netmodel.coupling as coupling
+
+    from netmodel import compiled
+
+    if kernels == "compiled" and compiled.chains is None:
+        pytest.skip("netmodel._chains is not built")
+    dm = DryingModel(coupled(model, 0.1, 0.05, n=8, mechanics__kernels=kernels))
+    c = dm.coupling
+    assert c.solver.kernel == kernels
+    res = c.solver.solve(-1e4 * np.ones(c.lattice.pore_shape))
+    assert res.finite is True and res.displacement is c.solver.state.displacement
+
+    def no_check(*arrays):
+        raise AssertionError("checked value by value")
+
+    with monkeypatch.context() as m:  # the solver's own state: its flag is taken
+        m.setattr(coupling, "finite_state", no_check)
+        assert c._finite(res) is True
+        assert c._finite(replace(res, finite=False)) is False
+    bad = res.overlap_vertical.copy()
+    bad[0, 0] = np.nan
+    assert not c._finite(replace(res, overlap_vertical=bad))  # flag True, arrays replaced
+    assert c._finite(replace(res, finite=None))  # no flag: checked, and finite
+    # a non-finite solve stops the run with the coupling's error, the flag says so
+    monkeypatch.setattr(c.solver, "solve", lambda p: replace(res, finite=False))
+    with pytest.raises(coupling.MechanicsFailure, match="non-finite"):
+        c.deform(dm, np.zeros(c.lattice.pore_shape))

@@ -244,6 +244,17 @@ def test_kept_elimination_order_equals_its_rebuild_and_is_renewed():
             # the entries the engine factorises, written straight from the conductances:
             # the same terms summed in the same order as the lattice sums, bit for bit
             np.testing.assert_array_equal(v._kept_values(v.base_air, v.base_radius), a.data)
+            # and the matrix it hands to CHOLMOD (with the compiled module: all three
+            # arrays in one pass over tables kept in the order, extended column by column)
+            # is that matrix array for array, its tables those gathered afresh
+            handed = v._kept_matrix(v.base_air, v.base_radius)
+            assert handed.shape == a.shape and handed.has_sorted_indices
+            for name in ("indptr", "indices", "data"):
+                np.testing.assert_array_equal(getattr(handed, name), getattr(a, name))
+                assert getattr(handed, name).dtype == getattr(a, name).dtype
+            tables = (v._entry_source, v._diag_throat, v._diag_other)
+            for got, fresh in zip(kept.tables(*tables), rebuilt.tables(*tables)):
+                np.testing.assert_array_equal(got, fresh)
             # A on the air unknowns, numbered as in the factor, from the lattice entries
             _, rows, cols = v._pattern
             air = v.base_air[rows] & v.base_air[cols]
@@ -463,3 +474,40 @@ def test_cluster_boxes_are_the_bounding_boxes_of_each_id():
             if box is not None:
                 expected[c] = box[0].start, box[0].stop, box[1].start, box[1].stop
         np.testing.assert_array_equal(cluster_boxes(cluster, n_ids + 2), expected)
+
+
+def test_the_kept_matrix_is_set_up_directly_where_that_gives_scipys_matrix(monkeypatch):
+    """The kept factor's matrix object is set up from its arrays directly (SciPy's
+    constructor re-checks them at every factorisation) only after a check that this gives
+    the constructor's matrix with the SciPy installed, which it does here; where it does
+    not, the constructor builds it."""
+    import scipy.sparse as sp
+
+    import netmodel.vapour as vapour
+
+    rng = np.random.default_rng(3)
+    dense = np.tril(rng.uniform(-1.0, 1.0, (7, 7)) * (rng.uniform(size=(7, 7)) < 0.4))
+    dense[np.diag_indices(7)] = 5.0
+    ref = sp.csc_matrix(dense)
+    arrays = (ref.data, ref.indices.astype(np.int32), ref.indptr.astype(np.int32))
+    monkeypatch.setattr(vapour, "csc_from_arrays", None)
+    m = vapour._csc(*arrays, 7)
+    assert vapour.csc_from_arrays is vapour._csc_direct
+    x = rng.uniform(size=7)
+    assert type(m) is type(ref) and m.shape == (7, 7) and m.nnz == ref.nnz
+    np.testing.assert_array_equal(m @ x, ref @ x)
+    np.testing.assert_array_equal(m.T.toarray(), dense.T)
+    np.testing.assert_array_equal((m + m.T).toarray(), dense + dense.T)
+    # internals that differ (here: the shape where SciPy no longer keeps it): the check
+    # fails, and the constructor is used from then on
+    monkeypatch.setattr(vapour, "csc_from_arrays", None)
+
+    def stale(data, indices, indptr, n):
+        matrix = sp.csc_matrix.__new__(sp.csc_matrix)
+        matrix.data, matrix.indices, matrix.indptr = data, indices, indptr
+        return matrix
+
+    monkeypatch.setattr(vapour, "_csc_direct", stale)
+    m = vapour._csc(*arrays, 7)
+    assert vapour.csc_from_arrays is vapour._csc_checked
+    np.testing.assert_array_equal(m.toarray(), dense)

@@ -100,7 +100,8 @@ class MechanicsResult:
     other_branch_energy: the lowest energy (J) among the other stable equilibria found
     (NaN if none). branch_energies: the energies (J) of every distinct stable equilibrium
     found, ascending (empty when no search ran). branch_switched: the returned state is a lower-energy branch than the
-    one Newton's method reached from its warm start.
+    one Newton's method reached from its warm start. finite: every value of the three arrays
+    is finite (the chain models say so from the pass that publishes them; None: not said).
     """
 
     displacement: np.ndarray
@@ -119,6 +120,9 @@ class MechanicsResult:
     other_branch_energy: float = float("nan")
     branch_switched: bool = False
     branch_energies: tuple = ()
+    #: every displacement and overlap of the result is finite, as the solver found while
+    #: building them (the chain models), or None: not known (the caller checks)
+    finite: bool | None = None
 
 
 def _validate_positive_int(name: str, value, minimum: int = 1) -> int:
@@ -269,6 +273,10 @@ class _ChainSolverBase(_Resumable):
         else:
             self._blocks = [((0, 0, n_x),), ((1, 0, n_y),)]
             sizes = [(n_x, nx), (n_y, ny)]
+        #: per family (0: x-chains, 1: y-chains), its block and rows there
+        self._family_place = {fam: (block, start, stop)
+                              for block, parts in enumerate(self._blocks)
+                              for fam, start, stop in parts}
         # per block: cumulative loads (N), overlaps (m), displacements (m), residual (N)
         self._cumulative = [np.zeros(size) for size in sizes]
         self._all_chains = [np.arange(n) for n, _ in sizes]
@@ -296,11 +304,8 @@ class _ChainSolverBase(_Resumable):
         return list(families)
 
     def _family(self, store: list[np.ndarray], family: int) -> np.ndarray:
-        for block, parts in enumerate(self._blocks):
-            for fam, start, stop in parts:
-                if fam == family:
-                    return store[block][start:stop]
-        raise AssertionError(family)
+        block, start, stop = self._family_place[family]
+        return store[block][start:stop]
 
     def _publish(self, pressure: np.ndarray) -> None:
         lat = self.lattice
@@ -397,7 +402,7 @@ class _ChainSolverBase(_Resumable):
             overlap_vertical=state.overlap_vertical, open_contacts=open_contacts,
             max_displacement_over_R=max_u, fallbacks=int(fallbacks), converged=bool(converged),
             residual=residual, iterations=int(iterations),
-            min_tangent_eigenvalue_over_K=float("nan"), stable=True)
+            min_tangent_eigenvalue_over_K=float("nan"), stable=True, finite=bool(finite))
 
 
 _NONE = np.zeros(0, dtype=np.int64)
