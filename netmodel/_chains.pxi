@@ -118,35 +118,85 @@ def paper_steps(overlap, const double[:, ::1] new,
     return after_array, changed_array, flagged_array
 
 
+cdef inline double _row_residual(const double *free, Py_ssize_t m) noexcept:
+    """The largest |free[b-1] - free[b]| of one chain, a nan where one is (the last)."""
+    cdef Py_ssize_t b
+    cdef double r, worst = 0.0
+    for b in range(1, m):
+        r = fabs(free[b - 1] - free[b])
+        worst = r if (r > worst or r != r) else worst  # a nan stays
+    return worst
+
+
+cdef void _chain_states(const double[:, ::1] overlap, const double[:, ::1] cumulative,
+                        double h0, double coefficient, double[:, ::1] u,
+                        double[::1] residual) noexcept:
+    """chain_state's loops: per chain, the interior displacements (cumulative sums of
+    h0 - h, m) into ``u`` and the largest exact-Hertz force residual (N) into
+    ``residual``.
+
+    Four chains at a time, each with its own running sum and maximum in bond order (the
+    same operations as one chain at a time, so the same numbers): a chain's sums and
+    maxima are one chain of dependent operations each, which four independent ones
+    overlap."""
+    cdef Py_ssize_t n = overlap.shape[0], m = overlap.shape[1], i, b, k, rows
+    cdef double[:, ::1] free_view = np.empty((4, m))
+    cdef double *free[4]
+    cdef double *u_row[4]
+    cdef const double *h_row[4]
+    cdef const double *c_row[4]
+    cdef double total[4]
+    cdef double worst[4]
+    cdef double h, r
+    for k in range(4):
+        free[k] = &free_view[k, 0]
+    i = 0
+    while i < n:
+        rows = 4 if i + 4 <= n else n - i
+        for k in range(rows):
+            u_row[k], h_row[k], c_row[k] = &u[i + k, 0], &overlap[i + k, 0], &cumulative[i + k, 0]
+            total[k] = 0.0
+            worst[k] = 0.0
+        if rows == 4:
+            for b in range(m - 1):
+                total[0] += h0 - h_row[0][b]
+                total[1] += h0 - h_row[1][b]
+                total[2] += h0 - h_row[2][b]
+                total[3] += h0 - h_row[3][b]
+                u_row[0][b] = total[0]
+                u_row[1][b] = total[1]
+                u_row[2][b] = total[2]
+                u_row[3][b] = total[3]
+        else:
+            for k in range(rows):
+                for b in range(m - 1):
+                    total[k] += h0 - h_row[k][b]
+                    u_row[k][b] = total[k]
+        for k in range(rows):
+            for b in range(m):
+                h = _max(h_row[k][b], 0.0)
+                free[k][b] = coefficient * h * sqrt(h) - c_row[k][b]
+        if rows == 4:
+            for b in range(1, m):
+                for k in range(4):
+                    r = fabs(free[k][b - 1] - free[k][b])
+                    worst[k] = r if (r > worst[k] or r != r) else worst[k]  # a nan stays
+            for k in range(4):
+                residual[i + k] = worst[k]
+        else:
+            for k in range(rows):
+                residual[i + k] = _row_residual(free[k], m)
+        i += rows
+
+
 def chain_state(const double[:, ::1] overlap, const double[:, ::1] cumulative, double h0,
                 double coefficient):
     """:func:`netmodel.kernels.chain_state`: interior displacements (n, m-1) in m and the
     largest exact-Hertz force residual per chain (n,) in N."""
-    cdef Py_ssize_t n = overlap.shape[0], m = overlap.shape[1], i, b
+    cdef Py_ssize_t n = overlap.shape[0], m = overlap.shape[1]
     u_array = np.empty((n, m - 1))
     residual_array = np.zeros(n)
-    cdef double[:, ::1] u = u_array
-    cdef double[::1] residual = residual_array
-    cdef double[::1] free_view = np.empty(m)
-    cdef double *free = &free_view[0]
-    cdef double *u_row
-    cdef const double *h_row
-    cdef const double *c_row
-    cdef double total, h, r, worst
-    for i in range(n):
-        u_row, h_row, c_row = &u[i, 0], &overlap[i, 0], &cumulative[i, 0]
-        total = 0.0
-        for b in range(m - 1):
-            total += h0 - h_row[b]
-            u_row[b] = total
-        for b in range(m):
-            h = _max(h_row[b], 0.0)
-            free[b] = coefficient * h * sqrt(h) - c_row[b]
-        worst = 0.0
-        for b in range(1, m):
-            r = fabs(free[b - 1] - free[b])
-            worst = r if (r > worst or r != r) else worst  # a nan stays
-        residual[i] = worst
+    _chain_states(overlap, cumulative, h0, coefficient, u_array, residual_array)
     return u_array, residual_array
 
 
@@ -165,36 +215,114 @@ cdef Py_ssize_t _copy_overlaps(const double[:, ::1] overlap, double[:, :] out,
     return count
 
 
-def publish(const double[:, ::1] u_x, const double[:, ::1] u_y, const double[:, ::1] h_x,
-            const double[:, ::1] h_y):
-    """:func:`netmodel.kernels.publish`: (displacement (ny+1, nx+1, 2), overlap_horizontal
-    (ny+1, nx), overlap_vertical (ny, nx+1), open contacts, max particle |u|^2 in m^2,
-    every value finite)."""
-    cdef Py_ssize_t n_x = h_x.shape[0], nx = h_x.shape[1], n_y = h_y.shape[0]
-    cdef Py_ssize_t ny = h_y.shape[1], I, J
+cdef tuple _displacements(const double[:, ::1] u_x, const double[:, ::1] u_y,
+                          Py_ssize_t n_x, Py_ssize_t nx, Py_ssize_t n_y, Py_ssize_t ny):
+    """publish's particle displacements (n_x, n_y, 2) from the chains' interior ones, the
+    largest |u|^2 and whether every component is finite."""
+    cdef Py_ssize_t I, J
     displacement_array = np.zeros((n_x, n_y, 2))
     cdef double[:, :, ::1] displacement = displacement_array
     cdef double ux, uy, square, largest = 0.0
-    cdef bint finite = True, finite_x = True, finite_y = True
+    cdef bint finite = True
     for J in range(n_x):
         for I in range(1, nx):
             displacement[J, I, 0] = u_x[J, I - 1]
     for I in range(n_y):
         for J in range(1, ny):
             displacement[J, I, 1] = u_y[I, J - 1]
-    for J in range(n_x):
-        for I in range(n_y):
-            ux = displacement[J, I, 0]
-            uy = displacement[J, I, 1]
+    # the largest |u|^2 over the particles in four running maxima (the maximum of finite
+    # values does not depend on the order); where a square is nan, the rule's pass over
+    # them in order, whose last nan is the one it keeps
+    cdef const double *flat = &displacement[0, 0, 0]
+    cdef Py_ssize_t p, k, count = n_x * n_y
+    cdef double best[4]
+    cdef bint nan = False
+    for k in range(4):
+        best[k] = 0.0
+    p = 0
+    while p + 4 <= count:
+        for k in range(4):
+            ux = flat[2 * (p + k)]
+            uy = flat[2 * (p + k) + 1]
             finite = finite & (isfinite(ux) & isfinite(uy))
             square = ux * ux + uy * uy
+            nan = nan | (square != square)
+            best[k] = square if square > best[k] else best[k]
+        p += 4
+    for k in range(count - p):
+        ux = flat[2 * (p + k)]
+        uy = flat[2 * (p + k) + 1]
+        finite = finite & (isfinite(ux) & isfinite(uy))
+        square = ux * ux + uy * uy
+        nan = nan | (square != square)
+        best[k] = square if square > best[k] else best[k]
+    if nan:
+        for p in range(count):
+            ux = flat[2 * p]
+            uy = flat[2 * p + 1]
+            square = ux * ux + uy * uy
             largest = square if (square > largest or square != square) else largest
+    else:
+        for k in range(4):
+            largest = best[k] if best[k] > largest else largest
+    return displacement_array, largest, finite
+
+
+cdef tuple _published(const double[:, ::1] u_x, const double[:, ::1] u_y,
+                      const double[:, ::1] h_x, const double[:, ::1] h_y):
+    """publish's arrays and summary (see there)."""
+    cdef Py_ssize_t n_x = h_x.shape[0], nx = h_x.shape[1], n_y = h_y.shape[0]
+    cdef Py_ssize_t ny = h_y.shape[1]
+    cdef bint finite_x = True, finite_y = True
+    displacement_array, largest, finite = _displacements(u_x, u_y, n_x, nx, n_y, ny)
     horizontal = np.empty((n_x, nx))
     vertical = np.empty((ny, n_y))
     cdef Py_ssize_t open_x = _copy_overlaps(h_x, horizontal, &finite_x)
     cdef Py_ssize_t open_y = _copy_overlaps(h_y, vertical.T, &finite_y)
     return (displacement_array, horizontal, vertical, open_x + open_y, largest,
             bool(finite and finite_x and finite_y))
+
+
+def publish(const double[:, ::1] u_x, const double[:, ::1] u_y, const double[:, ::1] h_x,
+            const double[:, ::1] h_y):
+    """:func:`netmodel.kernels.publish`: (displacement (ny+1, nx+1, 2), overlap_horizontal
+    (ny+1, nx), overlap_vertical (ny, nx+1), open contacts, max particle |u|^2 in m^2,
+    every value finite)."""
+    return _published(u_x, u_y, h_x, h_y)
+
+
+cdef Py_ssize_t _open_contacts(const double[:, ::1] overlap, bint *finite) noexcept:
+    """The contacts with h <= 0 of ``overlap`` (m); clears ``finite`` where an h is not."""
+    cdef Py_ssize_t i, b, count = 0
+    cdef double h
+    for i in range(overlap.shape[0]):
+        for b in range(overlap.shape[1]):
+            h = overlap[i, b]
+            count += h <= 0.0
+            finite[0] = finite[0] & isfinite(h)
+    return count
+
+
+def chain_commit(overlap_array, const double[:, ::1] cumulative, double h0,
+                 double coefficient, Py_ssize_t n_x):
+    """chain_state then publish of one block holding both chain families (an n x n
+    lattice: the x-chains are its first ``n_x`` rows, the y-chains the rest), in one call:
+    (u, residual, then publish's six results), the same numbers as the two calls. The
+    published overlaps are views of ``overlap_array`` (its x-chain rows, and its y-chain
+    rows transposed) instead of copies: the caller keeps that array unchanged, and a
+    copy of it was, inside a run, a fifth of the call."""
+    cdef const double[:, ::1] overlap = overlap_array
+    cdef Py_ssize_t n = overlap.shape[0], m = overlap.shape[1]
+    u_array = np.empty((n, m - 1))
+    residual_array = np.zeros(n)
+    _chain_states(overlap, cumulative, h0, coefficient, u_array, residual_array)
+    cdef const double[:, ::1] u = u_array
+    displacement_array, largest, finite = _displacements(u[:n_x], u[n_x:], n_x, m,
+                                                         n - n_x, m)
+    cdef bint finite_h = True
+    cdef Py_ssize_t open_contacts = _open_contacts(overlap, &finite_h)
+    return (u_array, residual_array, displacement_array, overlap_array[:n_x],
+            overlap_array[n_x:].T, open_contacts, largest, bool(finite and finite_h))
 
 
 cdef Py_ssize_t _eq7(double[:, ::1] radius, const double[:, :] after,

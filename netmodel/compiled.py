@@ -72,6 +72,9 @@ class ChainKernels:
                          "eq7_update_throats", "cluster_curvature", "chain_exact",
                          "chain_exact_step"):
             setattr(self, function, getattr(module, function))
+        #: this module's own: chain_state and publish of an n x n lattice's one block in
+        #: one call (the solvers compose the two where a kernel set lacks it)
+        self.chain_commit = module.chain_commit
         #: this module's own: the engine's stage (iv), curvatures and pressures in one call
         #: (the numba kernels have no such function; the engine composes it there)
         self.cluster_pressures = module.cluster_pressures

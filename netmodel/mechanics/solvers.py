@@ -283,6 +283,12 @@ class _ChainSolverBase(_Resumable):
         self._overlap = [np.full(size, lattice.h0) for size in sizes]
         self._u = [np.zeros((n, m - 1)) for n, m in sizes]
         self._chain_residual = [np.zeros(n) for n, _ in sizes]
+        #: f = coefficient h^1.5 (N), the kernels' argument
+        self._coefficient = hertz_coefficient(lattice.R, lattice.E)
+        #: the compiled chain_state + publish of the one block of an n x n lattice, or None
+        #: (numba's kernels, NumPy, or two blocks: the two steps apart)
+        self._commit = self.kernels.__dict__.get("chain_commit") \
+            if self.kernels is not None and len(self._blocks) == 1 else None
         self._publish(np.zeros(lattice.pore_shape))
 
     def _block_cumulative(self, pressure: np.ndarray) -> list[np.ndarray]:
@@ -313,10 +319,7 @@ class _ChainSolverBase(_Resumable):
             displacement, horizontal, vertical, *self._summary = self.kernels.publish(
                 self._family(self._u, 0), self._family(self._u, 1),
                 self._family(self._overlap, 0), self._family(self._overlap, 1))
-            self.state = MechanicsState(
-                displacement=_frozen(displacement), overlap_horizontal=_frozen(horizontal),
-                overlap_vertical=_frozen(vertical),
-                pressure=_frozen(np.array(pressure, dtype=float)))
+            self._set_state(displacement, horizontal, vertical, pressure)
             return
         displacement = np.zeros(lat.particle_shape)
         displacement[:, 1:lat.nx, 0] = self._family(self._u, 0)
@@ -327,6 +330,13 @@ class _ChainSolverBase(_Resumable):
             overlap_vertical=_frozen(np.array(self._family(self._overlap, 1).T)),
             pressure=_frozen(np.array(pressure, dtype=float)))
 
+    def _set_state(self, displacement, horizontal, vertical, pressure) -> None:
+        """Publish the kernels' fresh arrays (read-only) as the state, with ``pressure``."""
+        self.state = MechanicsState(
+            displacement=_frozen(displacement), overlap_horizontal=_frozen(horizontal),
+            overlap_vertical=_frozen(vertical),
+            pressure=_frozen(np.array(pressure, dtype=float)))
+
     def _update(self, pressure, cumulative, updates) -> None:
         """Store the re-solved chains (fresh arrays) and publish a new state.
 
@@ -334,6 +344,16 @@ class _ChainSolverBase(_Resumable):
         (rows, overlap (len(rows), m)) of the re-solved chains.
         """
         lat = self.lattice
+        if self._commit is not None and updates[0][0].size == self._overlap[0].shape[0]:
+            # every chain of the one block stored afresh: its state and the published one
+            # in one compiled call, the numbers of the two steps below
+            overlap = updates[0][1]
+            u, residual, displacement, horizontal, vertical, *self._summary = self._commit(
+                overlap, cumulative[0], lat.h0, self._coefficient, lat.ny + 1)
+            self._overlap[0], self._u[0], self._chain_residual[0] = overlap, u, residual
+            self._cumulative = cumulative
+            self._set_state(displacement, horizontal, vertical, pressure)
+            return
         for block, (rows, overlap) in enumerate(updates):
             if rows.size == 0:
                 continue
@@ -342,7 +362,7 @@ class _ChainSolverBase(_Resumable):
             loads = cumulative[block] if every else cumulative[block][rows]
             if self.kernels is not None:
                 u, residual = self.kernels.chain_state(overlap, loads, lat.h0,
-                                                       hertz_coefficient(lat.R, lat.E))
+                                                       self._coefficient)
             else:
                 u = chain_displacement(overlap, lat.h0)
                 residual = np.max(np.abs(chain_force_residual(overlap, None, lat.R, lat.E,
@@ -373,7 +393,7 @@ class _ChainSolverBase(_Resumable):
         use = guess is not None and bool(np.all(np.isfinite(guess)))
         out = self.kernels.chain_exact(
             np.ascontiguousarray(cumulative, dtype=float), lat.h0,
-            hertz_coefficient(lat.R, lat.E),
+            self._coefficient,
             np.asarray(guess, dtype=float) if use else np.zeros(len(cumulative)), use,
             tolerance, max_iterations, TIE_TOLERANCE)
         overlap, wall_force, compliance, open_chain, tied, iterations, converged = out
@@ -492,7 +512,7 @@ class ChainExactSolver(_ChainSolverBase):
                 self.kernels.chain_exact_step(
                     cumul, self._cumulative[block], self._overlap[block],
                     self._compliance[block], self._wall_force[block], lat.h0,
-                    hertz_coefficient(lat.R, lat.E), self.tolerance, self.max_iterations,
+                    self._coefficient, self.tolerance, self.max_iterations,
                     TIE_TOLERANCE)
             self._compliance[block], self._wall_force[block] = compliance, wall_force
             # every chain stored afresh, as in PaperSolver._solve_compiled

@@ -125,6 +125,34 @@ def test_chain_state_and_publish_are_numbas_bit_for_bit(build):
 
 
 @pytest.mark.parametrize("build", BUILDS, ids=BUILD_IDS)
+def test_chain_commit_is_chain_state_then_publish_bit_for_bit(build):
+    """The one-call commit of an n x n lattice's block (x-chains first, then y-chains)
+    gives numba's chain_state and publish of the same block, array for array (its
+    overlaps as views of the block), with the open contacts, the largest |u|^2 and the
+    finite flag (also where a value is nan)."""
+    rng = np.random.default_rng(SEED + 7)
+    n = 10
+    lat = make_lattice(n, 0.05)
+    coefficient = hertz_coefficient(lat.R, lat.E)
+    n_x = n + 1
+    for case in ("finite", "nan"):
+        h, new, _ = _states(rng, 2 * (n + 1), n, lat.h0)
+        if case == "finite":
+            h[4, 9] = lat.h0  # _states' nan away; its h <= 0 contacts kept
+        got = build.chain_commit(h, new, lat.h0, coefficient, n_x)
+        u, residual = kernels.chain_state(h, new, lat.h0, coefficient)
+        ref = (u, residual) + tuple(kernels.publish(u[:n_x], u[n_x:], h[:n_x], h[n_x:]))
+        assert len(got) == len(ref) == 8
+        for a, b in zip(got[:5], ref[:5]):
+            same(a, b)
+        assert got[5] == ref[5] > 0 and type(got[5]) is int
+        same(got[6], ref[6])
+        assert got[7] is ref[7] is (case == "finite")
+        # the published overlaps are the block's own rows (views, not copies)
+        assert np.shares_memory(got[3], h) and np.shares_memory(got[4], h)
+
+
+@pytest.mark.parametrize("build", BUILDS, ids=BUILD_IDS)
 def test_chain_loads_and_eq7_are_numbas_bit_for_bit(build):
     rng = np.random.default_rng(SEED + 2)
     nx, ny = 11, 8
