@@ -467,6 +467,15 @@ class DryingModel:
         m = self.interface.menisci(self._radius)
         return Pattern(m, self.state.cluster.ravel()[m.liquid_pore])
 
+    def _with_radii(self, pattern: Pattern) -> Pattern:
+        """``pattern`` (from :meth:`pattern`) with its menisci's radii taken anew from the
+        current throat radii: :meth:`pattern` after the grains moved, when neither the
+        interface nor the clusters changed since (its other arrays are shared: nothing
+        writes into a pattern's arrays)."""
+        m, owner = pattern
+        return Pattern(Menisci(m.liquid_pore, m.air_pore, m.bl_column, self._radius[m.throat],
+                               m.key, m.throat), owner)
+
     def menisci(self) -> tuple[Menisci, np.ndarray]:
         """(menisci, owner) found from scratch in the current state (any hand-set state)."""
         s = self.state
@@ -937,8 +946,10 @@ class DryingModel:
     def _loop(self, resumed: bool) -> None:
         """Stages (i)-(v) until a stop reason (see :meth:`run`)."""
         s = self.state
+        following = None  #: the next event's pattern, where the last event built it
         while True:
-            pattern = self.pattern()
+            pattern = following if following is not None else self.pattern()
+            following = None
             q = self.rates(*pattern)                                # (i)
             record = s.rows[-1] if resumed else self._commit(q)
             resumed = False
@@ -957,10 +968,13 @@ class DryingModel:
             s.pending = EventRecord(s.time / self.t0, self.saturation(), float("nan"),
                                     step.pore, int(s.alive.sum()))
             if self.coupling is not None:
+                emptied = self.pattern()
                 try:
-                    self.deform(self.pressures())                   # (iv), (v)
+                    self.deform(self.pressures(*emptied))           # (iv), (v)
                 except NetmodelError as exc:
                     s.failure = str(exc)
+                else:  # the grains moved the radii only: the same menisci and owners
+                    following = self._with_radii(emptied)
 
     def result(self) -> "Result":
         """The run's result: the state after its last recorded event.

@@ -329,3 +329,26 @@ def test_the_coupling_takes_a_chain_solvers_finite_flag_only_for_its_own_state(
     monkeypatch.setattr(c.solver, "solve", lambda p: replace(res, finite=False))
     with pytest.raises(coupling.MechanicsFailure, match="non-finite"):
         c.deform(dm, np.zeros(c.lattice.pore_shape))
+
+
+def test_a_deformable_event_takes_the_next_pattern_from_the_last_with_new_radii():
+    """The loop builds the pattern once per deformable event (for the pressures) and hands
+    the next event the same menisci with the radii the grains left: at every event the
+    rates see exactly the pattern built afresh from the state."""
+    dm = DryingModel(coupled("paper", 0.3, 0.05, n=12))
+    rates = dm.rates
+    seen = {"events": 0}
+
+    def checked(m, owner):
+        fresh, fresh_owner = dm.pattern()
+        for name in ("liquid_pore", "air_pore", "bl_column", "radius", "key", "throat"):
+            np.testing.assert_array_equal(getattr(m, name), getattr(fresh, name))
+        np.testing.assert_array_equal(owner, fresh_owner)
+        seen["events"] += 1
+        return rates(m, owner)
+
+    dm.rates = checked
+    res = dm.run()
+    assert seen["events"] == res.events + 1 and res.events > 20
+    assert np.ptp(res.network["throat_radius_vertical"]
+                  - res.network["throat_radius_initial_vertical"]) > 0  # the radii moved
