@@ -2,7 +2,6 @@
 
     python benchmarks/mechanics_stage.py [--n 100] [--models paper chain_exact]
                                          [--events 1500] [--rounds 5]
-                                         [--evict-mb 0]
                                          [--baseline WORKTREE] [--set KEY=VALUE ...]
 
 Runs the default scene (n x n pores, n BL rows) of each model for its first ``--events``
@@ -15,8 +14,7 @@ curvature and invasion stages around it: far less noisy than a whole run's profi
 for comparisons only. Its times are below the stage's inside a run, where the other
 stages leave the mechanics' arrays and Python code cold in the caches (the default
 ``paper`` run: 0.27 ms an event replayed against 0.38 in the run's own
-``/timing@mechanics_solve_s``, one hour); ``--evict-mb M`` reads M MB of other memory
-between two events (untimed), which did not close that gap (default 0).
+``/timing@mechanics_solve_s``, one hour).
 
 ``--baseline WORKTREE``: the same replay also runs with the code of another checkout (a
 ``git worktree`` of an earlier commit, its compiled modules built) in a second process,
@@ -72,19 +70,14 @@ def record(n: int, model: str, events: int, settings) -> list:
     return pressures
 
 
-def replay(n: int, model: str, pressures, settings, evict_mb: float) -> float:
-    """Seconds per event of ``coupling.deform`` over ``pressures`` from a fresh model, with
-    ``evict_mb`` MB of other memory read between two events (untimed)."""
-    import numpy as np
+def replay(n: int, model: str, pressures, settings) -> float:
+    """Seconds per event of ``coupling.deform`` over ``pressures`` from a fresh model."""
     from netmodel.drying import DryingModel
 
     dm = DryingModel(_scene(n, model, settings))
     coupling = dm.coupling
-    other = np.ones(int(evict_mb * 2**20 / 8)) if evict_mb > 0 else None
     spent = 0.0
     for pressure in pressures:
-        if other is not None:
-            other.sum()
         t = time.perf_counter()
         coupling.deform(dm, pressure)
         spent += time.perf_counter() - t
@@ -99,8 +92,7 @@ def worker() -> None:
     for line in sys.stdin:
         job = json.loads(line)
         if "replay" in job:
-            out = replay(job["n"], job["replay"], recorded[job["replay"]], job["settings"],
-                         job["evict_mb"])
+            out = replay(job["n"], job["replay"], recorded[job["replay"]], job["settings"])
         else:
             recorded[job["model"]] = record(job["n"], job["model"], job["events"],
                                             job["settings"])
@@ -137,8 +129,6 @@ def main() -> None:
     ap.add_argument("--models", nargs="+", default=["paper", "chain_exact"])
     ap.add_argument("--events", type=int, default=1500)
     ap.add_argument("--rounds", type=int, default=5)
-    ap.add_argument("--evict-mb", type=float, default=0.0,
-                    help="MB of other memory read between events (the run's other stages)")
     ap.add_argument("--baseline", help="a worktree of the code to compare with")
     ap.add_argument("--set", action="append", default=[], dest="settings")
     args = ap.parse_args()
@@ -155,8 +145,7 @@ def main() -> None:
             for _ in range(args.rounds):  # in turn, so that drift reaches both alike
                 for name, proc in procs.items():
                     times[name].append(proc.ask({"n": args.n, "replay": model,
-                                                 "settings": args.settings,
-                                                 "evict_mb": args.evict_mb}))
+                                                 "settings": args.settings}))
             line = [f"{model}: {args.events} events at {args.n} x {args.n}"]
             for name, values in times.items():
                 line.append(f"{name} {1e3 * statistics.median(values):.3f} ms/event "

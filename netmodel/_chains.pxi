@@ -202,14 +202,16 @@ def chain_state(const double[:, ::1] overlap, const double[:, ::1] cumulative, d
 
 cdef Py_ssize_t _copy_overlaps(const double[:, ::1] overlap, double[:, :] out,
                                bint *finite) noexcept:
-    """Copy ``overlap`` (m) into ``out`` (any layout); return the contacts with h <= 0
-    and clear ``finite`` where an h is not finite."""
+    """Copy ``overlap`` (m) into ``out`` (any layout; None: no copy); return the contacts
+    with h <= 0 and clear ``finite`` where an h is not finite."""
     cdef Py_ssize_t i, b, count = 0
+    cdef bint copy = out is not None
     cdef double h
     for i in range(overlap.shape[0]):
         for b in range(overlap.shape[1]):
             h = overlap[i, b]
-            out[i, b] = h
+            if copy:
+                out[i, b] = h
             count += h <= 0.0
             finite[0] = finite[0] & isfinite(h)
     return count
@@ -240,8 +242,8 @@ cdef tuple _displacements(const double[:, ::1] u_x, const double[:, ::1] u_y,
     for k in range(4):
         best[k] = 0.0
     p = 0
-    while p + 4 <= count:
-        for k in range(4):
+    while p < count:
+        for k in range(4 if p + 4 <= count else count - p):
             ux = flat[2 * (p + k)]
             uy = flat[2 * (p + k) + 1]
             finite = finite & (isfinite(ux) & isfinite(uy))
@@ -249,13 +251,6 @@ cdef tuple _displacements(const double[:, ::1] u_x, const double[:, ::1] u_y,
             nan = nan | (square != square)
             best[k] = square if square > best[k] else best[k]
         p += 4
-    for k in range(count - p):
-        ux = flat[2 * (p + k)]
-        uy = flat[2 * (p + k) + 1]
-        finite = finite & (isfinite(ux) & isfinite(uy))
-        square = ux * ux + uy * uy
-        nan = nan | (square != square)
-        best[k] = square if square > best[k] else best[k]
     if nan:
         for p in range(count):
             ux = flat[2 * p]
@@ -291,18 +286,6 @@ def publish(const double[:, ::1] u_x, const double[:, ::1] u_y, const double[:, 
     return _published(u_x, u_y, h_x, h_y)
 
 
-cdef Py_ssize_t _open_contacts(const double[:, ::1] overlap, bint *finite) noexcept:
-    """The contacts with h <= 0 of ``overlap`` (m); clears ``finite`` where an h is not."""
-    cdef Py_ssize_t i, b, count = 0
-    cdef double h
-    for i in range(overlap.shape[0]):
-        for b in range(overlap.shape[1]):
-            h = overlap[i, b]
-            count += h <= 0.0
-            finite[0] = finite[0] & isfinite(h)
-    return count
-
-
 def chain_commit(overlap_array, const double[:, ::1] cumulative, double h0,
                  double coefficient, Py_ssize_t n_x):
     """chain_state then publish of one block holding both chain families (an n x n
@@ -320,7 +303,7 @@ def chain_commit(overlap_array, const double[:, ::1] cumulative, double h0,
     displacement_array, largest, finite = _displacements(u[:n_x], u[n_x:], n_x, m,
                                                          n - n_x, m)
     cdef bint finite_h = True
-    cdef Py_ssize_t open_contacts = _open_contacts(overlap, &finite_h)
+    cdef Py_ssize_t open_contacts = _copy_overlaps(overlap, None, &finite_h)
     return (u_array, residual_array, displacement_array, overlap_array[:n_x],
             overlap_array[n_x:].T, open_contacts, largest, bool(finite and finite_h))
 

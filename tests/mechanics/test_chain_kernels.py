@@ -122,6 +122,14 @@ def test_chain_state_and_publish_are_numbas_bit_for_bit(build):
         assert type(got[3]) is int and type(got[5]) is bool
         same(got[4], ref[4])  # the largest |u|^2, nan where a displacement is
         assert got[3] > 0 and got[5] == (case == "finite")
+    # the largest |u| at the last particles (past the last full group of four)
+    u_x[2, 3] = 0.0
+    count = (ny + 1) * (nx + 1)
+    assert count % 4 and count // (nx + 1) == ny + 1
+    u_x[ny, nx - 2] = 10.0 * A  # particle (I, J) = (nx - 1, ny): the last but one
+    got, ref = build.publish(u_x, u_y, h_x, h_y), kernels.publish(u_x, u_y, h_x, h_y)
+    same(got[4], ref[4])
+    assert got[4] == (10.0 * A) ** 2 + got[0][ny, nx - 1, 1] ** 2
 
 
 @pytest.mark.parametrize("build", BUILDS, ids=BUILD_IDS)
