@@ -118,16 +118,6 @@ def paper_steps(overlap, const double[:, ::1] new,
     return after_array, changed_array, flagged_array
 
 
-cdef inline double _row_residual(const double *free, Py_ssize_t m) noexcept:
-    """The largest |free[b-1] - free[b]| of one chain, a nan where one is (the last)."""
-    cdef Py_ssize_t b
-    cdef double r, worst = 0.0
-    for b in range(1, m):
-        r = fabs(free[b - 1] - free[b])
-        worst = r if (r > worst or r != r) else worst  # a nan stays
-    return worst
-
-
 cdef void _chain_states(const double[:, ::1] overlap, const double[:, ::1] cumulative,
                         double h0, double coefficient, double[:, ::1] u,
                         double[::1] residual) noexcept:
@@ -157,35 +147,20 @@ cdef void _chain_states(const double[:, ::1] overlap, const double[:, ::1] cumul
             u_row[k], h_row[k], c_row[k] = &u[i + k, 0], &overlap[i + k, 0], &cumulative[i + k, 0]
             total[k] = 0.0
             worst[k] = 0.0
-        if rows == 4:
-            for b in range(m - 1):
-                total[0] += h0 - h_row[0][b]
-                total[1] += h0 - h_row[1][b]
-                total[2] += h0 - h_row[2][b]
-                total[3] += h0 - h_row[3][b]
-                u_row[0][b] = total[0]
-                u_row[1][b] = total[1]
-                u_row[2][b] = total[2]
-                u_row[3][b] = total[3]
-        else:
+        for b in range(m - 1):
             for k in range(rows):
-                for b in range(m - 1):
-                    total[k] += h0 - h_row[k][b]
-                    u_row[k][b] = total[k]
+                total[k] += h0 - h_row[k][b]
+                u_row[k][b] = total[k]
         for k in range(rows):
             for b in range(m):
                 h = _max(h_row[k][b], 0.0)
                 free[k][b] = coefficient * h * sqrt(h) - c_row[k][b]
-        if rows == 4:
-            for b in range(1, m):
-                for k in range(4):
-                    r = fabs(free[k][b - 1] - free[k][b])
-                    worst[k] = r if (r > worst[k] or r != r) else worst[k]  # a nan stays
-            for k in range(4):
-                residual[i + k] = worst[k]
-        else:
+        for b in range(1, m):
             for k in range(rows):
-                residual[i + k] = _row_residual(free[k], m)
+                r = fabs(free[k][b - 1] - free[k][b])
+                worst[k] = r if (r > worst[k] or r != r) else worst[k]  # a nan stays
+        for k in range(rows):
+            residual[i + k] = worst[k]
         i += rows
 
 
