@@ -14,9 +14,12 @@ from setuptools import Extension, setup
 STRICT = ["-ffp-contract=off"]
 #: (module, flags): _chains twice, for the baseline and for AVX2 (netmodel.compiled picks
 #: the second where the CPU has AVX2; where the compiler cannot target it, it is skipped);
-#: -fno-math-errno lets sqrt vectorise (errno is never read; the values are the same)
-MODULES = [("_events", ["-O2"]), ("_chains", ["-O3", "-fno-math-errno"]),
-           ("_chains_avx2", ["-O3", "-fno-math-errno", "-mavx2"])]
+#: -fno-math-errno lets sqrt vectorise (errno is never read; the values are the same);
+#: -fno-trapping-math lets a loop with a min or max in it vectorise (the compiler may then
+#: evaluate a comparison whose floating-point exception flag nothing reads; the values
+#: are the same: the cluster curvatures' terms, tests/mechanics/test_chain_kernels.py)
+FAST = ["-O3", "-fno-math-errno", "-fno-trapping-math"]
+MODULES = [("_events", ["-O2"]), ("_chains", FAST), ("_chains_avx2", FAST + ["-mavx2"])]
 
 setup(ext_modules=cythonize(
     [Extension(f"netmodel.{name}", [f"netmodel/{name}.pyx"], extra_compile_args=flags + STRICT,

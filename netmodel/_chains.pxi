@@ -377,13 +377,28 @@ cdef void _curvatures(const double[::1] deficit, const int64_t[::1] owner,
                       const double[::1] radius, const double[::1] radius4,
                       const double[::1] rmax, const double[::1] guess, double rtol,
                       long max_iter, double[::1] out):
-    """cluster_curvature's iteration into ``out`` (zeros on entry)."""
-    cdef Py_ssize_t n = rmax.shape[0], m = owner.shape[0], k, c, j, it
+    """cluster_curvature's iteration into ``out`` (zeros on entry).
+
+    The menisci are gathered once into cluster order, with the factors of r that every
+    Newton step uses (the same products as the step computes, so the same values). Each
+    sum over a cluster's menisci is then two loops: the terms, meniscus by meniscus into a
+    scratch array (no term depends on another, so the compiler may evaluate several at a
+    time in vector registers, each with the same IEEE operations), and their sum in
+    meniscus order. The numbers are those of the one-loop form, bit for bit."""
+    cdef Py_ssize_t n = rmax.shape[0], m = owner.shape[0], k, c, j, it, first, last
     cdef int64_t[::1] start = np.zeros(n + 1, dtype=np.int64)
     cdef int64_t[::1] fill = np.empty(n, dtype=np.int64)
-    cdef int64_t[::1] order = np.empty(m, dtype=np.int64)
-    cdef double half_pi = 0.5 * PI, c_hi, v_star, r4_sum, d, ci, g, tol, th, lo, hi
-    cdef double v, dv, r, r4, x, s, one_s, shape, f, df, step
+    # per meniscus in cluster order: r, r^4, (pi / 6) r^4, r / 2, r^2 / 4, and two terms
+    cdef double[:, ::1] scratch = np.empty((7, m if m > 0 else 1))
+    cdef double *rr = &scratch[0, 0]
+    cdef double *r4r = &scratch[1, 0]
+    cdef double *p6r4 = &scratch[2, 0]
+    cdef double *hr = &scratch[3, 0]
+    cdef double *qr = &scratch[4, 0]
+    cdef double *tv = &scratch[5, 0]
+    cdef double *tdv = &scratch[6, 0]
+    cdef double half_pi = 0.5 * PI, pi_6 = PI / 6.0, c_hi, v_star, r4_sum, d, ci, g, tol
+    cdef double th, lo, hi, v, dv, r, x, s, one_s, shape, f, df, step
     for k in range(m):
         start[owner[k] + 1] += 1
     for c in range(n):
@@ -391,18 +406,26 @@ cdef void _curvatures(const double[::1] deficit, const int64_t[::1] owner,
     for c in range(n):
         fill[c] = start[c]
     for k in range(m):
-        order[fill[owner[k]]] = k
+        j = fill[owner[k]]
         fill[owner[k]] += 1
+        r = radius[k]
+        rr[j] = r
+        r4r[j] = radius4[k]
+        p6r4[j] = pi_6 * radius4[k]
+        hr[j] = 0.5 * r
+        qr[j] = 0.25 * (r * r)
     for c in range(n):
         if not rmax[c] > 0.0:
             continue
+        first, last = start[c], start[c + 1]
         c_hi = 2.0 / rmax[c]
+        for j in range(first, last):
+            tv[j] = _cap_volume(c_hi, rr[j], r4r[j])
         v_star = 0.0
         r4_sum = 0.0
-        for j in range(start[c], start[c + 1]):
-            k = order[j]
-            v_star += _cap_volume(c_hi, radius[k], radius4[k])
-            r4_sum += radius4[k]
+        for j in range(first, last):
+            v_star += tv[j]
+            r4_sum += r4r[j]
         d = deficit[c]
         if d >= v_star:
             out[c] = c_hi
@@ -413,24 +436,24 @@ cdef void _curvatures(const double[::1] deficit, const int64_t[::1] owner,
         g = guess[c]
         if g > 0.0 and g < c_hi:
             ci = g
-        tol = 4e-16 * d * <double>(start[c + 1] - start[c] if start[c + 1] - start[c] > 1
-                                   else 1)
+        tol = 4e-16 * d * <double>(last - first if last - first > 1 else 1)
         th = asin(_min(ci / c_hi, 1.0))
         lo, hi = 0.0, half_pi
         ci = c_hi * sin(th)
         for it in range(max_iter):
-            v = 0.0
-            dv = 0.0
-            for j in range(start[c], start[c + 1]):
-                r = radius[order[j]]
-                r4 = (PI / 6.0) * radius4[order[j]]
-                x = _min(ci * (0.5 * r), 1.0)
+            for j in range(first, last):
+                x = _min(ci * hr[j], 1.0)
                 s = sqrt((1.0 - x) * (1.0 + x))
                 one_s = 1.0 + s
                 shape = (2.0 + s) / (one_s * one_s)
-                v += r4 * ci * shape
-                dv += r4 * (shape + ci * (3.0 + s) / (one_s * one_s * one_s)
-                            * (ci * (0.25 * (r * r))) / s)
+                tv[j] = p6r4[j] * ci * shape
+                tdv[j] = p6r4[j] * (shape + ci * (3.0 + s) / (one_s * one_s * one_s)
+                                    * (ci * qr[j]) / s)
+            v = 0.0
+            dv = 0.0
+            for j in range(first, last):
+                v += tv[j]
+                dv += tdv[j]
             f = v - d
             if fabs(f) <= tol:
                 break
