@@ -1,15 +1,21 @@
-"""The chain models' state-and-publish step inside a run, against an earlier build: us per event.
+"""A compiled chain-module step inside a run, against an earlier build: us per event.
 
     python benchmarks/chain_commit.py --baseline WORKTREE [--model chain_exact] [--n 100]
+                                      [--kernel chain_commit] [--set KEY=VALUE ...]
 
-Runs the default scene (n x n pores, n BL rows) with the model to breakthrough. At every
-event the engine's ``chain_commit`` (this build: the chains' displacements and residuals
-and the published state in one call) and the earlier build's ``chain_state`` then
-``publish`` (the compiled chain module of another checkout, loaded from its built file,
-e.g. a ``git worktree`` of the commit before ``chain_commit``) run on the same arrays, in
-alternating order, each timed with perf_counter; the run goes on with this build's arrays,
-which are checked to hold the earlier build's numbers at every event. Inside a run these
-arrays are cold in the caches, so both take longer than in a loop of their own.
+Runs the default scene (n x n pores, n BL rows) with the model to breakthrough (or to the
+stop a ``--set stop.*`` gives). At every event this build's step and the earlier build's
+(the compiled chain module of another checkout, loaded from its built file, e.g. a ``git
+worktree`` of an earlier commit) run on the same arrays, in alternating order, each timed
+with perf_counter; the run goes on with this build's results, which are checked to hold
+the earlier build's numbers at every event. Inside a run these arrays are cold in the
+caches, so both take longer than in a loop of their own. ``--kernel``:
+
+- ``chain_commit`` (default): this build's ``chain_commit`` (the chains' displacements and
+  residuals and the published state in one call) against the earlier build's
+  ``chain_state`` then ``publish``;
+- ``cluster_pressures``: stage (iv), the cluster curvatures and pore pressures, in both
+  builds.
 """
 
 from __future__ import annotations
@@ -31,6 +37,10 @@ def main() -> None:
     ap.add_argument("--baseline", required=True, help="a checkout with its modules built")
     ap.add_argument("--model", default="chain_exact", choices=("chain_exact", "paper"))
     ap.add_argument("--n", type=int, default=100)
+    ap.add_argument("--kernel", default="chain_commit",
+                    choices=("chain_commit", "cluster_pressures"))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scene setting (repeatable), e.g. vapour.radius_tolerance=3e-3")
     args = ap.parse_args()
 
     from netmodel import compiled  # this build first: it registers its own module name
@@ -45,17 +55,10 @@ def main() -> None:
     earlier = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(earlier)
     kernels = compiled.chains
-    commit = kernels.chain_commit
     spent = {"this": [], "baseline": []}
 
-    def paired(h, c, h0, coefficient, n_x):
-        def this():
-            return commit(h, c, h0, coefficient, n_x)
-
-        def baseline():
-            u, residual = earlier.chain_state(h, c, h0, coefficient)
-            return (u, residual) + tuple(earlier.publish(u[:n_x], u[n_x:], h[:n_x], h[n_x:]))
-
+    def timed_pair(this, baseline):
+        """Run both ways (alternating which goes first), check they agree; this build's."""
         ways = [("this", this), ("baseline", baseline)]
         if len(spent["this"]) % 2:
             ways.reverse()
@@ -69,16 +72,31 @@ def main() -> None:
                 raise SystemExit("the two builds gave different numbers")
         return out["this"]
 
-    kernels.chain_commit = paired
+    if args.kernel == "chain_commit":
+        commit = kernels.chain_commit
+
+        def paired(h, c, h0, coefficient, n_x):
+            def baseline():
+                u, residual = earlier.chain_state(h, c, h0, coefficient)
+                return (u, residual) + tuple(earlier.publish(u[:n_x], u[n_x:], h[:n_x],
+                                                             h[n_x:]))
+            return timed_pair(lambda: commit(h, c, h0, coefficient, n_x), baseline)
+    else:
+        step = kernels.cluster_pressures
+
+        def paired(*arrays):
+            return timed_pair(lambda: step(*arrays), lambda: earlier.cluster_pressures(*arrays))
+
+    setattr(kernels, args.kernel, paired)
     from netmodel.drying import DryingModel
     from netmodel.scene import resolve_scene
 
     n = args.n
     DryingModel(resolve_scene(None, [f"network.nx={n}", f"network.ny={n}",
                                      f"boundary_layer.rows={n}", f"mechanics.model={args.model}",
-                                     "stop.at=breakthrough"])).run()
+                                     "stop.at=breakthrough", *args.set])).run()
     this, base = (np.array(spent[k]) for k in ("this", "baseline"))
-    print(f"{args.model}, {n} x {n} pores + {n} BL rows to breakthrough, {this.size} events "
+    print(f"{args.kernel}, {args.model}, {n} x {n} pores + {n} BL rows, {this.size} events "
           f"(the same numbers each time), us per event: this build {1e6 * this.mean():.1f}, "
           f"baseline {1e6 * base.mean():.1f}, ratio {this.sum() / base.sum():.3f}")
 
