@@ -238,9 +238,11 @@ cdef tuple _displacements(const double[:, ::1] u_x, const double[:, ::1] u_y,
     return displacement_array, largest, finite
 
 
-cdef tuple _published(const double[:, ::1] u_x, const double[:, ::1] u_y,
-                      const double[:, ::1] h_x, const double[:, ::1] h_y):
-    """publish's arrays and summary (see there)."""
+def publish(const double[:, ::1] u_x, const double[:, ::1] u_y, const double[:, ::1] h_x,
+            const double[:, ::1] h_y):
+    """:func:`netmodel.kernels.publish`: (displacement (ny+1, nx+1, 2), overlap_horizontal
+    (ny+1, nx), overlap_vertical (ny, nx+1), open contacts, max particle |u|^2 in m^2,
+    every value finite)."""
     cdef Py_ssize_t n_x = h_x.shape[0], nx = h_x.shape[1], n_y = h_y.shape[0]
     cdef Py_ssize_t ny = h_y.shape[1]
     cdef bint finite_x = True, finite_y = True
@@ -251,14 +253,6 @@ cdef tuple _published(const double[:, ::1] u_x, const double[:, ::1] u_y,
     cdef Py_ssize_t open_y = _copy_overlaps(h_y, vertical.T, &finite_y)
     return (displacement_array, horizontal, vertical, open_x + open_y, largest,
             bool(finite and finite_x and finite_y))
-
-
-def publish(const double[:, ::1] u_x, const double[:, ::1] u_y, const double[:, ::1] h_x,
-            const double[:, ::1] h_y):
-    """:func:`netmodel.kernels.publish`: (displacement (ny+1, nx+1, 2), overlap_horizontal
-    (ny+1, nx), overlap_vertical (ny, nx+1), open contacts, max particle |u|^2 in m^2,
-    every value finite)."""
-    return _published(u_x, u_y, h_x, h_y)
 
 
 def chain_commit(overlap_array, const double[:, ::1] cumulative, double h0,
