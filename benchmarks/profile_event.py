@@ -20,22 +20,84 @@ Runs the default scene at n x n pores and n BL rows to breakthrough (or to the s
 run's wall time (start-up excluded). ``--kernels`` is ``mechanics.kernels`` of the
 deformable models (``auto``: the compiled kernels at this size; ``numpy`` for the NumPy
 path); a model name may carry its own as ``paper:numpy``.
+
+``--native`` also times, inside each stage, the calls into compiled code: CHOLMOD (the
+factorisations, symbolic analyses and solves, through scikit-sparse), LAPACK's dense solve
+(NumPy's ``linalg`` gufunc) and netmodel's compiled kernels (every function of
+``netmodel._events`` and of the chain module the run uses). What is left of a stage is its
+Python-level work (NumPy calls on small arrays included; the dense products ``@`` of the
+low-rank update are counted there too, as they cannot be wrapped). The sum of the native
+column is the floor of the loop: what the run would take if every Python-level line cost
+nothing. Each wrapped call costs ~0.5 us more (a frame and two clock reads), which lands
+in both columns. ``--startup`` adds, per model, the whole command to the first event
+past S = 0.999 (start-up, the scene's set-up, ~10 events and the write-out), the minimum of
+three runs: with the native floor, the least a whole command to breakthrough could take
+with this engine's compiled work.
 """
 
 from __future__ import annotations
 
 import argparse
 import functools
+import os
+import subprocess
+import sys
 import time
 
 STAGES = (("vapour update", "rates"), ("menisci", "pattern"), ("advance", "advance"),
           ("invade / split", "invade"), ("curvatures", "pressures"), ("mechanics", "deform"))
 
 
+def _wrap_native(native: dict[str, float], stage: list[str]) -> None:
+    """Time every call into compiled code (see the module's text) into ``native`` under
+    the stage running (``stage[-1]``)."""
+    import numpy.linalg._linalg as linalg
+    import sksparse.cholmod as cholmod
+
+    from netmodel import compiled, vapour
+
+    def timed(fn):
+        @functools.wraps(fn)
+        def wrapper(*a, **k):
+            t = time.perf_counter()
+            try:
+                return fn(*a, **k)
+            finally:
+                native[stage[-1]] += time.perf_counter() - t
+        return wrapper
+
+    # CHOLMOD: the factor and the analysis are imported from the module at each use, the
+    # solve is the _Factor's (its one line calls the scikit-sparse factor)
+    cholmod.cholesky, cholmod.analyze = timed(cholmod.cholesky), timed(cholmod.analyze)
+    vapour._Factor.solve = timed(vapour._Factor.solve)
+    umath = linalg._umath_linalg  # the gufuncs np.linalg.solve calls
+    linalg._umath_linalg = type("umath", (), {
+        name: staticmethod(timed(getattr(umath, name))) if name in ("solve", "solve1")
+        else getattr(umath, name) for name in dir(umath) if not name.startswith("__")})
+    for module in (compiled.events, compiled._chains):
+        if module is None:
+            continue
+        for name in dir(module):
+            fn = getattr(module, name)
+            if callable(fn) and not name.startswith("_") and not isinstance(fn, type):
+                setattr(module, name, timed(fn))
+    if compiled.chains is not None:  # it copied the chain functions when it was made
+        compiled.chains = compiled.ChainKernels(compiled._chains)
+
+
 def profile(n: int, model: str, factorisation: str, kernels: str,
-            settings: tuple[str, ...] = ()) -> tuple[dict[str, float], int, str]:
+            settings: tuple[str, ...] = (),
+            native: dict[str, float] | None = None) -> tuple[dict[str, float], int, str, dict]:
+    """The run's time per stage (s), its events, the solvers it ran and its breakthrough
+    values; with ``native`` (a dict, filled here) also the time of each stage inside
+    compiled code (see the module's text)."""
     from netmodel.drying import DryingModel
     from netmodel.scene import resolve_scene
+
+    stage = ["other"]
+    if native is not None:
+        native.update({name: 0.0 for name, _ in STAGES}, refactorisation=0.0, other=0.0)
+        _wrap_native(native, stage)
 
     scene = resolve_scene(None, [f"network.nx={n}", f"network.ny={n}",
                                  f"boundary_layer.rows={n}", f"mechanics.model={model}",
@@ -48,11 +110,13 @@ def profile(n: int, model: str, factorisation: str, kernels: str,
     def timed(name, fn):
         @functools.wraps(fn)
         def wrapper(*a, **k):
+            stage.append(name)
             t = time.perf_counter()
             try:
                 return fn(*a, **k)
             finally:
                 spent[name] += time.perf_counter() - t
+                stage.pop()
         return wrapper
 
     for name, method in STAGES:
@@ -66,10 +130,31 @@ def profile(n: int, model: str, factorisation: str, kernels: str,
     spent["vapour update"] -= spent["refactorisation"]  # _set_base runs inside rates
     spent["other"] = total - sum(spent.values())
     spent["total"] = total
+    if native is not None:
+        native["total"] = sum(native.values())
     backend = res.timing["vapour_backend"]
     if model != "rigid":
         backend += ", " + res.timing["mechanics_kernels"]
-    return spent, res.events, backend
+    return spent, res.events, backend, res.breakthrough or {}
+
+
+def startup(n: int, model: str, settings: tuple[str, ...], repeat: int = 3) -> float:
+    """The whole command (``python -m netmodel run``, this interpreter) to the first event
+    past S = 0.999, min of ``repeat`` runs (s): start-up, set-up, ~10 events, write-out."""
+    import tempfile
+
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for _ in range(repeat):
+            cmd = [sys.executable, "-m", "netmodel", "run", "--out", os.path.join(tmp, "s.h5"),
+                   "--overwrite", "--set", f"network.nx={n}", "--set", f"network.ny={n}",
+                   "--set", f"boundary_layer.rows={n}", "--set", f"mechanics.model={model}",
+                   *[a for s in settings for a in ("--set", s)],
+                   "--set", "stop.at=saturation", "--set", "stop.saturation=0.999"]
+            t = time.perf_counter()
+            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+            times.append(time.perf_counter() - t)
+    return min(times)
 
 
 def main() -> None:
@@ -81,12 +166,19 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="a scene setting for every model, as for `netmodel run --set` "
                          "(e.g. vapour.radius_tolerance=3e-3)")
+    ap.add_argument("--native", action="store_true",
+                    help="also the time inside compiled code per stage, and the floor")
+    ap.add_argument("--startup", action="store_true",
+                    help="with --native: the whole command's floor to breakthrough")
     args = ap.parse_args()
-    rows = {}
+    if len(args.models) > 1 and args.native:
+        ap.error("--native wraps this process's modules: give one model a run")
+    rows, natives = {}, {}
     for name in args.models:
         model, _, kernels = name.partition(":")
+        natives[name] = {} if args.native else None
         rows[name] = profile(args.n, model, args.factorisation, kernels or args.kernels,
-                             tuple(args.set))
+                             tuple(args.set), natives[name])
     names = [name for name, _ in STAGES] + ["refactorisation", "other", "total"]
     head = " ".join(f"{m + ' (' + str(rows[m][1]) + ' events, ' + rows[m][2] + ')':>34}"
                     for m in rows)
@@ -96,9 +188,31 @@ def main() -> None:
     print(f"{'stage':>16} {head}")
     for name in names:
         cells = []
-        for spent, events, _ in rows.values():
+        for spent, events, *_ in rows.values():
             cells.append(f"{1e3 * spent[name] / events:>24.3f} ({100 * spent[name] / spent['total']:5.1f} %)")
         print(f"{name:>16} {' '.join(cells)}")
+    if not args.native:
+        return
+    name = args.models[0]
+    spent, events, _, breakthrough = rows[name]
+    native = natives[name]
+    print(f"\n{name}: ms per event inside compiled code (CHOLMOD, LAPACK, netmodel's kernels) "
+          "and the rest (Python level)")
+    print(f"{'stage':>16} {'compiled':>10} {'Python':>10}")
+    for stage in names:
+        print(f"{stage:>16} {1e3 * native[stage] / events:>10.3f} "
+              f"{1e3 * (spent[stage] - native[stage]) / events:>10.3f}")
+    floor = native["total"]
+    if breakthrough:  # the wrapped run's answer, to compare with an unwrapped one
+        print(f"the run: S_BT {breakthrough['saturation']!r}, "
+              f"t~_BT {breakthrough['time_nd']!r}")
+    print(f"loop floor (compiled code only): {floor:.3f} s of the loop's {spent['total']:.3f} s "
+          f"({events} events)")
+    if args.startup:
+        model = name.partition(":")[0]
+        first = startup(args.n, model, tuple(args.set))
+        print(f"whole command to S = 0.999 (start-up, set-up, write-out), min of 3: "
+              f"{first:.3f} s; floor of the whole command: {first + floor:.3f} s")
 
 
 if __name__ == "__main__":

@@ -4,9 +4,12 @@ reference of its point, once per seed, and the table and the four-row figure are
 
 import csv
 import runpy
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "drying_budget.py"
 
@@ -218,3 +221,46 @@ def test_readme_tolerance_ensemble_table_is_compare_sweeps_of_the_published_summ
         mod["read_runs"](str(root / "reports" / "paper" / "summary.csv")),
         mod["read_runs"](str(root / "reports" / "paper_tolerance" / "summary.csv"))))
     assert table in (root / "README.md").read_text()
+
+
+PROFILE = Path(__file__).resolve().parents[1] / "benchmarks" / "profile_event.py"
+
+
+def _native_profile(*args: str) -> tuple[dict[str, tuple[float, float]], str]:
+    """benchmarks/profile_event.py --native in its own process (it wraps the modules of
+    the process it runs in): per stage (compiled, Python-level) ms an event, and its text."""
+    text = subprocess.run([sys.executable, str(PROFILE), "--native", *args], check=True,
+                          capture_output=True, text=True).stdout
+    table = text.split("and the rest (Python level)\n", 1)[1].splitlines()[1:10]
+    return {line[:16].strip(): tuple(map(float, line[16:].split())) for line in table}, text
+
+
+def test_profile_native_times_each_stages_compiled_calls_and_leaves_the_run_as_it_is():
+    """profile_event.py --native, behind the README's floor of an event: a `paper` run
+    (exact path: CHOLMOD at every event, the compiled chain kernels) has compiled time in
+    the refactorisation and the mechanics, a rigid one none in the mechanics or the
+    curvatures; no stage's compiled time exceeds the stage's (Python-level >= 0); the
+    floor is the column's sum; the wrapped run gives the unwrapped run's answer, bit for
+    bit; --startup adds the whole command's set-up to the floor."""
+    from netmodel.drying import DryingModel
+    from netmodel.scene import resolve_scene
+
+    stages, text = _native_profile("--n", "16", "--models", "paper", "--kernels", "compiled",
+                                   "--startup")
+    assert stages["refactorisation"][0] > 0 and stages["mechanics"][0] > 0
+    assert all(python >= 0.0 for _, python in stages.values())
+    assert sum(c for name, (c, _) in stages.items() if name != "total") == \
+        pytest.approx(stages["total"][0], abs=5e-3)  # nine values printed to 1e-3 each
+    scene = resolve_scene(None, ["network.nx=16", "network.ny=16", "boundary_layer.rows=16",
+                                 "mechanics.model=paper", "mechanics.kernels=compiled"])
+    bt = DryingModel(scene).run().breakthrough
+    assert f"the run: S_BT {bt['saturation']!r}, t~_BT {bt['time_nd']!r}\n" in text
+    loop = float(text.split("loop floor (compiled code only): ")[1].split(" s")[0])
+    first, whole = (float(v.split(" s")[0]) for v in
+                    text.split("min of 3: ")[1].split("; floor of the whole command: "))
+    assert loop > 5e-3  # so that the sum below tells it from the set-up alone
+    assert whole == pytest.approx(first + loop, abs=1.5e-3)  # three values printed to 1e-3
+
+    stages, text = _native_profile("--n", "8", "--models", "rigid")
+    assert stages["mechanics"][0] == 0.0 and stages["curvatures"][0] == 0.0
+    assert stages["vapour update"][0] > 0  # the kept factor's solves, LAPACK's
