@@ -28,11 +28,11 @@ factorisations, symbolic analyses and solves, through scikit-sparse), LAPACK's d
 Python-level work (NumPy calls on small arrays included; the dense products ``@`` of the
 low-rank update are counted there too, as they cannot be wrapped). The sum of the native
 column is the floor of the loop: what the run would take if every Python-level line cost
-nothing. Each wrapped call costs ~0.5 us more (a frame and two clock reads), which lands
-in both columns. ``--startup`` adds, per model, the whole command to the first event
-past S = 0.999 (start-up, the scene's set-up, ~10 events and the write-out), the minimum of
-three runs: with the native floor, the least a whole command to breakthrough could take
-with this engine's compiled work.
+nothing. Each wrapped call costs a Python frame and two clock reads more, which land in
+both columns. ``--startup`` (with ``--native``) adds the whole command of the same scene
+to the first event past S = 0.999 (start-up, the scene's set-up, ~10 events and the
+write-out), the minimum of three runs: with the native floor, the least a whole command to
+breakthrough could take with this engine's compiled work.
 """
 
 from __future__ import annotations
@@ -85,6 +85,15 @@ def _wrap_native(native: dict[str, float], stage: list[str]) -> None:
         compiled.chains = compiled.ChainKernels(compiled._chains)
 
 
+def scene_settings(n: int, model: str, factorisation: str, kernels: str,
+                   settings: tuple[str, ...] = ()) -> list[str]:
+    """The profiled scene as ``KEY=VALUE`` settings: n x n pores, n BL rows, the model,
+    its factorisation and kernels, then ``settings``."""
+    return [f"network.nx={n}", f"network.ny={n}", f"boundary_layer.rows={n}",
+            f"mechanics.model={model}", f"vapour.factorisation={factorisation}",
+            f"mechanics.kernels={kernels}", *settings]
+
+
 def profile(n: int, model: str, factorisation: str, kernels: str,
             settings: tuple[str, ...] = (),
             native: dict[str, float] | None = None) -> tuple[dict[str, float], int, str, dict]:
@@ -99,11 +108,8 @@ def profile(n: int, model: str, factorisation: str, kernels: str,
         native.update({name: 0.0 for name, _ in STAGES}, refactorisation=0.0, other=0.0)
         _wrap_native(native, stage)
 
-    scene = resolve_scene(None, [f"network.nx={n}", f"network.ny={n}",
-                                 f"boundary_layer.rows={n}", f"mechanics.model={model}",
-                                 f"vapour.factorisation={factorisation}",
-                                 f"mechanics.kernels={kernels}", *settings])
-    dm = DryingModel(scene)
+    dm = DryingModel(resolve_scene(None, scene_settings(n, model, factorisation, kernels,
+                                                        settings)))
     spent = {name: 0.0 for name, _ in STAGES}
     spent["refactorisation"] = 0.0
 
@@ -138,19 +144,18 @@ def profile(n: int, model: str, factorisation: str, kernels: str,
     return spent, res.events, backend, res.breakthrough or {}
 
 
-def startup(n: int, model: str, settings: tuple[str, ...], repeat: int = 3) -> float:
-    """The whole command (``python -m netmodel run``, this interpreter) to the first event
-    past S = 0.999, min of ``repeat`` runs (s): start-up, set-up, ~10 events, write-out."""
+def startup(settings: list[str], repeat: int = 3) -> float:
+    """The whole command (``python -m netmodel run``, this interpreter) of the scene
+    ``settings`` (:func:`scene_settings`) to the first event past S = 0.999, min of
+    ``repeat`` runs (s): start-up, set-up, ~10 events, write-out."""
     import tempfile
 
     times = []
+    stop = ["stop.at=saturation", "stop.saturation=0.999"]
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(repeat):
             cmd = [sys.executable, "-m", "netmodel", "run", "--out", os.path.join(tmp, "s.h5"),
-                   "--overwrite", "--set", f"network.nx={n}", "--set", f"network.ny={n}",
-                   "--set", f"boundary_layer.rows={n}", "--set", f"mechanics.model={model}",
-                   *[a for s in settings for a in ("--set", s)],
-                   "--set", "stop.at=saturation", "--set", "stop.saturation=0.999"]
+                   "--overwrite", *[a for s in settings + stop for a in ("--set", s)]]
             t = time.perf_counter()
             subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
             times.append(time.perf_counter() - t)
@@ -173,6 +178,8 @@ def main() -> None:
     args = ap.parse_args()
     if len(args.models) > 1 and args.native:
         ap.error("--native wraps this process's modules: give one model a run")
+    if args.startup and not args.native:
+        ap.error("--startup adds to the floor of --native: give both")
     rows, natives = {}, {}
     for name in args.models:
         model, _, kernels = name.partition(":")
@@ -209,8 +216,9 @@ def main() -> None:
     print(f"loop floor (compiled code only): {floor:.3f} s of the loop's {spent['total']:.3f} s "
           f"({events} events)")
     if args.startup:
-        model = name.partition(":")[0]
-        first = startup(args.n, model, tuple(args.set))
+        model, _, kernels = name.partition(":")
+        first = startup(scene_settings(args.n, model, args.factorisation,
+                                       kernels or args.kernels, tuple(args.set)))
         print(f"whole command to S = 0.999 (start-up, set-up, write-out), min of 3: "
               f"{first:.3f} s; floor of the whole command: {first + floor:.3f} s")
 
