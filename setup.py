@@ -1,5 +1,8 @@
-"""Build hook for the compiled modules: netmodel._events (per-event loops of the engine)
-and netmodel._chains / _chains_avx2 (the ``paper`` model's per-event arithmetic).
+"""Build hook for the compiled modules: netmodel._events (per-event loops of the engine),
+netmodel._chains / _chains_avx2 (the ``paper`` model's per-event arithmetic) and
+netmodel._cholmod (the kept vapour factor through CHOLMOD's C interface; needs
+libsuitesparse-dev, which scikit-sparse's build needs too; without it scikit-sparse
+factorises, the same numbers).
 
 Everything else is in pyproject.toml. The extensions are optional: where they cannot be
 compiled the package installs without them and the engine runs the same arithmetic in
@@ -21,8 +24,15 @@ STRICT = ["-ffp-contract=off"]
 FAST = ["-O3", "-fno-math-errno", "-fno-trapping-math"]
 MODULES = [("_events", ["-O2"]), ("_chains", FAST), ("_chains_avx2", FAST + ["-mavx2"])]
 
+#: netmodel._cholmod: the kept vapour factor through CHOLMOD's C interface (its headers
+#: and library come with libsuitesparse-dev; where they are missing the module is skipped
+#: and scikit-sparse factorises)
+CHOLMOD = Extension("netmodel._cholmod", ["netmodel/_cholmod.pyx"],
+                    include_dirs=["/usr/include/suitesparse"], libraries=["cholmod", "pthread"],
+                    extra_compile_args=["-O2"] + STRICT, optional=True)
+
 setup(ext_modules=cythonize(
     [Extension(f"netmodel.{name}", [f"netmodel/{name}.pyx"], extra_compile_args=flags + STRICT,
                optional=True)
-     for name, flags in MODULES],
+     for name, flags in MODULES] + [CHOLMOD],
     compiler_directives={"language_level": "3"}))

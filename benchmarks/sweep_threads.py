@@ -1,6 +1,7 @@
 """Concurrent runs with and without single-threaded numerical libraries.
 
-    python benchmarks/sweep_threads.py [--runs 2] [--repeat 3] [--set KEY=VALUE ...]
+    python benchmarks/sweep_threads.py [--runs 2] [--repeat 3] [--compare threads|work-ahead]
+                                       [--set KEY=VALUE ...]
 
 A sweep starts its runs in parallel, one per core (``--workers``, default the number of
 cores). Each run is one ``python -m netmodel run`` process; numpy's OpenBLAS starts a thread
@@ -13,6 +14,12 @@ median ratio pinned / default (< 1: pinning is faster). Since the engine runs BL
 thread itself during a run (:func:`netmodel.drying.one_blas_thread`), the variables now
 decide only how many threads the libraries start when they load, and the ratio the README
 quotes (0.95) was measured before that.
+
+``--compare work-ahead`` times instead the sweep's environment (which sets
+``NETMODEL_WORK_AHEAD=0``) against the same with ``NETMODEL_WORK_AHEAD=1``: the exact
+deformable runs' symbolic analysis on a thread of its own (netmodel.vapour.WORK_AHEAD), in
+runs that fill the cores (use with ``--set mechanics.model=paper``); it prints the median
+ratio off / on (< 1: the sweep's setting is faster).
 """
 
 from __future__ import annotations
@@ -47,20 +54,27 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=os.cpu_count() or 2)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--compare", choices=("threads", "work-ahead"), default="threads")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args()
-    default = {k: v for k, v in os.environ.items() if k not in RUN_THREAD_VARIABLES}
-    pinned = run_environment(default)
-    times: dict[str, list[float]] = {"pinned": [], "default": []}
+    if args.compare == "threads":
+        default = {k: v for k, v in os.environ.items() if k not in RUN_THREAD_VARIABLES}
+        envs = {"pinned": run_environment(default), "default": default}
+    else:
+        sweep = run_environment({k: v for k, v in os.environ.items()
+                                 if k != "NETMODEL_WORK_AHEAD"})
+        envs = {"off": sweep, "on": {**sweep, "NETMODEL_WORK_AHEAD": "1"}}
+    (a, env_a), (b, env_b) = envs.items()
+    times: dict[str, list[float]] = {a: [], b: []}
     with tempfile.TemporaryDirectory() as folder:
         for _ in range(args.repeat):
-            for name, env in (("pinned", pinned), ("default", default)):
+            for name, env in envs.items():
                 times[name].append(batch(args.runs, env, args.set, folder))
     for name, values in times.items():
         print(f"{name:8s} {args.runs} concurrent runs: "
               + " ".join(f"{v:.2f}" for v in values) + " s")
-    ratios = [p / d for p, d in zip(times["pinned"], times["default"])]
-    print(f"pinned / default wall time: median {statistics.median(ratios):.3f} "
+    ratios = [x / y for x, y in zip(times[a], times[b])]
+    print(f"{a} / {b} wall time: median {statistics.median(ratios):.3f} "
           f"(range {min(ratios):.3f}-{max(ratios):.3f}, {args.repeat} pairs)")
 
 

@@ -3,6 +3,11 @@
 ``events``: :mod:`netmodel._events`, the engine's per-event loops. The engine looks it up at
 each use, so setting it to None (as the tests do) runs the NumPy rules everywhere.
 
+``cholmod``: :mod:`netmodel._cholmod`, the kept vapour factor through CHOLMOD's C
+interface (the same factor as scikit-sparse's, with its symbolic analysis free to run on a
+thread of its own), or None where CHOLMOD's headers were not found at the build; the
+engine then factorises through scikit-sparse.
+
 ``chains``: the ``paper`` model's per-event arithmetic (:mod:`netmodel._chains`, or its
 AVX2 build :mod:`netmodel._chains_avx2` where the CPU has AVX2: the same numbers, with the
 critical deficits and the vapour factor's entries from :mod:`netmodel._events`) behind the
@@ -18,6 +23,11 @@ try:
     from . import _events as events
 except ImportError:  # pragma: no cover - a build without a C compiler
     events = None
+
+try:
+    from . import _cholmod as cholmod
+except ImportError:  # pragma: no cover - built without CHOLMOD's headers
+    cholmod = None
 
 
 def _has_avx2() -> bool:
@@ -108,4 +118,4 @@ def kernels_name(kernels) -> str:
 _EVENTS = events
 chains = ChainKernels(_chains) if _chains is not None and events is not None else None
 
-__all__ = ["chains", "events", "ChainKernels", "kept_values", "kernels_name"]
+__all__ = ["chains", "cholmod", "events", "ChainKernels", "kept_values", "kernels_name"]

@@ -996,6 +996,7 @@ class DryingModel:
                         events=float(s.events),
                         events_per_s=s.events / wall if wall > 0 else 0.0,
                         vapour_backend=self.vapour.backend_name,
+                        vapour_cholmod=getattr(self.vapour, "cholmod_route", "-"),
                         vapour_factorisations=int(self.vapour.factorisations),
                         vapour_refactor_every=int(self.vapour.refactor_every),
                         vapour_solves=int(self.vapour.solves),

@@ -143,8 +143,16 @@ FIELDS: tuple[Field, ...] = (
     Field("/timing@vapour_solve_s", "", "float", "s", "wall time of the vapour solves", D),
     Field("/timing@events", "", "float", "-", "events recorded", D),
     Field("/timing@vapour_backend", "", "str", "-",
-          "the sparse factorisation that ran: `cholmod` (scikit-sparse), `superlu` "
+          "the sparse factorisation that ran: `cholmod` (CHOLMOD; how: vapour_cholmod), `superlu` "
           "(SciPy, the fallback) or `direct (superlu)` (`vapour.solver = \"direct\"`)", D),
+    Field("/timing@vapour_cholmod", "", "str", "-",
+          "how the kept factor's last factorisation reached CHOLMOD: `netmodel._cholmod` "
+          "(its C interface, an optional extension built by `pip install` where "
+          "libsuitesparse-dev's headers are found), `netmodel._cholmod, early analysis` "
+          "(an exact deformable run: the symbolic analysis begun on a thread of its own "
+          "when the event's pore emptied; `NETMODEL_WORK_AHEAD=0` turns that off), "
+          "`scikit-sparse`, or `-` (SuperLU, or `vapour.solver = \"direct\"`); the same "
+          "numbers bit for bit", D),
     Field("/timing@vapour_factorisations", "", "int", "-", "vapour factorisations", D),
     Field("/timing@event_kernels", "", "str", "-",
           "where the per-event loops of the engine ran (the next event, the invasion "

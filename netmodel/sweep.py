@@ -307,14 +307,23 @@ def run_command(scene_path: str, out_path: str) -> list[str]:
 #: concurrent 100 x 100 rigid runs on 2 cores: 0.95x the wall time with one thread each,
 #: median of 8 pairs, benchmarks/sweep_threads.py; 60 x 60 `paper` runs: no difference)
 RUN_THREAD_VARIABLES = THREAD_VARIABLES
+#: and the exact deformable runs' symbolic analysis on a thread of its own
+#: (:data:`netmodel.vapour.WORK_AHEAD`) off, for the same reason: two default `paper` runs
+#: at once on 2 cores took 0.91 (0.89-1.07) of the time without it than with it
+#: (benchmarks/sweep_threads.py --compare work-ahead, README "Where the speed targets
+#: stand")
+RUN_SETTINGS = {"NETMODEL_WORK_AHEAD": "0"}
 
 
 def run_environment(environ=None) -> dict[str, str]:
     """The environment of one run: ``environ`` (default this process's) with each of
-    RUN_THREAD_VARIABLES set to 1 where it is not set (a value the user set is kept)."""
+    RUN_THREAD_VARIABLES set to 1 and RUN_SETTINGS set where they are not set (a value
+    the user set is kept)."""
     env = dict(os.environ if environ is None else environ)
     for name in RUN_THREAD_VARIABLES:
         env.setdefault(name, "1")
+    for name, value in RUN_SETTINGS.items():
+        env.setdefault(name, value)
     return env
 
 

@@ -24,6 +24,7 @@ Per event only the medium's air pores and those nx cells are solved for.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
 
 import numpy as np
@@ -205,6 +206,15 @@ MAX_UPDATE = 192
 #: an event; the bound took the run to 0.65-0.79 of its time, 32-96 alike within the
 #: noise, README Benchmarks); the default scene's events bring at most 64
 MAX_JOINS = 64
+#: exact deformable runs with netmodel._cholmod: as soon as an event's pore has emptied,
+#: begin the next factorisation's symbolic analysis on a thread of its own, while the
+#: event's curvatures and mechanics run (IncrementalVapour._begin_analysis; the same
+#: factor). ``NETMODEL_WORK_AHEAD=0`` in the environment turns it off (the analysis then
+#: runs at the factorisation, on the run's own thread). (The kept-factor solves of an
+#: emptied pore's air neighbours, begun the same way on the radius-tolerance path, gained
+#: nothing: 1.00 and 1.05 of the time without in two orders of benchmarks/kept_factor.py
+#: --interleave; a hand-over to the thread costs 25-60 us here. Not kept)
+WORK_AHEAD = os.environ.get("NETMODEL_WORK_AHEAD", "1") != "0"
 #: CHOLMOD: unknowns put in front of the kept elimination order (see :class:`_KeptOrder`)
 #: before a fresh fill-reducing ordering is computed (100 x 100 `paper`: 16, 64 and 256
 #: cost the same within the noise of a loaded machine; 1024 left 2.6x the fill)
@@ -246,17 +256,37 @@ class _Factor:
                 from sksparse.cholmod import CholmodError, cholesky
 
                 failures += (CholmodError,)  # e.g. not positive definite
-                self.name = "cholmod"
+                self.name, self.route = "cholmod", "scikit-sparse"
                 self._f = cholesky(matrix, mode="simplicial", ordering_method=ordering)
             else:
                 from scipy.sparse.linalg import splu  # not imported where CHOLMOD runs
 
-                self.name = "superlu"
+                self.name, self.route = "superlu", "-"
                 self._f = splu(matrix, permc_spec="MMD_AT_PLUS_A")
         except failures as exc:
             raise VapourFailure(f"the vapour system cannot be factorised ({self.name}: "
                                 f"{' '.join(str(exc).split())}; {_radius_hint(matrix)})") \
                 from None
+
+    @classmethod
+    def kept(cls, symbolic, data: np.ndarray, matrix) -> "_Factor":
+        """The kept factor through :mod:`netmodel._cholmod`: ``symbolic`` (the analysis of
+        the kept order's pattern, perhaps still running) factorised with the values
+        ``data``; ``matrix()`` gives the matrix for a failure's message. The same factor,
+        and the same failures, as ``_Factor(matrix(), "cholmod", ordering="natural")``."""
+        chm = compiled.cholmod
+        self = cls.__new__(cls)
+        self.name, self.route = "cholmod", "netmodel._cholmod"
+        try:
+            symbolic.factorise(data)
+        except chm.NonFinite:
+            raise VapourFailure("the vapour conductance matrix holds non-finite values "
+                                f"({_radius_hint(matrix())})") from None
+        except chm.CholmodFailure as exc:
+            raise VapourFailure(f"the vapour system cannot be factorised (cholmod: {exc}; "
+                                f"{_radius_hint(matrix())})") from None
+        self._f = symbolic
+        return self
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         return self._f(rhs) if self.name == "cholmod" else self._f.solve(rhs)
@@ -440,6 +470,20 @@ class _KeptOrder:
         self.order = np.concatenate([np.asarray(nodes, dtype=np.int64)[::-1], self.order])
         self.prepended += len(nodes)
 
+    def mark(self) -> tuple:
+        """The order as it stands, for :meth:`undo`."""
+        return self.first, self.start, self.order, self.prepended
+
+    def undo(self, mark: tuple) -> None:
+        """Take back the unknowns put in front since :meth:`mark` gave ``mark`` (their
+        columns lie below the marked start in the buffers, which nothing else reads)."""
+        first, start, order, prepended = mark
+        self.rank[self.order[:len(self.order) - len(order)]] = -1
+        self.first, self.start, self.order, self.prepended = first, start, order, prepended
+        if self._sources is not None:  # gathered tables below the marked start are stale
+            self._tables_start = max(self._tables_start, start)
+            self._tables_first = max(self._tables_first, first)
+
     def matrix(self, lattice_data: np.ndarray) -> sp.csc_matrix:
         """The lower triangle of A in the kept order, values from ``lattice_data``."""
         return self.csc(lattice_data[self.entry[self.start:]])
@@ -575,6 +619,8 @@ class IncrementalVapour:
         #: factor, so an emptied pore only marks it stale (set by the first set_radii)
         self._radii_renew = False
         self._emptied: list[int] | None = None
+        #: (analysis, kept-order mark, emptied) of :meth:`_begin_analysis`, or None
+        self._analysis = None
         self._others = np.empty(4, dtype=np.int64)  #: an emptied pore's air neighbours
         #: set_radii's scratch with the compiled loops: the changed throats, and a mark per
         #: unknown (all 0 between calls) for their air ends
@@ -622,10 +668,13 @@ class IncrementalVapour:
         """
         liquid_flat = liquid.ravel().copy()
         air = self._node_air(liquid_flat)
+        symbolic_early = False
         if self._kept is not None:
+            # begun when the pore emptied: the order is extended already (and _emptied empty)
+            symbolic = self._take_analysis()
+            symbolic_early = symbolic is not None
             kept = self._kept_order(air, radius, self._emptied)
-            self.factor = _Factor(self._kept_matrix(air, radius), "cholmod",
-                                  ordering="natural")
+            self.factor = self._kept_factor(air, radius, symbolic)
             air_nodes = kept.order
             compact = None  # numbered when an update first needs it (see compact)
         else:
@@ -634,6 +683,8 @@ class IncrementalVapour:
             self.factor = _Factor(self._air_matrix(air, self._lattice_values(air, radius),
                                                    compact), self.backend)
         self.backend_name = self.factor.name
+        #: how the last factorisation reached CHOLMOD (see /timing@vapour_cholmod)
+        self.cholmod_route = self.factor.route + (", early analysis" if symbolic_early else "")
         self.factorisations += 1
         self._compact, self._air_nodes = compact, air_nodes
         #: the pores emptied since this factorisation, in order (None: not known, after a
@@ -776,17 +827,72 @@ class IncrementalVapour:
         kept = self._kept
         if fast is None:
             return kept.csc(self._kept_values(air, radius))
+        return _csc(*self._kept_arrays(air, radius), len(kept.order))  # rows sorted
+
+    def _kept_arrays(self, air: np.ndarray, radius: np.ndarray):
+        """The CSC arrays (data, indices, indptr) of :meth:`_kept_matrix`, compiled."""
+        kept = self._kept
         sources, diag_throat, diag_other = kept.tables(self._entry_source, self._diag_throat,
                                                        self._diag_other)
         n_air = len(kept.order)
         data = np.empty(sources.size)
         indices = np.empty(sources.size, dtype=np.int32)
         indptr = np.empty(n_air + 1, dtype=np.int32)
-        fast.kept_arrays(radius, self.prefactor * np.pi, 2.0 * self.network.a, self._bl[2],
-                         sources, kept.rows[kept.start:], kept.first, kept.start,
-                         kept.column_start, diag_throat, diag_other, air.view(np.uint8),
-                         self._bl_diagonal, kept.order, data, indices, indptr)
-        return _csc(data, indices, indptr, n_air)  # sorted by construction (_KeptOrder)
+        compiled.events.kept_arrays(
+            radius, self.prefactor * np.pi, 2.0 * self.network.a, self._bl[2], sources,
+            kept.rows[kept.start:], kept.first, kept.start, kept.column_start, diag_throat,
+            diag_other, air.view(np.uint8), self._bl_diagonal, kept.order, data, indices,
+            indptr)
+        return data, indices, indptr
+
+    def _kept_factor(self, air: np.ndarray, radius: np.ndarray, symbolic=None) -> _Factor:
+        """The kept factor for occupancy ``air`` and radii ``radius`` (m) in the kept
+        order: through :mod:`netmodel._cholmod` where built (``symbolic``: the pattern's
+        analysis, begun when the pore emptied; else analysed here), else scikit-sparse."""
+        chm = compiled.cholmod
+        if chm is None or compiled.events is None:
+            return _Factor(self._kept_matrix(air, radius), "cholmod", ordering="natural")
+        data, indices, indptr = self._kept_arrays(air, radius)
+        n_air = len(indptr) - 1
+        if symbolic is None:
+            symbolic = chm.analyse(indptr, indices, n_air)
+        return _Factor.kept(symbolic, data, lambda: _csc(data, indices, indptr, n_air))
+
+    # ------------------------------------------------------ early analysis
+    def _begin_analysis(self) -> None:
+        """An exact deformable run's pore just emptied and the next evaluation refactorises
+        (stale): put the pores emptied since the last factorisation in front of the kept
+        order now, as that factorisation would (:meth:`_kept_order`), and start the
+        symbolic analysis of the new pattern on a thread of its own, to run while the
+        event's curvatures and mechanics move the radii (the analysis reads only the
+        pattern; the factor is the same). Not where the order is due for renewal, nor
+        without :mod:`netmodel._cholmod` or with WORK_AHEAD off."""
+        chm, kept, emptied = compiled.cholmod, self._kept, self._emptied
+        if (not WORK_AHEAD or chm is None or compiled.events is None or kept is None
+                or kept.order is None or emptied is None
+                or kept.prepended + len(emptied) > ORDER_RENEW_AFTER):
+            return
+        mark = kept.mark()
+        kept.put_in_front(np.sort(np.array(emptied, dtype=np.int64)))
+        indices = kept.rows[kept.start:] - np.int32(kept.first)
+        indptr = kept.indptr()
+        self._analysis = (chm.analyse(indptr, indices, len(kept.order), background=True),
+                          mark, emptied)
+        self._emptied = []
+
+    def _take_analysis(self):
+        """The analysis :meth:`_begin_analysis` started (the kept order extended), or None."""
+        analysis, self._analysis = self._analysis, None
+        return None if analysis is None else analysis[0]
+
+    def _drop_analysis(self) -> None:
+        """Forget a started analysis and take the kept order back to what it was (another
+        pore emptied before the factorisation, or a restore)."""
+        if self._analysis is not None:
+            _, mark, emptied = self._analysis
+            self._analysis = None
+            self._kept.undo(mark)
+            self._emptied = emptied
 
     def _kept_values(self, air: np.ndarray, radius: np.ndarray) -> np.ndarray:
         """The kept factor's stored entries (CHOLMOD, in its CSC order) for occupancy
@@ -962,6 +1068,7 @@ class IncrementalVapour:
         Only the pore and its air neighbours join S: a throat from the pore to a liquid
         neighbour only adds a meniscus term to the pore's own diagonal.
         """
+        self._drop_analysis()  # begun for an earlier pore: the order extends by both
         self.liquid[pore] = False
         self.air[pore] = True
         self.events += 1
@@ -969,6 +1076,7 @@ class IncrementalVapour:
             self._emptied.append(pore)
         if self._radii_renew:  # the next set_radii refactorises anyway: no update to build
             self._stale = True
+            self._begin_analysis()
             return
         adjacent = self.adjacent[pore]
         throats = adjacent[adjacent >= 0]
@@ -1125,19 +1233,25 @@ class IncrementalVapour:
                 "update_nodes": np.array(self.update_nodes, dtype=np.int64),
                 "pending": np.array(self._pending, dtype=np.int64), "d": self._d[:k, :k].copy(),
                 "change_rows": changes[0], "change_cols": changes[1], "change_values": changes[2],
-                **({} if self._kept is None else
-                   {"order": self._kept.order.copy(),
-                    "order_prepended": np.array(self._kept.prepended, dtype=np.int64)}),
+                **({} if self._kept is None else self._saved_order()),
                 "liquid": self.liquid.copy(), "radius": self.radius,
                 "actual_radius": self.actual_radius,
                 "counters": np.array([int(getattr(self, n)) for n in self._COUNTERS],
                                      dtype=np.int64)}
+
+    def _saved_order(self) -> dict[str, np.ndarray]:
+        """The kept order as checkpointed: as it stood before an early analysis extended it
+        (:meth:`_begin_analysis`), so that a saved state does not depend on one."""
+        order, prepended = (self._kept.order, self._kept.prepended) if self._analysis is None \
+            else self._analysis[1][2:]
+        return {"order": order.copy(), "order_prepended": np.array(prepended, dtype=np.int64)}
 
     def restore(self, state: dict[str, np.ndarray]) -> None:
         """Rebuild the state of :meth:`checkpoint`: the same factor (the same matrix
         factorised), the same G and D, so later answers are identical bit for
         bit to those of the solver that was saved."""
         net = self.network
+        self._analysis = None  # the kept order is renewed from the state below
         self._emptied = None  # the kept order is renewed from the state, not extended
         counters = dict(zip(self._COUNTERS, state["counters"].tolist()))
         if "order" in state and self._kept is not None:  # the saved factor's order, as it was

@@ -334,3 +334,19 @@ def test_a_run_gets_single_threaded_libraries_unless_the_user_set_them(monkeypat
     code, out, _ = sw.run_task(_PRINT_THREADS)
     assert (code, out.split()) == (0, ["1", "3", "1"])
     assert sw.run_environment({"OPENBLAS_NUM_THREADS": "2"})["OPENBLAS_NUM_THREADS"] == "2"
+
+
+def test_a_sweeps_runs_analyse_on_their_own_thread_unless_the_user_asks(monkeypatch):
+    """The early symbolic analysis (a thread of its own per exact deformable run) is off in
+    a sweep's runs, which fill the cores; a user's NETMODEL_WORK_AHEAD is kept."""
+    probe = [sys.executable, "-c",
+             "import netmodel.vapour as v; print(v.WORK_AHEAD)"]
+    monkeypatch.delenv("NETMODEL_WORK_AHEAD", raising=False)
+    assert subprocess.run(probe, capture_output=True, text=True).stdout.split() == ["True"]
+    for user, seen in ((None, "False"), ("1", "True"), ("0", "False")):
+        if user is not None:
+            monkeypatch.setenv("NETMODEL_WORK_AHEAD", user)
+        outcomes = []
+        sw.LocalPool(1).run([("probe", probe)], outcomes.append)
+        assert [(o.code, o.stdout.split()) for o in outcomes] == [(0, [seen])]
+        assert sw.run_task(probe)[1].split() == [seen]

@@ -1,0 +1,202 @@
+"""The kept vapour factor through netmodel._cholmod (CHOLMOD's C interface) against
+scikit-sparse's, and the symbolic analysis begun early on a thread of its own.
+
+Both routes make the same CHOLMOD calls with the same parameters (simplicial LDL', the
+given order, no postorder), so the factor must be the same numbers: every solve equal bit
+for bit, every run writing the same series. The early analysis extends the kept order
+when a pore empties instead of at the factorisation; whatever happens in between (another
+pore, a checkpoint) must leave the answers and the saved state as they would be without
+it.
+"""
+
+import os
+
+import numpy as np
+import pytest
+
+from conftest import small_scene
+from netmodel import compiled, vapour
+from netmodel.drying import DryingModel
+
+if compiled.cholmod is None and os.environ.get("NETMODEL_REQUIRE_COMPILED") == "1":
+    raise RuntimeError("netmodel._cholmod is not built (setup.py), and this run requires it")
+pytestmark = pytest.mark.skipif(compiled.cholmod is None or not vapour.cholmod_available(),
+                                reason="netmodel._cholmod or scikit-sparse is not built")
+
+
+class CountingCholmod:
+    """netmodel._cholmod with its analyses counted (``background``: begun on a thread)."""
+
+    def __init__(self):
+        self.module, self.analyses, self.background = compiled.cholmod, 0, 0
+
+    def __getattr__(self, name):
+        return getattr(self.module, name)
+
+    def analyse(self, indptr, indices, n, background=False):
+        self.analyses += 1
+        self.background += bool(background)
+        return self.module.analyse(indptr, indices, n, background)
+
+
+def _run(scene, route, monkeypatch):
+    """The result of ``scene`` with the kept factor through ``route`` (sksparse, binding,
+    background), and the counting module (None for sksparse)."""
+    with monkeypatch.context() as m:
+        counting = None
+        if route == "sksparse":
+            m.setattr(compiled, "cholmod", None)
+        else:
+            counting = CountingCholmod()
+            m.setattr(compiled, "cholmod", counting)
+        m.setattr(vapour, "WORK_AHEAD", route == "background")
+        return DryingModel(scene).run(), counting
+
+
+def _same_result(a, b):
+    assert a.series.keys() == b.series.keys()
+    for name in a.series:
+        np.testing.assert_array_equal(a.series[name], b.series[name], err_msg=name)
+    for name in ("liquid", "cluster"):
+        np.testing.assert_array_equal(a.final[name], b.final[name])
+    if a.mechanics is not None:
+        for name in a.mechanics:
+            np.testing.assert_array_equal(a.mechanics[name], b.mechanics[name], err_msg=name)
+
+
+def test_the_binding_solves_as_scikit_sparses_factor_bit_for_bit():
+    """The kept matrices of a deformable run (every 7th factorisation: kept orders, renewed
+    ones, 100 to 400 air unknowns, the BL block): one right-hand side and three at once
+    give the same numbers through both; the three columns of one solve are each their
+    own solve (SOLVE_BATCH relies on it)."""
+    from sksparse.cholmod import cholesky
+
+    scene = small_scene(nx=20, ny=20, rows=20, seed=4, lam=0.3, mechanics__model="paper",
+                        grains__eps0=0.05)
+    model = DryingModel(scene)
+    matrices = []
+    kept_factor = vapour.IncrementalVapour._kept_factor
+
+    def keep(self, air, radius, symbolic=None):
+        if self.factorisations % 7 == 0:
+            matrices.append(self._kept_matrix(air, radius).copy())
+        return kept_factor(self, air, radius, symbolic)
+
+    vapour.IncrementalVapour._kept_factor = keep
+    try:
+        model.run()
+    finally:
+        vapour.IncrementalVapour._kept_factor = kept_factor
+    assert len(matrices) > 20
+    rng = np.random.default_rng(1)
+    for matrix in matrices:
+        n = matrix.shape[0]
+        theirs = cholesky(matrix, mode="simplicial", ordering_method="natural")
+        ours = compiled.cholmod.analyse(matrix.indptr, matrix.indices, n)
+        ours.factorise(matrix.data)
+        b, B = rng.random(n), rng.random((n, 3))
+        np.testing.assert_array_equal(ours.solve(b), theirs(b))
+        np.testing.assert_array_equal(ours.solve(B), theirs(B))
+        for j in range(3):
+            np.testing.assert_array_equal(ours.solve(B)[:, j], ours.solve(B[:, j]))
+
+
+@pytest.mark.parametrize("sets", [
+    {"mechanics__model": "paper"},
+    {"mechanics__model": "paper", "vapour__radius_tolerance": 1e-3},
+    {}])
+def test_every_route_to_cholmod_writes_the_same_run(monkeypatch, sets):
+    """Exact deformable, radius tolerance, rigid: the same series, final pattern and
+    mechanics fields bit for bit through scikit-sparse, the binding, and the binding with
+    the analysis begun early; the early analysis runs at (nearly) every factorisation of
+    the exact path (not where the kept order is renewed), at none of the others."""
+    scene = small_scene(nx=24, ny=24, rows=12, seed=3, lam=0.2, **sets)
+    reference, _ = _run(scene, "sksparse", monkeypatch)
+    assert reference.timing["vapour_cholmod"] == "scikit-sparse"
+    exact = sets == {"mechanics__model": "paper"}
+    for route in ("binding", "background"):
+        result, counting = _run(scene, route, monkeypatch)
+        _same_result(reference, result)
+        assert result.timing["vapour_cholmod"] == "netmodel._cholmod" + (
+            ", early analysis" if route == "background" and exact else "")
+        factorisations = result.timing["vapour_factorisations"]
+        assert counting.analyses == factorisations
+        if route == "background" and exact:
+            # analysed at the factorisation: the start's, the first event's (its pore
+            # emptied before the first set_radii made the path exact) and the renewals'
+            renewals = result.timing["events"] // (vapour.ORDER_RENEW_AFTER + 1)
+            assert counting.background == factorisations - 2 - renewals
+        else:
+            assert counting.background == 0
+
+
+def test_an_early_analysis_leaves_answers_and_saved_states_as_without(monkeypatch):
+    """Two pores emptied before one factorisation (the early analysis of the first taken
+    back, both put in front together), a checkpoint while an analysis runs: psi, the kept
+    order and the saved state equal those of a solver that analyses at the factorisation."""
+    rng = np.random.default_rng(5)
+    solvers = []
+    for background in (False, True):
+        monkeypatch.setattr(vapour, "WORK_AHEAD", background)
+        scene = small_scene(nx=12, ny=10, rows=6, seed=2, lam=0.3, mechanics__model="paper")
+        solvers.append(DryingModel(scene).vapour)
+    radius = solvers[0].base_radius
+    moved = [radius * (1 + 1e-3 * rng.standard_normal(radius.size)) for _ in range(3)]
+    nodes = np.arange(solvers[0].n)
+
+    def set_radii(v, r):
+        v.set_radii(r, r, r)  # the radii by throat number (the first two then unread)
+
+    answers, states, orders = [], [], []
+    for background, v in zip((False, True), solvers):
+        monkeypatch.setattr(vapour, "WORK_AHEAD", background)
+        out = []
+        set_radii(v, moved[0])  # exact: from now on every set_radii renews the factor
+        out.append(v.psi(nodes))
+        v.empty(17)
+        assert (v._analysis is not None) == background
+        states.append(v.checkpoint())  # an analysis runs: saved as if it did not
+        v.empty(5)  # a second pore before the factorisation (both go in front, sorted)
+        set_radii(v, moved[1])
+        out.append(v.psi(nodes))
+        assert v._analysis is None
+        v.empty(3)
+        set_radii(v, moved[2])
+        out.append(v.psi(nodes))
+        answers.append(out)
+        orders.append(v._kept.order.copy())
+    for a, b in zip(*answers):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(*orders)
+    assert states[0].keys() == states[1].keys()
+    for name in states[0]:
+        np.testing.assert_array_equal(states[0][name], states[1][name], err_msg=name)
+
+
+def test_binding_failures_are_the_engines_vapour_failures(monkeypatch):
+    """A singular matrix (a zero pivot: LDL' stops there, as scikit-sparse's does), or one
+    holding a nan, through the binding: the VapourFailure messages of the scikit-sparse
+    route (which the CLI prints as one line)."""
+    import scipy.sparse as sp
+
+    chm = compiled.cholmod
+    lower = sp.csc_matrix(np.tril(np.array([[1.0, 1.0], [1.0, 1.0]])))
+    lower.sort_indices()
+    indices, indptr = lower.indices.astype(np.int32), lower.indptr.astype(np.int32)
+    for data, message in ((lower.data, "cannot be factorised (cholmod: not positive"),
+                          (np.array([1.0, np.nan, 1.0]), "holds non-finite values")):
+        symbolic = chm.analyse(indptr, indices, 2, background=True)
+        with pytest.raises(vapour.VapourFailure, match=message.replace("(", r"\(")):
+            vapour._Factor.kept(symbolic, data, lambda: lower)
+    with pytest.raises(ValueError, match="inconsistent CSC"):
+        chm.analyse(indptr[:2], indices, 2)
+    symbolic = chm.analyse(indptr, indices, 2)
+    with pytest.raises(RuntimeError, match="solve before factorise"):
+        symbolic.solve(np.ones(2))
+    with pytest.raises(ValueError, match="3 values for 3 entries|values for"):
+        symbolic.factorise(np.ones(2))
+
+
+def test_superlu_runs_name_no_cholmod_route():
+    scene = small_scene(nx=10, ny=10, rows=5, vapour__factorisation="superlu")
+    assert DryingModel(scene).run().timing["vapour_cholmod"] == "-"
