@@ -188,7 +188,9 @@ KEYS: tuple[Key, ...] = (
         "benchmarks/vapour_tolerance.py", lambda v: 0.0 <= v < 0.1),
     Key("vapour", "factorisation", "str", "auto", "-", "auto, cholmod, superlu",
         "'incremental' only: the sparse factorisation of the kept factor; 'cholmod' = "
-        "scikit-sparse's simplicial Cholesky (must be installed, see the README), "
+        "CHOLMOD's simplicial Cholesky (scikit-sparse must be installed, see the README; "
+        "the kept factor is made through netmodel._cholmod where built, "
+        "/timing@vapour_cholmod), "
         "'superlu' = scipy's LU, 'auto' = CHOLMOD when importable, else SuperLU; the answer "
         "is the same up to rounding, /timing@vapour_backend records which one ran",
         choices=("auto", "cholmod", "superlu")),
