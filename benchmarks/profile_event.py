@@ -22,7 +22,9 @@ deformable models (``auto``: the compiled kernels at this size; ``numpy`` for th
 path); a model name may carry its own as ``paper:numpy``.
 
 ``--native`` also times, inside each stage, the calls into compiled code: CHOLMOD (the
-factorisations, symbolic analyses and solves, through scikit-sparse), LAPACK's dense solve
+factorisations, symbolic analyses and solves, through scikit-sparse or netmodel._cholmod;
+an analysis begun ahead on that module's worker thread counts only where the
+factorisation waits for it), LAPACK's dense solve
 (NumPy's ``linalg`` gufunc) and netmodel's compiled kernels (every function of
 ``netmodel._events`` and of the chain module the run uses). What is left of a stage is its
 Python-level work (NumPy calls on small arrays included; the dense products ``@`` of the
@@ -48,6 +50,36 @@ STAGES = (("vapour update", "rates"), ("menisci", "pattern"), ("advance", "advan
           ("invade / split", "invade"), ("curvatures", "pressures"), ("mechanics", "deform"))
 
 
+class _TimedCholmod:
+    """netmodel._cholmod with its analyses and each factor's factorisation timed (``timed``
+    of :func:`_wrap_native`; its solves are timed as the _Factor's). An analysis begun
+    ahead runs on the module's worker thread: of it only the hand-over is timed, and the
+    wait for it inside the factorisation."""
+
+    def __init__(self, module, timed) -> None:
+        self._module = module
+        analyse = timed(module.analyse)
+        self.analyse = lambda *a, **k: _TimedFactor(analyse(*a, **k), timed)
+
+    def __getattr__(self, name: str):
+        return getattr(self._module, name)
+
+
+class _TimedFactor:
+    """A netmodel._cholmod factor whose factorisation is timed (its solves are timed as the
+    _Factor's that calls it)."""
+
+    def __init__(self, factor, timed) -> None:
+        self._factor = factor
+        self.factorise = timed(factor.factorise)
+
+    def __call__(self, b):
+        return self._factor(b)
+
+    def __getattr__(self, name: str):
+        return getattr(self._factor, name)
+
+
 def _wrap_native(native: dict[str, float], stage: list[str]) -> None:
     """Time every call into compiled code (see the module's text) into ``native`` under
     the stage running (``stage[-1]``)."""
@@ -67,9 +99,12 @@ def _wrap_native(native: dict[str, float], stage: list[str]) -> None:
         return wrapper
 
     # CHOLMOD: the factor and the analysis are imported from the module at each use, the
-    # solve is the _Factor's (its one line calls the scikit-sparse factor)
+    # solve is the _Factor's (its one line calls the scikit-sparse factor, or
+    # netmodel._cholmod's)
     cholmod.cholesky, cholmod.analyze = timed(cholmod.cholesky), timed(cholmod.analyze)
     vapour._Factor.solve = timed(vapour._Factor.solve)
+    if compiled.cholmod is not None:  # the kept factor through netmodel._cholmod
+        compiled.cholmod = _TimedCholmod(compiled.cholmod, timed)
     umath = linalg._umath_linalg  # the gufuncs np.linalg.solve calls
     linalg._umath_linalg = type("umath", (), {
         name: staticmethod(timed(getattr(umath, name))) if name in ("solve", "solve1")

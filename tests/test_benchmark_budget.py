@@ -264,3 +264,34 @@ def test_profile_native_times_each_stages_compiled_calls_and_leaves_the_run_as_i
     stages, text = _native_profile("--n", "8", "--models", "rigid")
     assert stages["mechanics"][0] == 0.0 and stages["curvatures"][0] == 0.0
     assert stages["vapour update"][0] > 0  # the kept factor's solves, LAPACK's
+
+
+def test_profile_native_times_the_kept_factor_through_netmodels_cholmod():
+    """With netmodel._cholmod built, the kept factor's analysis, factorisation and solves
+    go through it: --native must time each (in its own process: it wraps the modules)."""
+    from netmodel import compiled
+
+    if compiled.cholmod is None:
+        pytest.skip("netmodel._cholmod is not built")
+    snippet = f"""
+import sys
+import numpy as np
+sys.path.insert(0, {str(PROFILE.parent)!r})
+import profile_event
+from netmodel import compiled, vapour
+native, stage = {{"x": 0.0}}, ["x"]
+profile_event._wrap_native(native, stage)
+indptr, indices = np.array([0, 2, 3], np.int32), np.array([0, 1, 1], np.int32)
+data = np.array([4.0, -1.0, 4.0])
+seen = [native["x"]]
+symbolic = compiled.cholmod.analyse(indptr, indices, 2)
+seen.append(native["x"])
+factor = vapour._Factor.kept(symbolic, data, lambda: None)
+seen.append(native["x"])
+x = factor.solve(np.array([3.0, 3.0]))
+seen.append(native["x"])
+print(all(b > a for a, b in zip(seen, seen[1:])), np.allclose(x, [1.0, 1.0]))
+"""
+    out = subprocess.run([sys.executable, "-c", snippet], check=True, capture_output=True,
+                         text=True).stdout
+    assert out.split() == ["True", "True"]
