@@ -755,6 +755,8 @@ class IncrementalVapour:
         is not searched: the same unknowns, in the same increasing order)."""
         kept = self._kept
         if kept.order is not None:
+            if emptied is not None and not emptied:  # nothing new (an early analysis put
+                return kept  # the emptied pores in front already): the order as it is
             if emptied is not None:  # air only grew, by these pores
                 new, still_air = np.sort(np.array(emptied, dtype=np.int64)), True
             else:
@@ -886,8 +888,8 @@ class IncrementalVapour:
         return None if analysis is None else analysis[0]
 
     def _drop_analysis(self) -> None:
-        """Forget a started analysis and take the kept order back to what it was (another
-        pore emptied before the factorisation, or a restore)."""
+        """Forget a started analysis and take the kept order back to what it was: another
+        pore emptied before the factorisation (a restore renews the order instead)."""
         if self._analysis is not None:
             _, mark, emptied = self._analysis
             self._analysis = None
