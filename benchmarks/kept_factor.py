@@ -45,21 +45,25 @@ sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 MODES = ("sksparse", "binding", "background")
 
 
+def scene(n: int, settings: list[str]):
+    """The benchmarked scene: n x n pores, n BL rows, ``paper``, then ``settings``."""
+    from netmodel.scene import resolve_scene
+
+    return resolve_scene(None, [f"network.nx={n}", f"network.ny={n}",
+                                f"boundary_layer.rows={n}", "mechanics.model=paper", *settings])
+
+
 def run(n: int, mode: str, settings: list[str]):
     """(result, wall s, CPU s) of one run in ``mode``."""
     from netmodel import compiled, vapour
     from netmodel.drying import DryingModel
-    from netmodel.scene import resolve_scene
 
     saved = compiled.cholmod, vapour.WORK_AHEAD
     if mode == "sksparse":
         compiled.cholmod = None
     vapour.WORK_AHEAD = mode == "background"
     try:
-        scene = resolve_scene(None, [f"network.nx={n}", f"network.ny={n}",
-                                     f"boundary_layer.rows={n}", "mechanics.model=paper",
-                                     *settings])
-        model = DryingModel(scene)
+        model = DryingModel(scene(n, settings))
         wall, cpu = time.perf_counter(), time.process_time()
         result = model.run()
         return result, time.perf_counter() - wall, time.process_time() - cpu
@@ -71,11 +75,10 @@ def interleaved(n: int, modes: list[str], settings: list[str], seed: int):
     """(result, [seconds of each event of modes[i]] for each i) of one run that changes mode
     at every recorded event: every mode of ``modes`` (a mode may be named twice, as a
     control) once in each block of len(modes) events, in an order drawn afresh (``seed``)."""
+    import numpy as np
+
     from netmodel import compiled, vapour
     from netmodel.drying import DryingModel
-    from netmodel.scene import resolve_scene
-
-    import numpy as np
 
     module = compiled.cholmod
     spent = [[] for _ in modes]
@@ -102,10 +105,7 @@ def interleaved(n: int, modes: list[str], settings: list[str], seed: int):
 
     saved = compiled.cholmod, vapour.WORK_AHEAD
     try:
-        scene = resolve_scene(None, [f"network.nx={n}", f"network.ny={n}",
-                                     f"boundary_layer.rows={n}", "mechanics.model=paper",
-                                     *settings])
-        result = DryingModel(scene, observers=[Switch()]).run()
+        result = DryingModel(scene(n, settings), observers=[Switch()]).run()
     finally:
         compiled.cholmod, vapour.WORK_AHEAD = saved
     return result, spent
