@@ -295,3 +295,23 @@ print(all(b > a for a, b in zip(seen, seen[1:])), np.allclose(x, [1.0, 1.0]))
     out = subprocess.run([sys.executable, "-c", snippet], check=True, capture_output=True,
                          text=True).stdout
     assert out.split() == ["True", "True"]
+
+
+def test_kept_factor_benchmark_runs_every_route_and_checks_they_agree():
+    """benchmarks/kept_factor.py, behind the README's table of routes to CHOLMOD: at a
+    small size, both ways (whole runs, and interleaved with a control mode named twice)
+    finish, print a row per mode and find every run's series equal bit for bit."""
+    from netmodel import compiled
+
+    if compiled.cholmod is None:
+        pytest.skip("netmodel._cholmod is not built")
+    script = PROFILE.parent / "kept_factor.py"
+    for extra in ([], ["--interleave", "--modes", "sksparse", "binding", "binding",
+                       "background"]):
+        proc = subprocess.run([sys.executable, str(script), "--n", "10", "--rounds", "1",
+                               *extra], capture_output=True, text=True)
+        assert proc.returncode == 0, proc.stderr
+        rows = [line for line in proc.stdout.splitlines() if line.startswith("| ")
+                and not line.startswith("| mode")]
+        assert len(rows) == (4 if extra else 3)
+        assert "series identical in every run: True" in proc.stdout
