@@ -60,6 +60,7 @@ class _TimedCholmod:
         self._module = module
         analyse = timed(module.analyse)
         self.analyse = lambda *a, **k: _TimedFactor(analyse(*a, **k), timed)
+        self.fill_reducing_order = timed(module.fill_reducing_order)  # the renewals
 
     def __getattr__(self, name: str):
         return getattr(self._module, name)
@@ -84,9 +85,13 @@ def _wrap_native(native: dict[str, float], stage: list[str]) -> None:
     """Time every call into compiled code (see the module's text) into ``native`` under
     the stage running (``stage[-1]``)."""
     import numpy.linalg._linalg as linalg
-    import sksparse.cholmod as cholmod
 
     from netmodel import compiled, vapour
+
+    try:
+        import sksparse.cholmod as cholmod
+    except ImportError:  # CHOLMOD through netmodel._cholmod alone
+        cholmod = None
 
     def timed(fn):
         @functools.wraps(fn)
@@ -101,7 +106,8 @@ def _wrap_native(native: dict[str, float], stage: list[str]) -> None:
     # CHOLMOD: the factor and the analysis are imported from the module at each use, the
     # solve is the _Factor's (its one line calls the scikit-sparse factor, or
     # netmodel._cholmod's)
-    cholmod.cholesky, cholmod.analyze = timed(cholmod.cholesky), timed(cholmod.analyze)
+    if cholmod is not None:
+        cholmod.cholesky, cholmod.analyze = timed(cholmod.cholesky), timed(cholmod.analyze)
     vapour._Factor.solve = timed(vapour._Factor.solve)
     if compiled.cholmod is not None:  # the kept factor through netmodel._cholmod
         compiled.cholmod = _TimedCholmod(compiled.cholmod, timed)

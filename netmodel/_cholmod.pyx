@@ -21,7 +21,7 @@ module adds is where the work can run:
 
 import numpy as np
 
-from libc.stdint cimport int32_t
+from libc.stdint cimport int32_t, int64_t
 from libc.string cimport memcpy
 from libc.math cimport isfinite
 
@@ -52,6 +52,7 @@ cdef extern from "cholmod.h" nogil:
 
     ctypedef struct cholmod_factor:
         size_t n, minor
+        void *Perm
 
     ctypedef struct cholmod_dense:
         size_t nrow, ncol, nzmax, d
@@ -286,13 +287,18 @@ cdef class Factor:
 
 
 def analyse(const int32_t[::1] indptr, const int32_t[::1] indices, Py_ssize_t n,
-            bint background=False) -> Factor:
+            bint background=False, bint reorder=False) -> Factor:
     """The symbolic analysis of the n x n pattern (lower triangle, CSC, rows sorted) in
-    its given order, on a thread of its own when ``background`` (then
-    :meth:`Factor.factorise` waits for it). The arrays must not change until then."""
+    its given order (``reorder``: in CHOLMOD's fill-reducing order instead, as
+    :func:`fill_reducing_order`; the solves undo it), on a thread of its own when
+    ``background`` (then :meth:`Factor.factorise` waits for it). The arrays must not
+    change until then."""
     cdef Factor f = Factor()
     if indptr.shape[0] != n + 1 or indptr[0] != 0 or indptr[n] > indices.shape[0]:
         raise ValueError("analyse: inconsistent CSC arrays")
+    if reorder:  # scikit-sparse's ordering_method="default"
+        f.c.nmethods = 0
+        f.c.postorder = 1
     f.indptr, f.indices = indptr, indices  # kept alive with the factor
     f.A.nrow = f.A.ncol = n
     f.A.nzmax = indptr[n]
@@ -314,3 +320,48 @@ def analyse(const int32_t[::1] indptr, const int32_t[::1] indices, Py_ssize_t n,
     with nogil:
         f.L = cholmod_analyze(&f.A, &f.c)
     return f
+
+
+def fill_reducing_order(const int32_t[::1] indptr, const int32_t[::1] indices,
+                        Py_ssize_t n) -> np.ndarray:
+    """The elimination order CHOLMOD's analysis picks for the n x n symmetric pattern
+    (lower triangle read, CSC, rows sorted): its default strategy (AMD, and the other
+    methods it tries where AMD's fill is poor), followed by a postorder, as
+    scikit-sparse's ``analyze(A, mode="simplicial").P()`` gives it (tested to be the same
+    order). int64, a permutation of range(n)."""
+    cdef cholmod_common c
+    cdef cholmod_sparse A
+    cdef cholmod_factor *L
+    cdef Py_ssize_t k
+    if indptr.shape[0] != n + 1 or indptr[0] != 0 or indptr[n] > indices.shape[0]:
+        raise ValueError("fill_reducing_order: inconsistent CSC arrays")
+    cholmod_start(&c)
+    c.print_ = 0
+    c.supernodal = CHOLMOD_SIMPLICIAL
+    c.nmethods = 0
+    c.postorder = 1
+    A.nrow = A.ncol = n
+    A.nzmax = indptr[n]
+    A.p = <void *>&indptr[0]
+    A.i = <void *>&indices[0] if indices.shape[0] else NULL
+    A.nz = NULL
+    A.x = A.z = NULL
+    A.stype = -1
+    A.itype = CHOLMOD_INT
+    A.xtype = CHOLMOD_PATTERN
+    A.dtype = CHOLMOD_DOUBLE
+    A.sorted = 1
+    A.packed = 1
+    with nogil:
+        L = cholmod_analyze(&A, &c)
+    if L == NULL:
+        cholmod_finish(&c)
+        raise CholmodFailure(f"CHOLMOD analysis failed (status {c.status})")
+    order = np.empty(n, dtype=np.int64)
+    cdef int64_t[::1] out = order
+    cdef int *perm = <int *>L.Perm
+    for k in range(n):
+        out[k] = perm[k]
+    cholmod_free_factor(&L, &c)
+    cholmod_finish(&c)
+    return order

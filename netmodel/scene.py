@@ -188,8 +188,8 @@ KEYS: tuple[Key, ...] = (
         "benchmarks/vapour_tolerance.py", lambda v: 0.0 <= v < 0.1),
     Key("vapour", "factorisation", "str", "auto", "-", "auto, cholmod, superlu",
         "'incremental' only: the sparse factorisation of the kept factor; 'cholmod' = "
-        "CHOLMOD's simplicial Cholesky (scikit-sparse must be installed, see the README; "
-        "the kept factor is made through netmodel._cholmod where built, "
+        "CHOLMOD's simplicial Cholesky (through netmodel._cholmod, built where "
+        "libsuitesparse-dev is installed, see the README, or scikit-sparse; "
         "/timing@vapour_cholmod), "
         "'superlu' = scipy's LU, 'auto' = CHOLMOD when importable, else SuperLU; the answer "
         "is the same up to rounding, /timing@vapour_backend records which one ran",
@@ -364,8 +364,9 @@ def _check_ranges(scene: dict[str, dict[str, Any]]) -> None:
 
         if not cholmod_available():
             raise SceneError(
-                "vapour.factorisation = 'cholmod' needs scikit-sparse, which is not "
-                "importable here; allowed: 'auto', 'superlu' (or install scikit-sparse)"
+                "vapour.factorisation = 'cholmod' needs CHOLMOD (netmodel._cholmod, built "
+                "by pip install where libsuitesparse-dev is installed, or scikit-sparse), "
+                "which is not available here; allowed: 'auto', 'superlu'"
             )
     if mech["kernels"] == "compiled" and mech["model"] in ("paper", "chain_exact"):
         from . import compiled

@@ -221,13 +221,20 @@ WORK_AHEAD = os.environ.get("NETMODEL_WORK_AHEAD", "1") != "0"
 ORDER_RENEW_AFTER = 128
 
 
-def cholmod_available() -> bool:
+def _sksparse_available() -> bool:
     """Is scikit-sparse's CHOLMOD importable (and built against this numpy)?"""
     try:
         from sksparse.cholmod import cholesky  # noqa: F401
     except (ImportError, ValueError):  # absent, or built against another numpy
         return False
     return True
+
+
+def cholmod_available() -> bool:
+    """Can CHOLMOD factorise here: through netmodel._cholmod (built where
+    libsuitesparse-dev's headers were found) or scikit-sparse? Either gives the same
+    factors, orders and solves bit for bit (tests/test_kept_factor.py)."""
+    return compiled.cholmod is not None or _sksparse_available()
 
 
 def uses_cholmod(backend: str) -> bool:
@@ -252,7 +259,17 @@ class _Factor:
                                 f"({_radius_hint(matrix)})")
         failures: tuple = (RuntimeError, ArithmeticError)  # SuperLU: "exactly singular"
         try:
-            if uses_cholmod(backend):
+            if uses_cholmod(backend) and not _sksparse_available():  # netmodel._cholmod
+                chm = compiled.cholmod
+                failures += (chm.CholmodFailure,)  # e.g. not positive definite
+                self.name, self.route = "cholmod", "netmodel._cholmod"
+                lower = sp.tril(matrix, format="csc")
+                lower.sort_indices()
+                self._f = chm.analyse(lower.indptr.astype(np.int32),
+                                      lower.indices.astype(np.int32), lower.shape[0],
+                                      reorder=ordering != "natural")
+                self._f.factorise(np.ascontiguousarray(lower.data, dtype=float))
+            elif uses_cholmod(backend):
                 from sksparse.cholmod import CholmodError, cholesky
 
                 failures += (CholmodError,)  # e.g. not positive definite
@@ -765,12 +782,19 @@ class IncrementalVapour:
             if kept.prepended + new.size <= ORDER_RENEW_AFTER and still_air:
                 kept.put_in_front(new)
                 return kept
-        from sksparse.cholmod import analyze
-
         air_nodes = np.flatnonzero(air)
         matrix = self._air_matrix(air, self._lattice_values(air, radius),
                                   self._numbering(air_nodes))
-        kept.renew(air_nodes[analyze(matrix, mode="simplicial").P()])
+        chm = compiled.cholmod
+        if chm is not None:  # CHOLMOD's order, as scikit-sparse's analyze gives it
+            order = chm.fill_reducing_order(matrix.indptr.astype(np.int32, copy=False),
+                                            matrix.indices.astype(np.int32, copy=False),
+                                            matrix.shape[0])
+        else:
+            from sksparse.cholmod import analyze
+
+            order = analyze(matrix, mode="simplicial").P()
+        kept.renew(air_nodes[order])
         return kept
 
     def _build_pattern(self) -> None:

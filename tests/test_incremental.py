@@ -195,13 +195,14 @@ def test_auto_factorisation_is_cholmod_when_installed():
     assert model.vapour.backend_name == "cholmod"
 
 
-def test_cholmod_requested_without_scikit_sparse_is_one_scene_error(monkeypatch):
-    """Without scikit-sparse, 'auto' falls back to SuperLU and 'cholmod' is refused."""
+def test_cholmod_requested_without_cholmod_is_one_scene_error(monkeypatch):
+    """Without CHOLMOD (neither netmodel._cholmod nor scikit-sparse), 'auto' falls back to
+    SuperLU and 'cholmod' is refused."""
     import netmodel.vapour as vapour
 
     monkeypatch.setattr(vapour, "cholmod_available", lambda: False)
     assert DryingModel(small_scene(nx=6, ny=6, rows=3)).vapour.backend_name == "superlu"
-    with pytest.raises(SceneError, match=r"vapour.factorisation = 'cholmod' needs scikit-sparse"):
+    with pytest.raises(SceneError, match=r"vapour.factorisation = 'cholmod' needs CHOLMOD"):
         small_scene(nx=6, ny=6, rows=3, vapour__factorisation="cholmod")
 
 

@@ -200,3 +200,78 @@ def test_binding_failures_are_the_engines_vapour_failures(monkeypatch):
 def test_superlu_runs_name_no_cholmod_route():
     scene = small_scene(nx=10, ny=10, rows=5, vapour__factorisation="superlu")
     assert DryingModel(scene).run().timing["vapour_cholmod"] == "-"
+
+
+def _without_sksparse(monkeypatch):
+    """scikit-sparse made unimportable (as where it is not installed)."""
+    import sys
+
+    monkeypatch.setitem(sys.modules, "sksparse", None)
+    monkeypatch.setitem(sys.modules, "sksparse.cholmod", None)
+    assert not vapour._sksparse_available() and vapour.cholmod_available()
+
+
+def test_the_fill_reducing_order_is_scikit_sparses(monkeypatch):
+    """The renewals' elimination order through the binding equals scikit-sparse's
+    ``analyze(A, mode="simplicial").P()`` on the air matrix of every factorisation of a
+    deformable run (every air set from the start to breakthrough, the BL block)."""
+    from sksparse.cholmod import analyze
+
+    scene = small_scene(nx=20, ny=20, rows=20, seed=4, lam=0.3, mechanics__model="paper")
+    model = DryingModel(scene)
+    compared = []
+    kept_order = vapour.IncrementalVapour._kept_order
+
+    def both(self, air, radius, emptied=None):
+        nodes = np.flatnonzero(air)
+        m = self._air_matrix(air, self._lattice_values(air, radius), self._numbering(nodes))
+        ours = compiled.cholmod.fill_reducing_order(m.indptr.astype(np.int32),
+                                                    m.indices.astype(np.int32), m.shape[0])
+        np.testing.assert_array_equal(ours, analyze(m, mode="simplicial").P())
+        compared.append(m.shape[0])
+        return kept_order(self, air, radius, emptied)
+
+    monkeypatch.setattr(vapour.IncrementalVapour, "_kept_order", both)
+    model.run()
+    assert len(compared) > 100 and max(compared) > 4 * min(compared)
+
+
+@pytest.mark.parametrize("sets", [{"mechanics__model": "paper"},
+                                  {"mechanics__model": "paper",
+                                   "vapour__radius_tolerance": 1e-3}, {}])
+def test_without_scikit_sparse_the_binding_runs_cholmod_alone(monkeypatch, sets):
+    """Where scikit-sparse is not installed, netmodel._cholmod alone makes 'auto' CHOLMOD:
+    the kept factor, its renewed orders (here at the start and after 128 new air pores)
+    and the solves, the same run bit for bit as with scikit-sparse."""
+    scene = small_scene(nx=24, ny=24, rows=12, seed=3, lam=0.2, **sets)
+    reference = DryingModel(scene).run()
+    _without_sksparse(monkeypatch)
+    result = DryingModel(scene).run()
+    assert result.timing["vapour_backend"] == "cholmod"
+    assert result.timing["vapour_cholmod"].startswith("netmodel._cholmod")
+    assert result.timing["events"] > vapour.ORDER_RENEW_AFTER
+    _same_result(reference, result)
+
+
+def test_without_scikit_sparse_a_factor_in_cholmods_order_solves_as_its(monkeypatch):
+    """_Factor(A, "cholmod") (CHOLMOD's own fill-reducing order, the full symmetric matrix
+    given) through the binding: the solves of scikit-sparse's factor, bit for bit; a
+    singular or non-finite matrix is the same VapourFailure."""
+    import scipy.sparse as sp
+    from sksparse.cholmod import cholesky
+
+    rng = np.random.default_rng(3)
+    n = 60
+    lattice = sp.diags([-np.ones(n - 1), 4.2 * np.ones(n), -np.ones(n - 1)], [-1, 0, 1])
+    noise = sp.random(n, n, density=0.05, random_state=3)
+    matrix = sp.csc_matrix(lattice + 0.1 * (noise @ noise.T) + sp.eye(n))
+    b = rng.random(n)
+    theirs = cholesky(matrix, mode="simplicial")(b)
+    _without_sksparse(monkeypatch)
+    factor = vapour._Factor(matrix, "cholmod")
+    assert factor.route == "netmodel._cholmod"
+    np.testing.assert_array_equal(factor.solve(b), theirs)
+    with pytest.raises(vapour.VapourFailure, match="cannot be factorised"):
+        vapour._Factor(sp.csc_matrix(np.array([[1.0, 1.0], [1.0, 1.0]])), "cholmod")
+    with pytest.raises(vapour.VapourFailure, match="non-finite"):
+        vapour._Factor(sp.csc_matrix(np.array([[np.inf, 0.0], [0.0, 1.0]])), "cholmod")
