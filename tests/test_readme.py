@@ -16,6 +16,9 @@ def readme_commands():
 def test_ci_runs_the_readme_test_command():
     run_cmd, test_cmd = readme_commands()
     assert "python -m netmodel run" in run_cmd
+    # run from the checkout, python -m finds the checkout's package before an installed
+    # one: only an in-place install puts the compiled modules it builds there
+    assert "pip install -e ." in run_cmd
     assert "pytest" in test_cmd
     ci = (ROOT / ".ci" / "run").read_text().splitlines()
     assert test_cmd in ci
