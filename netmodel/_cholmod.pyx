@@ -286,6 +286,24 @@ cdef class Factor:
         return out[:, 0] if vector else out
 
 
+cdef void _pattern(cholmod_sparse *A, const int32_t[::1] indptr, const int32_t[::1] indices,
+                   Py_ssize_t n) noexcept:
+    """``A``: a view of the n x n symmetric pattern (lower triangle read, CSC, 32-bit,
+    rows sorted, no values yet), as scikit-sparse hands a matrix to CHOLMOD."""
+    A.nrow = A.ncol = n
+    A.nzmax = indptr[n]
+    A.p = <void *>&indptr[0]
+    A.i = <void *>&indices[0] if indices.shape[0] else NULL
+    A.nz = NULL
+    A.x = A.z = NULL
+    A.stype = -1
+    A.itype = CHOLMOD_INT
+    A.xtype = CHOLMOD_PATTERN
+    A.dtype = CHOLMOD_DOUBLE
+    A.sorted = 1
+    A.packed = 1
+
+
 def analyse(const int32_t[::1] indptr, const int32_t[::1] indices, Py_ssize_t n,
             bint background=False, bint reorder=False) -> Factor:
     """The symbolic analysis of the n x n pattern (lower triangle, CSC, rows sorted) in
@@ -300,18 +318,7 @@ def analyse(const int32_t[::1] indptr, const int32_t[::1] indices, Py_ssize_t n,
         f.c.nmethods = 0
         f.c.postorder = 1
     f.indptr, f.indices = indptr, indices  # kept alive with the factor
-    f.A.nrow = f.A.ncol = n
-    f.A.nzmax = indptr[n]
-    f.A.p = <void *>&indptr[0]
-    f.A.i = <void *>&indices[0] if indices.shape[0] else NULL
-    f.A.nz = NULL
-    f.A.x = f.A.z = NULL
-    f.A.stype = -1
-    f.A.itype = CHOLMOD_INT
-    f.A.xtype = CHOLMOD_PATTERN
-    f.A.dtype = CHOLMOD_DOUBLE
-    f.A.sorted = 1
-    f.A.packed = 1
+    _pattern(&f.A, indptr, indices, n)
     f.job.A, f.job.c, f.job.L = &f.A, &f.c, NULL
     f.task.work, f.task.arg = _analyse_job, <void *>&f.job
     if background and nm_submit(&f.task):
@@ -340,18 +347,7 @@ def fill_reducing_order(const int32_t[::1] indptr, const int32_t[::1] indices,
     c.supernodal = CHOLMOD_SIMPLICIAL
     c.nmethods = 0
     c.postorder = 1
-    A.nrow = A.ncol = n
-    A.nzmax = indptr[n]
-    A.p = <void *>&indptr[0]
-    A.i = <void *>&indices[0] if indices.shape[0] else NULL
-    A.nz = NULL
-    A.x = A.z = NULL
-    A.stype = -1
-    A.itype = CHOLMOD_INT
-    A.xtype = CHOLMOD_PATTERN
-    A.dtype = CHOLMOD_DOUBLE
-    A.sorted = 1
-    A.packed = 1
+    _pattern(&A, indptr, indices, n)
     with nogil:
         L = cholmod_analyze(&A, &c)
     if L == NULL:
