@@ -311,19 +311,20 @@ RUN_THREAD_VARIABLES = THREAD_VARIABLES
 #: (:data:`netmodel.vapour.WORK_AHEAD`) off, for the same reason: two default `paper` runs
 #: at once on 2 cores took 0.91 (0.89-1.07) of the time without it than with it
 #: (benchmarks/sweep_threads.py --compare work-ahead, README "Where the speed targets
-#: stand")
+#: stand"); on where a local pool leaves a core per run spare (``spare_core``)
 RUN_SETTINGS = {"NETMODEL_WORK_AHEAD": "0"}
 
 
-def run_environment(environ=None) -> dict[str, str]:
+def run_environment(environ=None, spare_core: bool = False) -> dict[str, str]:
     """The environment of one run: ``environ`` (default this process's) with each of
     RUN_THREAD_VARIABLES set to 1 and RUN_SETTINGS set where they are not set (a value
-    the user set is kept)."""
+    the user set is kept); ``spare_core``: each run has a second core to itself, so the
+    analysis thread stays on."""
     env = dict(os.environ if environ is None else environ)
     for name in RUN_THREAD_VARIABLES:
         env.setdefault(name, "1")
     for name, value in RUN_SETTINGS.items():
-        env.setdefault(name, value)
+        env.setdefault(name, "1" if spare_core and name == "NETMODEL_WORK_AHEAD" else value)
     return env
 
 
@@ -349,6 +350,8 @@ class LocalPool:
 
     def __init__(self, workers: int):
         self.workers = workers
+        #: at most half the cores run: each run may keep its analysis thread (RUN_SETTINGS)
+        self.spare_core = 2 * workers <= (os.cpu_count() or 1)
         self._procs: dict[str, subprocess.Popen] = {}
         self._lock = threading.Lock()
         self._stopping = False
@@ -358,7 +361,8 @@ class LocalPool:
             if self._stopping:
                 return Outcome(name, -1, "", "not started")
             proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                                    text=True, start_new_session=True, env=run_environment())
+                                    text=True, start_new_session=True,
+                                    env=run_environment(spare_core=self.spare_core))
             self._procs[name] = proc
         out, err = proc.communicate()
         with self._lock:

@@ -338,15 +338,20 @@ def test_a_run_gets_single_threaded_libraries_unless_the_user_set_them(monkeypat
 
 def test_a_sweeps_runs_analyse_on_their_own_thread_unless_the_user_asks(monkeypatch):
     """The early symbolic analysis (a thread of its own per exact deformable run) is off in
-    a sweep's runs, which fill the cores; a user's NETMODEL_WORK_AHEAD is kept."""
+    a sweep's runs where they fill the cores (a Dask task, whose worker count is the
+    cluster's; a local pool of more than half the cores), on where a local pool leaves
+    each run a spare core; a user's NETMODEL_WORK_AHEAD is kept."""
     probe = [sys.executable, "-c",
              "import netmodel.vapour as v; print(v.WORK_AHEAD)"]
     monkeypatch.delenv("NETMODEL_WORK_AHEAD", raising=False)
     assert subprocess.run(probe, capture_output=True, text=True).stdout.split() == ["True"]
-    for user, seen in ((None, "False"), ("1", "True"), ("0", "False")):
+    monkeypatch.setattr(sw.os, "cpu_count", lambda: 4)
+    for user, full, spare in ((None, "False", "True"), ("1", "True", "True"),
+                              ("0", "False", "False")):
         if user is not None:
             monkeypatch.setenv("NETMODEL_WORK_AHEAD", user)
-        outcomes = []
-        sw.LocalPool(1).run([("probe", probe)], outcomes.append)
-        assert [(o.code, o.stdout.split()) for o in outcomes] == [(0, [seen])]
-        assert sw.run_task(probe)[1].split() == [seen]
+        for workers, seen in ((3, full), (2, spare)):
+            outcomes = []
+            sw.LocalPool(workers).run([("probe", probe)], outcomes.append)
+            assert [(o.code, o.stdout.split()) for o in outcomes] == [(0, [seen])]
+        assert sw.run_task(probe)[1].split() == [full]
