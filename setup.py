@@ -1,8 +1,8 @@
 """Build hook for the compiled modules: netmodel._events (per-event loops of the engine),
 netmodel._chains / _chains_avx2 (the ``paper`` model's per-event arithmetic) and
-netmodel._cholmod (the kept vapour factor through CHOLMOD's C interface; needs
-libsuitesparse-dev, which scikit-sparse's build needs too; without it scikit-sparse
-factorises, the same numbers).
+netmodel._cholmod (the vapour solver's CHOLMOD factorisations through CHOLMOD's C
+interface; needs libsuitesparse-dev; without it scikit-sparse factorises where installed,
+the same numbers, else SuperLU).
 
 Everything else is in pyproject.toml. The extensions are optional: where they cannot be
 compiled the package installs without them and the engine runs the same arithmetic in
@@ -24,9 +24,8 @@ STRICT = ["-ffp-contract=off"]
 FAST = ["-O3", "-fno-math-errno", "-fno-trapping-math"]
 MODULES = [("_events", ["-O2"]), ("_chains", FAST), ("_chains_avx2", FAST + ["-mavx2"])]
 
-#: netmodel._cholmod: the kept vapour factor through CHOLMOD's C interface (its headers
-#: and library come with libsuitesparse-dev; where they are missing the module is skipped
-#: and scikit-sparse factorises)
+#: netmodel._cholmod: CHOLMOD's C interface (its headers and library come with
+#: libsuitesparse-dev; where they are missing the module is skipped)
 CHOLMOD = Extension("netmodel._cholmod", ["netmodel/_cholmod.pyx"],
                     include_dirs=["/usr/include/suitesparse"], libraries=["cholmod", "pthread"],
                     extra_compile_args=["-O2"] + STRICT, optional=True)

@@ -53,22 +53,37 @@ def scene(n: int, settings: list[str]):
                                 f"boundary_layer.rows={n}", "mechanics.model=paper", *settings])
 
 
+class Routes:
+    """Sets the route of the kept factor (a mode of MODES) as the engine reads it at each
+    use; as a context, puts the module's settings back afterwards."""
+
+    def __init__(self) -> None:
+        from netmodel import compiled, vapour
+
+        self.compiled, self.vapour = compiled, vapour
+        self.module, self.work_ahead = compiled.cholmod, vapour.WORK_AHEAD
+
+    def set(self, mode: str) -> None:
+        self.compiled.cholmod = None if mode == "sksparse" else self.module
+        self.vapour.WORK_AHEAD = mode == "background"
+
+    def __enter__(self) -> "Routes":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.compiled.cholmod, self.vapour.WORK_AHEAD = self.module, self.work_ahead
+
+
 def run(n: int, mode: str, settings: list[str]):
     """(result, wall s, CPU s) of one run in ``mode``."""
-    from netmodel import compiled, vapour
     from netmodel.drying import DryingModel
 
-    saved = compiled.cholmod, vapour.WORK_AHEAD
-    if mode == "sksparse":
-        compiled.cholmod = None
-    vapour.WORK_AHEAD = mode == "background"
-    try:
+    with Routes() as routes:
+        routes.set(mode)
         model = DryingModel(scene(n, settings))
         wall, cpu = time.perf_counter(), time.process_time()
         result = model.run()
         return result, time.perf_counter() - wall, time.process_time() - cpu
-    finally:
-        compiled.cholmod, vapour.WORK_AHEAD = saved
 
 
 def interleaved(n: int, modes: list[str], settings: list[str], seed: int):
@@ -77,10 +92,8 @@ def interleaved(n: int, modes: list[str], settings: list[str], seed: int):
     control) once in each block of len(modes) events, in an order drawn afresh (``seed``)."""
     import numpy as np
 
-    from netmodel import compiled, vapour
     from netmodel.drying import DryingModel
 
-    module = compiled.cholmod
     spent = [[] for _ in modes]
     rng = np.random.default_rng(seed)
 
@@ -99,15 +112,11 @@ def interleaved(n: int, modes: list[str], settings: list[str], seed: int):
                 self.block = rng.permutation(len(modes))
             self.slot = int(self.block[self.k % len(modes)])
             self.k += 1
-            compiled.cholmod = None if modes[self.slot] == "sksparse" else module
-            vapour.WORK_AHEAD = modes[self.slot] == "background"
+            routes.set(modes[self.slot])
             self.t = time.perf_counter()
 
-    saved = compiled.cholmod, vapour.WORK_AHEAD
-    try:
+    with Routes() as routes:
         result = DryingModel(scene(n, settings), observers=[Switch()]).run()
-    finally:
-        compiled.cholmod, vapour.WORK_AHEAD = saved
     return result, spent
 
 
@@ -151,8 +160,10 @@ def main(argv=None) -> int:
     first = args.modes[0]
     print(f"\n{args.n} x {args.n} + {args.n} BL rows, paper, {args.rounds} rounds "
           f"{' '.join(args.set)}")
-    print("| mode | wall, median (range) | CPU, median | wall / " + first + ", median (range) |")
-    print("|---|---|---|---|")
+    if not args.interleave:
+        print("| mode | wall, median (range) | CPU, median | wall / " + first
+              + ", median (range) |")
+        print("|---|---|---|---|")
     for mode in [] if args.interleave else args.modes:
         ratios = [w / f for w, f in zip(walls[mode], walls[first])]
         print(f"| {mode} | {statistics.median(walls[mode]):.2f} s "

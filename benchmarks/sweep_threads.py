@@ -64,7 +64,7 @@ def main() -> None:
         sweep = run_environment({k: v for k, v in os.environ.items()
                                  if k != "NETMODEL_WORK_AHEAD"})
         envs = {"off": sweep, "on": {**sweep, "NETMODEL_WORK_AHEAD": "1"}}
-    (a, env_a), (b, env_b) = envs.items()
+    a, b = envs
     times: dict[str, list[float]] = {a: [], b: []}
     with tempfile.TemporaryDirectory() as folder:
         for _ in range(args.repeat):

@@ -1,14 +1,17 @@
 # cython: language_level=3, boundscheck=False, wraparound=False, cdivision=True
 # cython: initializedcheck=False
-"""CHOLMOD's simplicial Cholesky factor of a matrix already in elimination order, called
-from C (optional; built by ``pip install`` where CHOLMOD's headers are found).
+"""CHOLMOD's simplicial Cholesky factor, called from C (optional; built by ``pip install``
+where CHOLMOD's headers are found).
 
 The kept vapour factor (:class:`netmodel.vapour.IncrementalVapour`) is factorised with
 CHOLMOD's ``natural`` ordering and no postorder, simplicial LDL': the calls and the
 parameters scikit-sparse's ``cholesky(A, mode="simplicial", ordering_method="natural")``
 makes (one cholmod_common per factor, print level 0), so the factor and every solve
-with it are the same numbers bit for bit (tested against scikit-sparse). What this
-module adds is where the work can run:
+with it are the same numbers bit for bit (tested against scikit-sparse). The kept
+order's renewals take CHOLMOD's fill-reducing order (:func:`fill_reducing_order`, as
+scikit-sparse's ``analyze(A, mode="simplicial").P()``), and ``analyse(..., reorder=True)``
+factorises in that order where scikit-sparse is not installed. What this module adds is
+where the work can run:
 
 - the symbolic analysis needs only the matrix's pattern, which is known as soon as an
   event has chosen its pore, before the grains have moved the radii; ``analyse(...,
@@ -38,7 +41,6 @@ cdef extern from "cholmod.h" nogil:
         int postorder
         int print_ "print"
         int status
-        int itype
         cholmod_method_struct method[10]
 
     ctypedef struct cholmod_sparse:
@@ -215,11 +217,6 @@ cdef class Factor:
                 nm_wait(&self.task)
             self.L = self.job.L
             self.running = False
-
-    @property
-    def n(self) -> int:
-        """The matrix's order."""
-        return self.A.ncol
 
     def factorise(self, const double[::1] data):
         """Give the factor the matrix's values ``data`` (one per stored entry of the

@@ -3,10 +3,11 @@
 ``events``: :mod:`netmodel._events`, the engine's per-event loops. The engine looks it up at
 each use, so setting it to None (as the tests do) runs the NumPy rules everywhere.
 
-``cholmod``: :mod:`netmodel._cholmod`, the kept vapour factor through CHOLMOD's C
-interface (the same factor as scikit-sparse's, with its symbolic analysis free to run on a
-thread of its own), or None where CHOLMOD's headers were not found at the build; the
-engine then factorises through scikit-sparse.
+``cholmod``: :mod:`netmodel._cholmod`, the vapour solver's CHOLMOD factorisations and
+orders through CHOLMOD's C interface (the same numbers as scikit-sparse's, with the kept
+factor's symbolic analysis free to run on a thread of its own), or None where CHOLMOD's
+headers were not found at the build; the engine then factorises through scikit-sparse, or
+SuperLU where that is missing too.
 
 ``chains``: the ``paper`` model's per-event arithmetic (:mod:`netmodel._chains`, or its
 AVX2 build :mod:`netmodel._chains_avx2` where the CPU has AVX2: the same numbers, with the

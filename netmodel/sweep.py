@@ -323,8 +323,9 @@ def run_environment(environ=None, spare_core: bool = False) -> dict[str, str]:
     env = dict(os.environ if environ is None else environ)
     for name in RUN_THREAD_VARIABLES:
         env.setdefault(name, "1")
-    for name, value in RUN_SETTINGS.items():
-        env.setdefault(name, "1" if spare_core and name == "NETMODEL_WORK_AHEAD" else value)
+    settings = {**RUN_SETTINGS, "NETMODEL_WORK_AHEAD": "1"} if spare_core else RUN_SETTINGS
+    for name, value in settings.items():
+        env.setdefault(name, value)
     return env
 
 

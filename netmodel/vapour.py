@@ -476,6 +476,8 @@ class _KeptOrder:
 
     def put_in_front(self, nodes: np.ndarray) -> None:
         """Unknowns ``nodes`` became air: eliminate them first, the last one first."""
+        if len(nodes) == 0:  # the order as it is (not copied)
+            return
         fast = compiled.events
         if fast is not None:  # the same columns, compiled
             self.first, self.start = fast.put_in_front(
@@ -507,9 +509,12 @@ class _KeptOrder:
 
     def csc(self, data: np.ndarray) -> sp.csc_matrix:
         """The lower triangle of A in the kept order with ``data`` per stored entry."""
-        # the rows of a column are sorted by construction (see renew, _put_in_front)
-        return _csc(data, self.rows[self.start:] - np.int32(self.first), self.indptr(),
-                    2 * self.n - self.first)
+        return _csc(data, *self.pattern(), 2 * self.n - self.first)
+
+    def pattern(self) -> tuple[np.ndarray, np.ndarray]:
+        """(indices, indptr) of the lower triangle's CSC arrays in the kept order (32-bit;
+        the rows of a column are sorted by construction, see renew, _put_in_front)."""
+        return self.rows[self.start:] - np.int32(self.first), self.indptr()
 
     def indptr(self) -> np.ndarray:
         """Column pointers of the stored entries (the kept order's CSC ``indptr``)."""
@@ -687,7 +692,8 @@ class IncrementalVapour:
         air = self._node_air(liquid_flat)
         symbolic_early = False
         if self._kept is not None:
-            # begun when the pore emptied: the order is extended already (and _emptied empty)
+            # begun when the pore emptied: the order is extended already (_emptied empty,
+            # so that _kept_order leaves it as it is)
             symbolic = self._take_analysis()
             symbolic_early = symbolic is not None
             kept = self._kept_order(air, radius, self._emptied)
@@ -772,8 +778,6 @@ class IncrementalVapour:
         is not searched: the same unknowns, in the same increasing order)."""
         kept = self._kept
         if kept.order is not None:
-            if emptied is not None and not emptied:  # nothing new (an early analysis put
-                return kept  # the emptied pores in front already): the order as it is
             if emptied is not None:  # air only grew, by these pores
                 new, still_air = np.sort(np.array(emptied, dtype=np.int64)), True
             else:
@@ -900,8 +904,7 @@ class IncrementalVapour:
             return
         mark = kept.mark()
         kept.put_in_front(np.sort(np.array(emptied, dtype=np.int64)))
-        indices = kept.rows[kept.start:] - np.int32(kept.first)
-        indptr = kept.indptr()
+        indices, indptr = kept.pattern()
         self._analysis = (chm.analyse(indptr, indices, len(kept.order), background=True),
                           mark, emptied)
         self._emptied = []

@@ -315,3 +315,16 @@ def test_kept_factor_benchmark_runs_every_route_and_checks_they_agree():
                 and not line.startswith("| mode")]
         assert len(rows) == (4 if extra else 3)
         assert "series identical in every run: True" in proc.stdout
+    # each mode runs its route, and the module's settings are put back
+    import importlib.util
+
+    from netmodel import vapour
+
+    spec = importlib.util.spec_from_file_location("kept_factor", script)
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    module, work_ahead = compiled.cholmod, vapour.WORK_AHEAD
+    routes = {mode: bench.run(10, mode, [])[0].timing["vapour_cholmod"] for mode in bench.MODES}
+    assert routes == {"sksparse": "scikit-sparse", "binding": "netmodel._cholmod",
+                      "background": "netmodel._cholmod, early analysis"}
+    assert compiled.cholmod is module and vapour.WORK_AHEAD == work_ahead
