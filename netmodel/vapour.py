@@ -211,9 +211,8 @@ MAX_JOINS = 64
 #: event's curvatures and mechanics run (IncrementalVapour._begin_analysis; the same
 #: factor). ``NETMODEL_WORK_AHEAD=0`` in the environment turns it off (the analysis then
 #: runs at the factorisation, on the run's own thread). (The kept-factor solves of an
-#: emptied pore's air neighbours, begun the same way on the radius-tolerance path, gained
-#: nothing: 1.00 and 1.05 of the time without in two orders of benchmarks/kept_factor.py
-#: --interleave; a hand-over to the thread costs 25-60 us here. Not kept)
+#: emptied pore's air neighbours, begun the same way on the radius-tolerance path, were
+#: tried and gained nothing benchmarks/kept_factor.py --interleave could show; not kept)
 WORK_AHEAD = os.environ.get("NETMODEL_WORK_AHEAD", "1") != "0"
 #: CHOLMOD: unknowns put in front of the kept elimination order (see :class:`_KeptOrder`)
 #: before a fresh fill-reducing ordering is computed (100 x 100 `paper`: 16, 64 and 256
