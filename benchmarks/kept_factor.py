@@ -1,4 +1,4 @@
-"""The kept vapour factor's three routes to CHOLMOD, timed in whole runs.
+"""The kept vapour factor's routes to CHOLMOD, timed in whole runs.
 
     python benchmarks/kept_factor.py [--n 100] [--rounds 3] [--modes sksparse binding background]
                                      [--interleave] [--set KEY=VALUE ...]
@@ -12,12 +12,18 @@ per mode per round, in turn (so that the machine's drift reaches each alike):
 - ``binding``: through netmodel._cholmod, the symbolic analysis at the factorisation
   (``netmodel.vapour.WORK_AHEAD = False``);
 - ``background``: through netmodel._cholmod, the analysis begun on a thread of its own
-  when the pore empties (the default).
+  when the pore empties (the default);
+- ``whole``: as ``binding``, but the low-rank update's solves of unit vectors are
+  CHOLMOD's whole solves (``netmodel.vapour.REACH_SOLVES = False``) instead of
+  ``unit_solve``'s, which compute them only at the rows read (the same numbers). Compare
+  it with ``binding`` on the paths that update, e.g. ``--set vapour.radius_tolerance=3e-3``
+  or ``--set mechanics.model=rigid``. ``binding`` and ``background`` use ``unit_solve``;
+  ``sksparse`` has whole solves.
 
 Prints per mode the median wall time of the run (range), its CPU time (both threads),
 and per round the ratio of each mode's wall time to the first mode's, with the median
 and range of those ratios; and whether every run's series equal the first mode's, bit
-for bit (they must: the three give the same factor).
+for bit (they must: every route gives the same factor and solutions).
 
 This machine's speed drifts by 10-20 % within minutes, more than the differences
 measured here, and runs later in a process ran faster in tries here. ``--interleave``
@@ -42,7 +48,7 @@ import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-MODES = ("sksparse", "binding", "background")
+MODES = ("sksparse", "binding", "background", "whole")
 
 
 def scene(n: int, settings: list[str]):
@@ -62,16 +68,19 @@ class Routes:
 
         self.compiled, self.vapour = compiled, vapour
         self.module, self.work_ahead = compiled.cholmod, vapour.WORK_AHEAD
+        self.reach = vapour.REACH_SOLVES
 
     def set(self, mode: str) -> None:
         self.compiled.cholmod = None if mode == "sksparse" else self.module
         self.vapour.WORK_AHEAD = mode == "background"
+        self.vapour.REACH_SOLVES = mode != "whole"
 
     def __enter__(self) -> "Routes":
         return self
 
     def __exit__(self, *exc) -> None:
         self.compiled.cholmod, self.vapour.WORK_AHEAD = self.module, self.work_ahead
+        self.vapour.REACH_SOLVES = self.reach
 
 
 def run(n: int, mode: str, settings: list[str]):
@@ -158,8 +167,8 @@ def main(argv=None) -> int:
             print(f"round {r + 1} {mode}: {wall:.2f} s wall, {cpu:.2f} s CPU, "
                   f"{int(result.timing['events'])} events", flush=True)
     first = args.modes[0]
-    print(f"\n{args.n} x {args.n} + {args.n} BL rows, paper, {args.rounds} rounds "
-          f"{' '.join(args.set)}")
+    print(f"\n{args.n} x {args.n} + {args.n} BL rows, {args.rounds} rounds, "
+          f"mechanics.model=paper {' '.join(args.set)}")
     if not args.interleave:
         print("| mode | wall, median (range) | CPU, median | wall / " + first
               + ", median (range) |")

@@ -67,12 +67,14 @@ class _TimedCholmod:
 
 
 class _TimedFactor:
-    """A netmodel._cholmod factor whose factorisation is timed (its solves are timed as the
-    _Factor's that calls it)."""
+    """A netmodel._cholmod factor whose factorisation and unit solves are timed (its whole
+    solves are timed as the _Factor's that calls it)."""
 
     def __init__(self, factor, timed) -> None:
         self._factor = factor
         self.factorise = timed(factor.factorise)
+        self.unit_solve = timed(factor.unit_solve)  # the low-rank update's columns of W
+        self.reach_rows = timed(factor.reach_rows)
 
     def __call__(self, b):
         return self._factor(b)

@@ -19,12 +19,17 @@ where the work can run:
   started at the first such call, outside Python; a task that finds it busy runs on the
   caller's thread), and :meth:`Factor.factorise` waits for it. On two cores the analysis
   of an exact deformable event then overlaps the event's curvatures and mechanics;
-- the arrays are handed over without SciPy's matrix object or a Python-level check.
+- the arrays are handed over without SciPy's matrix object or a Python-level check;
+- :meth:`Factor.unit_solve`: the low-rank update's solves of unit vectors, A^-1 e_j, are
+  read at a few rows only (the update's unknowns and the kept factor's fronts); it
+  computes them there only, in CHOLMOD's own arithmetic (the same numbers bit for bit,
+  tested), with the terms that are zero or not read left out.
 """
 
 import numpy as np
 
-from libc.stdint cimport int32_t, int64_t
+from libc.stdint cimport int8_t, int32_t, int64_t, uint8_t
+from libc.stdlib cimport calloc, free
 from libc.string cimport memcpy
 from libc.math cimport isfinite
 
@@ -55,6 +60,11 @@ cdef extern from "cholmod.h" nogil:
     ctypedef struct cholmod_factor:
         size_t n, minor
         void *Perm
+        void *p
+        void *i
+        void *x
+        void *nz
+        int ordering, is_ll, is_super, xtype
 
     ctypedef struct cholmod_dense:
         size_t nrow, ncol, nzmax, d
@@ -177,6 +187,257 @@ cdef void _analyse_job(void *arg) noexcept nogil:
     job.L = cholmod_analyze(job.A, job.c)
 
 
+#: right-hand sides of one :meth:`Factor.unit_solve` at most
+UNIT_SOLVES = 3
+cdef enum:
+    _UNITS = 3
+
+
+ctypedef struct _Reach:
+    # What Factor.unit_solve needs of the factor's pattern, and its workspace (n columns).
+    # CHOLMOD's simplicial solves take the columns of L one at a time or as a chain of two
+    # or three (a column whose pattern is the next one's plus itself), found greedily from
+    # column 0 up in the forward solve and from column n - 1 down in the backward one; the
+    # same groups here make every entry the same sum in the same order.
+    Py_ssize_t n
+    int32_t *parent  # the elimination tree: L's first off-diagonal row of each column, or -1
+    int32_t *fhead  # per column, the first column of its forward group
+    int8_t *fsize  # per first column of a forward group, its size (1 to 3)
+    int32_t *btop  # per column, the last column of its backward group
+    int8_t *bsize  # per last column of a backward group, its size (1 to 3)
+    uint8_t *closure  # rows the solves give: those asked for and their ancestors
+    uint8_t *active  # per backward group (at its last column): it holds a row of closure
+    int32_t *tops  # the active backward groups' last columns, descending (ntops of them)
+    Py_ssize_t ntops
+    bint dirty  # closure grew since tops was listed
+    int32_t *heads  # the forward groups of the last solve, ascending (nheads of them)
+    Py_ssize_t nheads
+    int32_t *path  # scratch: the groups of one column's path to the root, ascending
+    int32_t *merged  # scratch: the union of the paths' groups so far
+    double *X  # the right-hand sides and solutions, row form: X[3 j + c]
+    int *Lp  # L's arrays (simplicial: column pointers, rows, values, entries per column)
+    int *Li
+    double *Lx
+    int *Lnz
+
+
+cdef void _free_reach(_Reach *r) noexcept:
+    if r != NULL:
+        free(r.parent); free(r.fhead); free(r.fsize); free(r.btop); free(r.bsize)
+        free(r.closure); free(r.active); free(r.tops); free(r.heads); free(r.path)
+        free(r.merged)
+        free(r)
+
+
+cdef _Reach *_new_reach(cholmod_factor *L, double *X) noexcept:
+    """The groups and the elimination tree of simplicial ``L`` (rows sorted in each
+    column, the diagonal first), and an empty closure; NULL where out of memory."""
+    cdef Py_ssize_t n = L.n, j, t, p, lnz, s
+    cdef int *Lp = <int *>L.p
+    cdef int *Li = <int *>L.i
+    cdef int *Lnz = <int *>L.nz
+    cdef _Reach *r = <_Reach *>calloc(1, sizeof(_Reach))
+    if r == NULL:
+        return NULL
+    r.n, r.X = n, X
+    r.Lp, r.Li, r.Lx, r.Lnz = Lp, Li, <double *>L.x, Lnz
+    r.parent = <int32_t *>calloc(n + 1, sizeof(int32_t))
+    r.fhead = <int32_t *>calloc(n + 1, sizeof(int32_t))
+    r.fsize = <int8_t *>calloc(n + 1, sizeof(int8_t))
+    r.btop = <int32_t *>calloc(n + 1, sizeof(int32_t))
+    r.bsize = <int8_t *>calloc(n + 1, sizeof(int8_t))
+    r.closure = <uint8_t *>calloc(n + 1, sizeof(uint8_t))
+    r.active = <uint8_t *>calloc(n + 1, sizeof(uint8_t))
+    r.tops = <int32_t *>calloc(n + 1, sizeof(int32_t))
+    r.heads = <int32_t *>calloc(n + 1, sizeof(int32_t))
+    r.path = <int32_t *>calloc(n + 1, sizeof(int32_t))
+    r.merged = <int32_t *>calloc(n + 1, sizeof(int32_t))
+    if (r.parent == NULL or r.fhead == NULL or r.fsize == NULL or r.btop == NULL
+            or r.bsize == NULL or r.closure == NULL or r.active == NULL or r.tops == NULL
+            or r.heads == NULL or r.path == NULL or r.merged == NULL):
+        _free_reach(r)
+        return NULL
+    for j in range(n):
+        p, lnz = Lp[j], Lnz[j]
+        r.parent[j] = Li[p + 1] if lnz > 1 else -1
+    j = 0
+    while j < n:  # the forward solve's groups (CHOLMOD's test, from column 0 up)
+        p, lnz = Lp[j], Lnz[j]
+        if lnz < 4 or lnz != Lnz[j + 1] + 1 or Li[p + 1] != j + 1:
+            s = 1
+        elif lnz != Lnz[j + 2] + 2 or Li[p + 2] != j + 2:
+            s = 2
+        else:
+            s = 3
+        r.fsize[j] = <int8_t>s
+        for t in range(s):
+            r.fhead[j + t] = <int32_t>j
+        j += s
+    j = n - 1
+    while j >= 0:  # the backward solve's groups (from column n - 1 down)
+        lnz = Lnz[j]
+        if j < 4 or lnz != Lnz[j - 1] - 1 or Li[Lp[j - 1] + 1] != j:
+            s = 1
+        elif lnz != Lnz[j - 2] - 2 or Li[Lp[j - 2] + 2] != j:
+            s = 2
+        else:
+            s = 3
+        r.bsize[j] = <int8_t>s
+        for t in range(s):
+            r.btop[j - t] = <int32_t>j
+        j -= s
+    return r
+
+
+cdef void _reach_add(_Reach *r, Py_ssize_t row) noexcept:
+    """Row ``row`` and its ancestors join the closure."""
+    cdef Py_ssize_t top
+    while row >= 0 and not r.closure[row]:
+        r.closure[row] = 1
+        top = r.btop[row]
+        if not r.active[top]:
+            r.active[top] = 1
+            r.dirty = True
+        row = r.parent[row]
+
+
+cdef void _list_tops(_Reach *r) noexcept:
+    cdef Py_ssize_t j = r.n - 1
+    r.ntops = 0
+    while j >= 0:
+        if r.active[j]:
+            r.tops[r.ntops] = <int32_t>j
+            r.ntops += 1
+        j -= r.bsize[j]
+    r.dirty = False
+
+
+cdef void _clear(_Reach *r) noexcept:
+    """Zero X where the last solve wrote: its forward groups and its backward groups."""
+    cdef Py_ssize_t a, j, t, c
+    cdef double *X = r.X
+    for a in range(r.nheads):
+        j = r.heads[a]
+        for t in range(r.fsize[j]):
+            for c in range(_UNITS):
+                X[_UNITS * (j + t) + c] = 0.0
+    for a in range(r.ntops):
+        j = r.tops[a]
+        for t in range(r.bsize[j]):
+            for c in range(_UNITS):
+                X[_UNITS * (j - t) + c] = 0.0
+    r.nheads = 0
+
+
+cdef void _gather_heads(_Reach *r, const int64_t *cols, Py_ssize_t m) noexcept:
+    """r.heads: the forward groups that hold a column of some column's path to the root
+    (where the forward solve's right-hand side is not zero), ascending."""
+    cdef Py_ssize_t c, row, np_, nm, a, b, out, last, h
+    cdef int32_t *tmp
+    r.nheads = 0
+    for c in range(m):
+        np_ = 0
+        last = -1
+        row = cols[c]
+        while row >= 0:  # ascending: a parent's number is above its child's
+            h = r.fhead[row]
+            if h != last:
+                r.path[np_] = <int32_t>h
+                np_ += 1
+                last = h
+            row = r.parent[row]
+        a = b = out = 0  # merge the path into heads (both ascending), once each
+        nm = r.nheads
+        while a < nm or b < np_:
+            if b >= np_ or (a < nm and r.heads[a] < r.path[b]):
+                r.merged[out] = r.heads[a]
+                a += 1
+            elif a >= nm or r.path[b] < r.heads[a]:
+                r.merged[out] = r.path[b]
+                b += 1
+            else:
+                r.merged[out] = r.heads[a]
+                a += 1
+                b += 1
+            out += 1
+        tmp = r.heads
+        r.heads = r.merged
+        r.merged = tmp
+        r.nheads = out
+
+
+cdef void _solve(_Reach *r, Py_ssize_t m) noexcept nogil:
+    """L D L' x = b: L y = b (unit diagonal) on r.heads' groups, then D L' x = y on r.tops'
+    groups (every row of the closure); CHOLMOD's arithmetic per column (a pass over a
+    group's rows per right-hand side measured faster here than one pass for all m)."""
+    cdef int *Lp = r.Lp
+    cdef int *Li = r.Li
+    cdef double *Lx = r.Lx
+    cdef double *X = r.X
+    cdef Py_ssize_t a, j, p, q, w, s, pend, c, i, k
+    cdef double y0, y1, y2, t0, t1, t2
+    for a in range(r.nheads):  # forward
+        j = r.heads[a]
+        s = r.fsize[j]
+        p = Lp[j]
+        pend = p + r.Lnz[j]
+        q = Lp[j + 1] if s > 1 else 0
+        w = Lp[j + 2] if s > 2 else 0  # CHOLMOD's r
+        for c in range(m):
+            y0 = X[_UNITS * j + c]
+            if s == 1:
+                for k in range(p + 1, pend):
+                    X[_UNITS * Li[k] + c] -= Lx[k] * y0
+            elif s == 2:
+                y1 = X[_UNITS * (j + 1) + c] - Lx[p + 1] * y0
+                X[_UNITS * (j + 1) + c] = y1
+                for k in range(2, pend - p):
+                    X[_UNITS * Li[p + k] + c] -= Lx[p + k] * y0 + Lx[q + k - 1] * y1
+            else:
+                y1 = X[_UNITS * (j + 1) + c] - Lx[p + 1] * y0
+                y2 = X[_UNITS * (j + 2) + c] - Lx[p + 2] * y0 - Lx[q + 1] * y1
+                X[_UNITS * (j + 1) + c] = y1
+                X[_UNITS * (j + 2) + c] = y2
+                for k in range(3, pend - p):
+                    X[_UNITS * Li[p + k] + c] -= (Lx[p + k] * y0 + Lx[q + k - 1] * y1
+                                                  + Lx[w + k - 2] * y2)
+    for a in range(r.ntops):  # backward
+        j = r.tops[a]
+        s = r.bsize[j]
+        p = Lp[j]
+        pend = p + r.Lnz[j]
+        q = Lp[j - 1] if s > 1 else 0
+        w = Lp[j - 2] if s > 2 else 0
+        for c in range(m):
+            y0 = X[_UNITS * j + c] / Lx[p]
+            if s == 1:
+                for k in range(p + 1, pend):
+                    y0 -= Lx[k] * X[_UNITS * Li[k] + c]
+            elif s == 2:
+                t0 = Lx[q + 1]
+                y1 = X[_UNITS * (j - 1) + c] / Lx[q]
+                for k in range(1, pend - p):
+                    i = _UNITS * Li[p + k] + c
+                    y0 -= Lx[p + k] * X[i]
+                    y1 -= Lx[q + k + 1] * X[i]
+                y1 -= t0 * y0
+                X[_UNITS * (j - 1) + c] = y1
+            else:
+                t0, t1, t2 = Lx[q + 1], Lx[w + 1], Lx[w + 2]
+                y1 = X[_UNITS * (j - 1) + c] / Lx[q]
+                y2 = X[_UNITS * (j - 2) + c] / Lx[w]
+                for k in range(1, pend - p):
+                    i = _UNITS * Li[p + k] + c
+                    y0 -= Lx[p + k] * X[i]
+                    y1 -= Lx[q + k + 1] * X[i]
+                    y2 -= Lx[w + k + 2] * X[i]
+                y1 -= t0 * y0
+                y2 -= t2 * y0 + t1 * y1
+                X[_UNITS * (j - 2) + c] = y2
+                X[_UNITS * (j - 1) + c] = y1
+            X[_UNITS * j + c] = y0
+
+
 cdef class Factor:
     """L D L' of a symmetric positive definite matrix given by the CSC arrays of its lower
     triangle (rows sorted in each column, 32-bit indices), in its given order.
@@ -191,6 +452,8 @@ cdef class Factor:
     cdef _Job job
     cdef bint running, factorised
     cdef object indptr, indices  # the pattern's arrays, kept alive while the factor is
+    cdef _Reach *reach  # unit_solve's groups, closure and workspace (made at first use)
+    cdef object work  # unit_solve's workspace as an array (n, UNIT_SOLVES)
 
     def __cinit__(self):
         cholmod_start(&self.c)
@@ -200,6 +463,7 @@ cdef class Factor:
         self.c.method[0].ordering = CHOLMOD_NATURAL
         self.c.postorder = 0
         self.L = NULL
+        self.reach = NULL
         self.running = self.factorised = False
 
     def __dealloc__(self):
@@ -207,6 +471,7 @@ cdef class Factor:
             with nogil:
                 nm_wait(&self.task)
             self.L = self.job.L
+        _free_reach(self.reach)
         if self.L != NULL:
             cholmod_free_factor(&self.L, &self.c)
         cholmod_finish(&self.c)
@@ -235,6 +500,8 @@ cdef class Factor:
             if not isfinite(data[k]):
                 raise NonFinite("the matrix holds non-finite values")
         beta[0] = beta[1] = 0.0
+        _free_reach(self.reach)  # the groups are those of the factor's pattern
+        self.reach = NULL
         self.A.x = <void *>&data[0] if nnz else NULL
         self.A.xtype = CHOLMOD_REAL
         with nogil:
@@ -246,6 +513,75 @@ cdef class Factor:
         if not ok or self.c.status < CHOLMOD_OK:
             raise CholmodFailure(f"CHOLMOD status {self.c.status}")
         self.factorised = True
+
+    cdef _Reach *_reach(self) except NULL:
+        cdef double[:, ::1] work
+        if not self.factorised:
+            raise RuntimeError("solve before factorise")
+        if self.reach == NULL:
+            if (self.L.is_super or self.L.is_ll or self.L.ordering != CHOLMOD_NATURAL
+                    or self.L.xtype != CHOLMOD_REAL):
+                raise ValueError("unit solves need a simplicial LDL' factor in natural order")
+            self.work = np.zeros((self.L.n, _UNITS))
+            work = self.work
+            self.reach = _new_reach(self.L, &work[0, 0])
+            if self.reach == NULL:
+                raise MemoryError("unit solves: out of memory")
+        return self.reach
+
+    def reach_rows(self, const int64_t[::1] rows):
+        """Rows at which later :meth:`unit_solve` calls are to give the solution (with
+        their ancestors in the elimination tree; the set only grows)."""
+        cdef _Reach *r = self._reach()
+        cdef Py_ssize_t a
+        for a in range(rows.shape[0]):
+            if not 0 <= rows[a] < r.n:
+                raise ValueError(f"reach_rows: row {rows[a]} outside 0..{r.n - 1}")
+            _reach_add(r, rows[a])
+
+    def groups(self):
+        """(forward, backward): how many groups of one, two and three columns CHOLMOD's
+        forward and backward solves take L's columns in (see :meth:`unit_solve`)."""
+        cdef _Reach *r = self._reach()
+        cdef Py_ssize_t j
+        forward, backward = [0, 0, 0], [0, 0, 0]
+        for j in range(r.n):
+            if r.fhead[j] == j:
+                forward[r.fsize[j] - 1] += 1
+            if r.btop[j] == j:
+                backward[r.bsize[j] - 1] += 1
+        return forward, backward
+
+    def unit_solve(self, const int64_t[::1] cols):
+        """A^-1 e_j for each column number j of ``cols`` (1 to UNIT_SOLVES of them), the
+        same numbers bit for bit as :meth:`solve` of the unit vectors, but only at the rows
+        given to :meth:`reach_rows` so far and at every column ever given here (each
+        joins those rows). The forward solve runs on the columns' paths to the root of the
+        elimination tree (below them the right-hand side stays zero), the backward one on
+        the ancestors of the rows asked for: the groups of columns CHOLMOD's simplicial
+        solve takes, in its order, skipping those whose every term is zero or not asked
+        for.
+
+        Returns the workspace, an array (n, UNIT_SOLVES) whose column c holds the c-th
+        solution at those rows (elsewhere anything); it is overwritten by the next call."""
+        cdef _Reach *r = self._reach()
+        cdef Py_ssize_t m = cols.shape[0], c
+        if not 1 <= m <= _UNITS:
+            raise ValueError(f"unit_solve: {m} columns, 1 to {_UNITS} allowed")
+        for c in range(m):
+            if not 0 <= cols[c] < r.n:
+                raise ValueError(f"unit_solve: column {cols[c]} outside 0..{r.n - 1}")
+        _clear(r)
+        for c in range(m):
+            _reach_add(r, cols[c])
+        if r.dirty:
+            _list_tops(r)
+        for c in range(m):
+            r.X[_UNITS * cols[c] + c] = 1.0
+        _gather_heads(r, &cols[0], m)
+        with nogil:
+            _solve(r, m)
+        return self.work
 
     def __call__(self, b):
         """:meth:`solve` (as scikit-sparse's factor is called)."""

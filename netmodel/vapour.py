@@ -256,6 +256,9 @@ class _Factor:
         if not np.all(np.isfinite(matrix.data)):
             raise VapourFailure("the vapour conductance matrix holds non-finite values "
                                 f"({_radius_hint(matrix)})")
+        #: the kept factor's solves of unit vectors read at a few rows (see REACH_SOLVES), or
+        #: None: not a kept factor of netmodel._cholmod
+        self.unit = None
         failures: tuple = (RuntimeError, ArithmeticError)  # SuperLU: "exactly singular"
         try:
             if uses_cholmod(backend) and not _sksparse_available():  # netmodel._cholmod
@@ -301,7 +304,7 @@ class _Factor:
         except chm.CholmodFailure as exc:
             raise VapourFailure(f"the vapour system cannot be factorised (cholmod: {exc}; "
                                 f"{_radius_hint(matrix())})") from None
-        self._f = symbolic
+        self._f = self.unit = symbolic
         return self
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
@@ -553,6 +556,14 @@ class _KeptOrder:
         return (self._sources[start:], self._diag[0][first:end], self._diag[1][first:end])
 
 
+#: the low-rank update's solves with a kept factor of netmodel._cholmod, A0^-1 e_j for an
+#: unknown j that joins S, are read only at the unknowns of S and at A0's fronts
+#: (IncrementalVapour._touch); ``Factor.unit_solve`` computes them there only: the forward
+#: solve on j's path to the root of the elimination tree, the backward one on the ancestors
+#: of the rows read, in CHOLMOD's groups and order, so the same numbers bit for bit
+#: (tests/test_kept_factor.py). False: CHOLMOD's whole solves (benchmarks/kept_factor.py
+#: compares the two)
+REACH_SOLVES = True
 #: right-hand sides solved together with the kept CHOLMOD factor when several unknowns join
 #: the update set at once: CHOLMOD's solves of up to three of them give each column bit
 #: for bit as a solve of its own (checked by tests/test_incremental.py), four or more do
@@ -1010,9 +1021,21 @@ class IncrementalVapour:
             return
         solutions = []  # A0^-1 e_row for each of ``rows`` (the new unknowns air in A0)
         rows = [int(self.compact[node]) for node in new if self.base_air[node]]
+        if self._wf is None:
+            self._front_rows()
+        unit = self.factor.unit
         batch = SOLVE_BATCH if self.factor.name == "cholmod" else 1
         for first in range(0, len(rows), batch):
             chunk = rows[first:first + batch]
+            if unit is not None and REACH_SOLVES:  # the numbers at the rows read, fewer terms
+                x = unit.unit_solve(np.array(chunk, dtype=np.int64))
+                if first + batch < len(rows):  # the next chunk overwrites the workspace
+                    x = x.copy()
+                self.solves += len(chunk)
+                solutions.extend(x[:, j] for j in range(len(chunk)))
+                continue
+            if unit is not None:  # whole solves: their rows are read at later unit solves too
+                unit.reach_rows(np.array(chunk, dtype=np.int64))
             if len(chunk) == 1:
                 e = np.zeros(self._air_nodes.size)
                 e[chunk[0]] = 1.0
@@ -1026,8 +1049,6 @@ class IncrementalVapour:
             else:
                 solutions.extend(x[:, j] for j in range(len(chunk)))
         g = self._g
-        if self._wf is None:
-            self._front_rows()
         wf, front_row = self._wf, self._front_row
         fast = compiled.events
         if fast is not None:  # the same entries of G and W, compiled
@@ -1079,6 +1100,8 @@ class IncrementalVapour:
         self._front_pos[front] = np.arange(front.size)
         self._front_row = self.compact[front]
         self._wf = np.empty((self.max_update, front.size))
+        if self.factor.unit is not None:  # rows its unit solves are read at (REACH_SOLVES)
+            self.factor.unit.reach_rows(self._front_row)
 
     def _joins(self, nodes: np.ndarray) -> int:
         """How many of ``nodes`` (distinct unknowns) would join S with a solve: not in S

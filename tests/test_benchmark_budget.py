@@ -267,8 +267,9 @@ def test_profile_native_times_each_stages_compiled_calls_and_leaves_the_run_as_i
 
 
 def test_profile_native_times_the_kept_factor_through_netmodels_cholmod():
-    """With netmodel._cholmod built, the kept factor's analysis, factorisation and solves
-    go through it: --native must time each (in its own process: it wraps the modules)."""
+    """With netmodel._cholmod built, the kept factor's analysis, factorisation, solves and
+    unit solves go through it: --native must time each (in its own process: it wraps the
+    modules)."""
     from netmodel import compiled
 
     if compiled.cholmod is None:
@@ -290,7 +291,12 @@ factor = vapour._Factor.kept(symbolic, data, lambda: None)
 seen.append(native["x"])
 x = factor.solve(np.array([3.0, 3.0]))
 seen.append(native["x"])
-print(all(b > a for a, b in zip(seen, seen[1:])), np.allclose(x, [1.0, 1.0]))
+factor.unit.reach_rows(np.array([1], np.int64))
+seen.append(native["x"])
+w = factor.unit.unit_solve(np.array([0], np.int64))
+seen.append(native["x"])
+print(all(b > a for a, b in zip(seen, seen[1:])),
+      np.allclose(x, [1.0, 1.0]) and np.allclose(w[:, 0], [4 / 15, 1 / 15]))
 """
     out = subprocess.run([sys.executable, "-c", snippet], check=True, capture_output=True,
                          text=True).stdout
@@ -306,14 +312,21 @@ def test_kept_factor_benchmark_runs_every_route_and_checks_they_agree():
     if compiled.cholmod is None:
         pytest.skip("netmodel._cholmod is not built")
     script = PROFILE.parent / "kept_factor.py"
-    for extra in ([], ["--interleave", "--modes", "sksparse", "binding", "binding",
-                       "background"]):
+    for extra, modes in (([], 4),
+                         (["--interleave", "--modes", "sksparse", "binding", "binding",
+                           "background"], 4),
+                         # unit and whole solves event by event (radius tolerance: updates
+                         # that bring unknowns that are no front of the kept factor, whose
+                         # rows the unit solves must give too; at 10 x 10, or with the
+                         # modes named in other orders, none fell outside them in tries)
+                         (["--interleave", "--modes", "binding", "whole",
+                           "--set", "vapour.radius_tolerance=1e-3", "--n", "30"], 2)):
         proc = subprocess.run([sys.executable, str(script), "--n", "10", "--rounds", "1",
                                *extra], capture_output=True, text=True)
         assert proc.returncode == 0, proc.stderr
         rows = [line for line in proc.stdout.splitlines() if line.startswith("| ")
                 and not line.startswith("| mode")]
-        assert len(rows) == (4 if extra else 3)
+        assert len(rows) == modes
         assert "series identical in every run: True" in proc.stdout
     # each mode runs its route, and the module's settings are put back
     import importlib.util
@@ -323,8 +336,24 @@ def test_kept_factor_benchmark_runs_every_route_and_checks_they_agree():
     spec = importlib.util.spec_from_file_location("kept_factor", script)
     bench = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bench)
-    module, work_ahead = compiled.cholmod, vapour.WORK_AHEAD
+    module, work_ahead, reach = compiled.cholmod, vapour.WORK_AHEAD, vapour.REACH_SOLVES
+    touch, reach_at_touch = vapour.IncrementalVapour._touch, {}
+
+    def recorded(self, nodes):  # which solves the update's unknowns get in this mode
+        reach_at_touch.setdefault(mode, set()).add(vapour.REACH_SOLVES)
+        return touch(self, nodes)
+
     routes = {mode: bench.run(10, mode, [])[0].timing["vapour_cholmod"] for mode in bench.MODES}
     assert routes == {"sksparse": "scikit-sparse", "binding": "netmodel._cholmod",
-                      "background": "netmodel._cholmod, early analysis"}
+                      "background": "netmodel._cholmod, early analysis",
+                      "whole": "netmodel._cholmod"}
+    vapour.IncrementalVapour._touch = recorded
+    try:  # rigid: the low-rank update's solves
+        for mode in bench.MODES:
+            bench.run(10, mode, ["mechanics.model=rigid"])
+    finally:
+        vapour.IncrementalVapour._touch = touch
+    assert reach_at_touch == {"sksparse": {True}, "binding": {True}, "background": {True},
+                              "whole": {False}}
     assert compiled.cholmod is module and vapour.WORK_AHEAD == work_ahead
+    assert vapour.REACH_SOLVES == reach

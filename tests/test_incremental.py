@@ -395,6 +395,26 @@ def test_psi_at_the_fronts_solves_only_for_unknowns_joining_the_update(monkeypat
         return solve(self, rhs)
 
     monkeypatch.setattr(vapour._Factor, "solve", counted)
+
+    class CountedUnit:  # the kept factor's unit solves (vapour.REACH_SOLVES), counted too
+        def __init__(self, unit):
+            self.unit = unit
+
+        def reach_rows(self, rows):
+            return self.unit.reach_rows(rows)
+
+        def unit_solve(self, cols):
+            calls.append(inside[-1] if inside else None)
+            return self.unit.unit_solve(cols)
+
+    kept = vapour._Factor.kept.__func__
+
+    def kept_counted(cls, *a, **k):
+        factor = kept(cls, *a, **k)
+        factor.unit = CountedUnit(factor.unit)
+        return factor
+
+    monkeypatch.setattr(vapour._Factor, "kept", classmethod(kept_counted))
     scene = small_scene(nx=20, ny=20, rows=20, seed=8, lam=0.3,
                         vapour__factorisation=factorisation)
     model = DryingModel(scene)

@@ -10,6 +10,7 @@ it.
 """
 
 import os
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -71,22 +72,7 @@ def test_the_binding_solves_as_scikit_sparses_factor_bit_for_bit():
     own solve (SOLVE_BATCH relies on it)."""
     from sksparse.cholmod import cholesky
 
-    scene = small_scene(nx=20, ny=20, rows=20, seed=4, lam=0.3, mechanics__model="paper",
-                        grains__eps0=0.05)
-    model = DryingModel(scene)
-    matrices = []
-    kept_factor = vapour.IncrementalVapour._kept_factor
-
-    def keep(self, air, radius, symbolic=None):
-        if self.factorisations % 7 == 0:
-            matrices.append(self._kept_matrix(air, radius).copy())
-        return kept_factor(self, air, radius, symbolic)
-
-    vapour.IncrementalVapour._kept_factor = keep
-    try:
-        model.run()
-    finally:
-        vapour.IncrementalVapour._kept_factor = kept_factor
+    matrices = _kept_matrices()
     assert len(matrices) > 20
     rng = np.random.default_rng(1)
     for matrix in matrices:
@@ -99,6 +85,121 @@ def test_the_binding_solves_as_scikit_sparses_factor_bit_for_bit():
         np.testing.assert_array_equal(ours.solve(B), theirs(B))
         for j in range(3):
             np.testing.assert_array_equal(ours.solve(B)[:, j], ours.solve(B[:, j]))
+
+
+def _kept_matrices(every: int = 7):
+    """Every ``every``-th kept matrix of a 20 x 20 deformable run (kept orders, renewed
+    ones, 100 to 400 air unknowns, the BL block), as scipy CSC lower triangles."""
+    scene = small_scene(nx=20, ny=20, rows=20, seed=4, lam=0.3, mechanics__model="paper",
+                        grains__eps0=0.05)
+    model = DryingModel(scene)
+    matrices = []
+    kept_factor = vapour.IncrementalVapour._kept_factor
+
+    def keep(self, air, radius, symbolic=None):
+        if self.factorisations % every == 0:
+            matrices.append(self._kept_matrix(air, radius).copy())
+        return kept_factor(self, air, radius, symbolic)
+
+    vapour.IncrementalVapour._kept_factor = keep
+    try:
+        model.run()
+    finally:
+        vapour.IncrementalVapour._kept_factor = kept_factor
+    return matrices
+
+
+def test_unit_solves_are_the_whole_solves_at_the_rows_they_give():
+    """Factor.unit_solve (the forward solve on the columns' paths, the backward one on the
+    ancestors of the rows asked for, in CHOLMOD's groups of columns): at every row asked
+    for so far and every column solved so far, the numbers of a whole solve of the unit
+    vectors, bit for bit, for one, two and three columns, over a sequence of calls whose
+    rows grow (the workspace cleared in between); the factors take columns in groups of
+    one, two and three both ways, so each group's arithmetic is compared."""
+    rng = np.random.default_rng(5)
+    sizes = np.zeros((2, 3), dtype=int)
+    for matrix in _kept_matrices(every=11):
+        n = matrix.shape[0]
+        factor = compiled.cholmod.analyse(matrix.indptr, matrix.indices, n)
+        factor.factorise(matrix.data)
+        sizes += np.array(factor.groups())
+        asked = rng.choice(n, size=n // 10, replace=False)
+        factor.reach_rows(asked)
+        given = set(asked.tolist())
+        for call in range(12):
+            m = call % 3 + 1
+            cols = rng.choice(n, size=m, replace=False)
+            if call % 4 == 3:  # later rows asked for: their ancestors join the backward set
+                more = rng.choice(n, size=5, replace=False)
+                factor.reach_rows(more)
+                given.update(more.tolist())
+            given.update(cols.tolist())
+            x = factor.unit_solve(cols)
+            e = np.zeros((n, m))
+            e[cols, np.arange(m)] = 1.0
+            whole = factor.solve(e)
+            rows = np.array(sorted(given))
+            np.testing.assert_array_equal(x[rows, :m], whole[rows], err_msg=f"call {call}")
+    assert (sizes > 0).all(), sizes  # every group size, forward and backward, was met
+
+
+def test_unit_solves_refuse_what_they_cannot_give():
+    """More than UNIT_SOLVES columns, none, a column or row outside the matrix, a factor
+    in CHOLMOD's own order (its solves permute): a ValueError naming it."""
+    matrix = _kept_matrices(every=50)[0]
+    n = matrix.shape[0]
+    factor = compiled.cholmod.analyse(matrix.indptr, matrix.indices, n)
+    factor.factorise(matrix.data)
+    with pytest.raises(ValueError, match="1 to 3 allowed"):
+        factor.unit_solve(np.arange(4, dtype=np.int64))
+    with pytest.raises(ValueError, match="1 to 3 allowed"):
+        factor.unit_solve(np.zeros(0, dtype=np.int64))
+    with pytest.raises(ValueError, match="outside"):
+        factor.unit_solve(np.array([n], dtype=np.int64))
+    with pytest.raises(ValueError, match="outside"):
+        factor.reach_rows(np.array([-1], dtype=np.int64))
+    reordered = compiled.cholmod.analyse(matrix.indptr, matrix.indices, n, reorder=True)
+    reordered.factorise(matrix.data)
+    with pytest.raises(ValueError, match="natural order"):
+        reordered.unit_solve(np.array([0], dtype=np.int64))
+
+
+@pytest.mark.parametrize("sets", [{"mechanics__model": "paper", "vapour__radius_tolerance": 1e-3},
+                                  {}])
+def test_runs_with_unit_solves_are_the_runs_with_whole_solves(monkeypatch, sets):
+    """Radius tolerance and rigid runs (the low-rank update's solves), unit solves (the
+    default: every solve but the factorisations' psi0) against CHOLMOD's whole solves
+    through the same binding: the same series, final pattern and mechanics, bit for bit,
+    with the same count of solves; the tolerance run has events whose update takes more
+    than SOLVE_BATCH columns (several unit solves in one update)."""
+    scene = small_scene(nx=24, ny=24, rows=12, seed=3, lam=0.2, **sets)
+    calls = []
+    touch = vapour.IncrementalVapour._touch
+
+    def counted(self, nodes):
+        before = self.solves
+        touch(self, nodes)
+        calls.append(self.solves - before)
+
+    unit_calls = []
+    kept = vapour._Factor.kept.__func__
+
+    def kept_counted(cls, *a, **k):  # counts the unit solves of each kept factor
+        factor = kept(cls, *a, **k)
+        unit, factor.unit = factor.unit, SimpleNamespace(reach_rows=factor.unit.reach_rows)
+        factor.unit.unit_solve = lambda cols: unit_calls.append(len(cols)) or unit.unit_solve(cols)
+        return factor
+
+    monkeypatch.setattr(vapour.IncrementalVapour, "_touch", counted)
+    monkeypatch.setattr(vapour._Factor, "kept", classmethod(kept_counted))
+    unit = DryingModel(scene).run()  # the default: unit solves
+    assert sum(unit_calls) == unit.timing["vapour_solves"] - unit.timing["vapour_factorisations"]
+    monkeypatch.setattr(vapour, "REACH_SOLVES", False)
+    whole = DryingModel(scene).run()
+    assert unit.timing["vapour_solves"] == whole.timing["vapour_solves"] > 100
+    _same_result(whole, unit)
+    if sets:
+        assert max(calls) > vapour.SOLVE_BATCH
 
 
 @pytest.mark.parametrize("sets", [
