@@ -530,3 +530,43 @@ def air_ends(const int64_t[::1] throats, const int64_t[::1] t_u, const int64_t[:
             i -= 1
         out[i + 1] = key
     return n
+
+
+def front_nodes(const int64_t[::1] t_u, const int64_t[::1] t_w, const uint8_t[::1] air,
+                uint8_t[::1] mark, int64_t[::1] out):
+    """IncrementalVapour._front_rows' fronts: the air end of every throat whose other end
+    is liquid, each once, in increasing order (np.unique of them), into ``out`` (room for
+    one a node); ``mark`` (one per node, all 0) is used and left all 0. Returns their
+    number."""
+    cdef Py_ssize_t j, node, n = 0
+    for j in range(t_u.shape[0]):
+        if air[t_u[j]] and not air[t_w[j]]:
+            mark[t_u[j]] = 1
+        elif air[t_w[j]] and not air[t_u[j]]:
+            mark[t_w[j]] = 1
+    for node in range(mark.shape[0]):
+        if mark[node]:
+            mark[node] = 0
+            out[n] = node
+            n += 1
+    return n
+
+
+def join_update(const int64_t[::1] nodes, int64_t[::1] position, Py_ssize_t k,
+                const uint8_t[::1] base_air, const int64_t[::1] compact, int64_t[::1] new,
+                int64_t[::1] rows):
+    """IncrementalVapour._touch's selection: each of ``nodes`` not in S (position < 0; a
+    node named twice joins once) joins it at position k, k + 1, ..., in order, into
+    ``new``; of those, the ones air in the kept factor give their row of it (``compact``)
+    into ``rows``. Returns (the number joining, the number of rows)."""
+    cdef Py_ssize_t j, node, n_new = 0, n_rows = 0
+    for j in range(nodes.shape[0]):
+        node = nodes[j]
+        if position[node] < 0:
+            position[node] = k + n_new
+            new[n_new] = node
+            n_new += 1
+            if base_air[node]:
+                rows[n_rows] = compact[node]
+                n_rows += 1
+    return n_new, n_rows

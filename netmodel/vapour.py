@@ -1012,15 +1012,24 @@ class IncrementalVapour:
         (W = A0^-1 E_S: one solve with the kept factor for an unknown that was air in A0;
         the unit vector / liquid_diagonal for one that was a liquid row). With CHOLMOD
         the solves of one call go SOLVE_BATCH right-hand sides at a time."""
-        new = []
-        for node in nodes:
-            if self.position[node] < 0:
-                self.position[node] = len(self.update_nodes) + len(new)
-                new.append(int(node))
+        fast = compiled.events
+        if fast is not None:  # the same selection, compiled
+            nodes = np.asarray(nodes, dtype=np.int64)
+            new, rows = np.empty(nodes.size, dtype=np.int64), np.empty(nodes.size, dtype=np.int64)
+            n_new, n_rows = fast.join_update(nodes, self.position, len(self.update_nodes),
+                                             self.base_air.view(np.uint8), self.compact, new,
+                                             rows)
+            new, rows = new[:n_new].tolist(), rows[:n_rows]
+        else:
+            new = []
+            for node in nodes:
+                if self.position[node] < 0:
+                    self.position[node] = len(self.update_nodes) + len(new)
+                    new.append(int(node))
+            rows = [int(self.compact[node]) for node in new if self.base_air[node]]
         if not new:
             return
         solutions = []  # A0^-1 e_row for each of ``rows`` (the new unknowns air in A0)
-        rows = [int(self.compact[node]) for node in new if self.base_air[node]]
         if self._wf is None:
             self._front_rows()
         unit = self.factor.unit
@@ -1028,14 +1037,14 @@ class IncrementalVapour:
         for first in range(0, len(rows), batch):
             chunk = rows[first:first + batch]
             if unit is not None and REACH_SOLVES:  # the numbers at the rows read, fewer terms
-                x = unit.unit_solve(np.array(chunk, dtype=np.int64))
+                x = unit.unit_solve(np.asarray(chunk, dtype=np.int64))
                 if first + batch < len(rows):  # the next chunk overwrites the workspace
                     x = x.copy()
                 self.solves += len(chunk)
                 solutions.extend(x[:, j] for j in range(len(chunk)))
                 continue
             if unit is not None:  # whole solves: their rows are read at later unit solves too
-                unit.reach_rows(np.array(chunk, dtype=np.int64))
+                unit.reach_rows(np.asarray(chunk, dtype=np.int64))
             if len(chunk) == 1:
                 e = np.zeros(self._air_nodes.size)
                 e[chunk[0]] = 1.0
@@ -1050,7 +1059,6 @@ class IncrementalVapour:
                 solutions.extend(x[:, j] for j in range(len(chunk)))
         g = self._g
         wf, front_row = self._wf, self._front_row
-        fast = compiled.events
         if fast is not None:  # the same entries of G and W, compiled
             k = len(self.update_nodes)
             self.update_nodes.extend(new)
@@ -1094,7 +1102,12 @@ class IncrementalVapour:
         rows W z needs no solve.
         """
         air, u, w = self.base_air, self.t_u, self.t_w
-        front = np.unique(np.concatenate([u[air[u] & ~air[w]], w[~air[u] & air[w]]]))
+        fast = compiled.events
+        if fast is not None:  # the same nodes, compiled
+            front = np.empty(self.n, dtype=np.int64)
+            front = front[:fast.front_nodes(u, w, air.view(np.uint8), self._mark, front)]
+        else:
+            front = np.unique(np.concatenate([u[air[u] & ~air[w]], w[~air[u] & air[w]]]))
         self._front = front
         self._front_pos = np.full(self.n, -1, dtype=np.int64)  #: place in _front, or -1
         self._front_pos[front] = np.arange(front.size)

@@ -199,3 +199,38 @@ def test_radius_tolerance_loops_equal_set_radiis_numpy_rules_bit_for_bit():
     np.testing.assert_array_equal(values[:n], np.concatenate([v1, -v0]))
     au, aw = air[rules.t_u][changed], air[rules.t_w][changed]
     assert (au & aw).any() and (au & ~aw).any() and (~au & aw).any() and (~au & ~aw).any()
+
+
+def test_fronts_and_the_updates_selection_equal_the_numpy_rules():
+    """IncrementalVapour's fronts (_front_rows: the air end of each throat whose other end
+    is liquid, np.unique of them) and _touch's selection (each node not in S joins once,
+    in order, at the next position; those air in the kept factor give their factor row),
+    compiled, on a random graph: the same nodes, positions and rows, the mark left 0."""
+    rng = np.random.default_rng(12)
+    n_nodes, n_throats = 400, 1200
+    t_u, t_w = rng.integers(0, n_nodes, n_throats), rng.integers(0, n_nodes, n_throats)
+    air = rng.random(n_nodes) < 0.6
+    mark = np.zeros(n_nodes, dtype=np.uint8)
+    out = np.empty(n_nodes, dtype=np.int64)
+    fronts = out[:fast.front_nodes(t_u, t_w, air.view(np.uint8), mark, out)]
+    want = np.unique(np.concatenate([t_u[air[t_u] & ~air[t_w]], t_w[~air[t_u] & air[t_w]]]))
+    np.testing.assert_array_equal(fronts, want)
+    assert not mark.any() and 0 < fronts.size < n_nodes
+
+    compact = np.where(air, np.cumsum(air) - 1, -1)
+    position = np.full(n_nodes, -1, dtype=np.int64)
+    position[rng.choice(n_nodes, 30, replace=False)] = np.arange(30)  # already in S
+    nodes = rng.integers(0, n_nodes, 200)  # with repeats
+    expected_position, joined = position.copy(), []
+    for node in nodes:  # the NumPy path's loop
+        if expected_position[node] < 0:
+            expected_position[node] = 30 + len(joined)
+            joined.append(int(node))
+    new, rows = np.empty(200, dtype=np.int64), np.empty(200, dtype=np.int64)
+    n_new, n_rows = fast.join_update(nodes, position, 30, air.view(np.uint8), compact, new,
+                                     rows)
+    assert new[:n_new].tolist() == joined
+    assert len(joined) < len(set(nodes.tolist())) < nodes.size  # some in S, some repeated
+    assert rows[:n_rows].tolist() == [int(compact[node]) for node in joined if air[node]]
+    assert 0 < n_rows < n_new
+    np.testing.assert_array_equal(position, expected_position)
