@@ -22,7 +22,8 @@ deformable models (``auto``: the compiled kernels at this size; ``numpy`` for th
 path); a model name may carry its own as ``paper:numpy``.
 
 ``--native`` also times, inside each stage, the calls into compiled code: CHOLMOD (the
-factorisations, symbolic analyses and solves, through scikit-sparse or netmodel._cholmod;
+factorisations, symbolic analyses and solves, through scikit-sparse or netmodel._cholmod,
+whose unit solves of the low-rank update count too;
 an analysis begun ahead on that module's worker thread counts only where the
 factorisation waits for it), LAPACK's dense solve
 (NumPy's ``linalg`` gufunc) and netmodel's compiled kernels (every function of
