@@ -23,7 +23,7 @@ path); a model name may carry its own as ``paper:numpy``.
 
 ``--native`` also times, inside each stage, the calls into compiled code: CHOLMOD (the
 factorisations, symbolic analyses and solves, through scikit-sparse or netmodel._cholmod,
-whose unit solves of the low-rank update count too;
+whose unit solves of the low-rank update and psi0 solves count too;
 an analysis begun ahead on that module's worker thread counts only where the
 factorisation waits for it), LAPACK's dense solve
 (NumPy's ``linalg`` gufunc) and netmodel's compiled kernels (every function of
@@ -68,14 +68,15 @@ class _TimedCholmod:
 
 
 class _TimedFactor:
-    """A netmodel._cholmod factor whose factorisation and unit solves are timed (its whole
-    solves are timed as the _Factor's that calls it)."""
+    """A netmodel._cholmod factor whose factorisation, unit solves and psi0 solves are
+    timed (its whole solves are timed as the _Factor's that calls it)."""
 
     def __init__(self, factor, timed) -> None:
         self._factor = factor
         self.factorise = timed(factor.factorise)
         self.unit_solve = timed(factor.unit_solve)  # the low-rank update's columns of W
         self.reach_rows = timed(factor.reach_rows)
+        self.solve_tail = timed(factor.solve_tail)  # psi0
 
     def __call__(self, b):
         return self._factor(b)

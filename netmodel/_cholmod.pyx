@@ -23,7 +23,8 @@ where the work can run:
 - :meth:`Factor.unit_solve`: the low-rank update's solves of unit vectors, A^-1 e_j, are
   read at a few rows only (the update's unknowns and the kept factor's fronts); it
   computes them there only, in CHOLMOD's own arithmetic (the same numbers bit for bit,
-  tested), with the terms that are zero or not read left out.
+  tested), with the terms that are zero or not read left out; :meth:`Factor.solve_tail`
+  solves a right-hand side with leading zeros (psi0's) from its first nonzero on.
 """
 
 import numpy as np
@@ -438,6 +439,91 @@ cdef void _solve(_Reach *r, Py_ssize_t m) noexcept nogil:
             X[_UNITS * j + c] = y0
 
 
+cdef inline bint _chained(int *Lp, int *Li, int *Lnz, Py_ssize_t j) noexcept nogil:
+    """Column j - 1 is column j's pattern plus itself (j its first off-diagonal row): the
+    two can lie in one of CHOLMOD's groups; where they cannot, j starts a forward group."""
+    return Lnz[j - 1] == Lnz[j] + 1 and Li[Lp[j - 1] + 1] == j
+
+
+cdef void _tail_solve(cholmod_factor *L, double *X, Py_ssize_t first) noexcept nogil:
+    """L D L' x = b in place (one right-hand side X, zero in rows < ``first``): CHOLMOD's
+    simplicial forward solve from the group that holds row ``first`` (a group start found
+    by walking back over chained columns; the greedy grouping from there is CHOLMOD's,
+    since no group crosses an unchained pair), then its whole backward solve, the groups
+    taken greedily as CHOLMOD takes them."""
+    cdef int *Lp = <int *>L.p
+    cdef int *Li = <int *>L.i
+    cdef int *Lnz = <int *>L.nz
+    cdef double *Lx = <double *>L.x
+    cdef Py_ssize_t n = L.n, j, p, q, w, pend, lnz, k, i
+    cdef double y0, y1, y2, t0, t1, t2
+    j = first
+    while 0 < j < n and _chained(Lp, Li, Lnz, j):
+        j -= 1
+    while j < n:  # forward (unit L)
+        p, lnz = Lp[j], Lnz[j]
+        pend = p + lnz
+        y0 = X[j]
+        if lnz < 4 or lnz != Lnz[j + 1] + 1 or Li[p + 1] != j + 1:
+            for k in range(p + 1, pend):
+                X[Li[k]] -= Lx[k] * y0
+            j += 1
+        elif lnz != Lnz[j + 2] + 2 or Li[p + 2] != j + 2:
+            q = Lp[j + 1]
+            y1 = X[j + 1] - Lx[p + 1] * y0
+            X[j + 1] = y1
+            for k in range(2, lnz):
+                X[Li[p + k]] -= Lx[p + k] * y0 + Lx[q + k - 1] * y1
+            j += 2
+        else:
+            q, w = Lp[j + 1], Lp[j + 2]
+            y1 = X[j + 1] - Lx[p + 1] * y0
+            y2 = X[j + 2] - Lx[p + 2] * y0 - Lx[q + 1] * y1
+            X[j + 1] = y1
+            X[j + 2] = y2
+            for k in range(3, lnz):
+                X[Li[p + k]] -= Lx[p + k] * y0 + Lx[q + k - 1] * y1 + Lx[w + k - 2] * y2
+            j += 3
+    j = n - 1
+    while j >= 0:  # backward (D L')
+        p, lnz = Lp[j], Lnz[j]
+        pend = p + lnz
+        y0 = X[j] / Lx[p]
+        if j < 4 or lnz != Lnz[j - 1] - 1 or Li[Lp[j - 1] + 1] != j:
+            for k in range(p + 1, pend):
+                y0 -= Lx[k] * X[Li[k]]
+            X[j] = y0
+            j -= 1
+        elif lnz != Lnz[j - 2] - 2 or Li[Lp[j - 2] + 2] != j:
+            q = Lp[j - 1]
+            t0 = Lx[q + 1]
+            y1 = X[j - 1] / Lx[q]
+            for k in range(1, lnz):
+                i = Li[p + k]
+                y0 -= Lx[p + k] * X[i]
+                y1 -= Lx[q + k + 1] * X[i]
+            y1 -= t0 * y0
+            X[j] = y0
+            X[j - 1] = y1
+            j -= 2
+        else:
+            q, w = Lp[j - 1], Lp[j - 2]
+            t0, t1, t2 = Lx[q + 1], Lx[w + 1], Lx[w + 2]
+            y1 = X[j - 1] / Lx[q]
+            y2 = X[j - 2] / Lx[w]
+            for k in range(1, lnz):
+                i = Li[p + k]
+                y0 -= Lx[p + k] * X[i]
+                y1 -= Lx[q + k + 1] * X[i]
+                y2 -= Lx[w + k + 2] * X[i]
+            y1 -= t0 * y0
+            y2 -= t2 * y0 + t1 * y1
+            X[j - 2] = y2
+            X[j - 1] = y1
+            X[j] = y0
+            j -= 3
+
+
 cdef class Factor:
     """L D L' of a symmetric positive definite matrix given by the CSC arrays of its lower
     triangle (rows sorted in each column, 32-bit indices), in its given order.
@@ -538,6 +624,35 @@ cdef class Factor:
             if not 0 <= rows[a] < r.n:
                 raise ValueError(f"reach_rows: row {rows[a]} outside 0..{r.n - 1}")
             _reach_add(r, rows[a])
+
+    def solve_tail(self, const double[::1] b):
+        """x with A x = b for one right-hand side, the numbers of :meth:`solve` bit for
+        bit, its forward solve begun where b's leading zeros end: below the first nonzero
+        row the forward solve only subtracts exact zeros, so it starts at the group of
+        CHOLMOD's (see :meth:`unit_solve`) that holds that row, found by walking back over
+        the chain of columns before it; the backward solve is CHOLMOD's whole one. psi0's
+        right-hand side is zero but at the BL cells, which the kept order eliminates
+        last."""
+        cdef Py_ssize_t n, j, first
+        if not self.factorised:
+            raise RuntimeError("solve before factorise")
+        if (self.L.is_super or self.L.is_ll or self.L.ordering != CHOLMOD_NATURAL
+                or self.L.xtype != CHOLMOD_REAL):
+            raise ValueError("solve_tail needs a simplicial LDL' factor in natural order")
+        n = self.L.n
+        if b.shape[0] != n:
+            raise ValueError(f"solve_tail: {b.shape[0]} rows for order {n}")
+        out = np.empty(n)
+        cdef double[::1] x = out
+        first = n
+        for j in range(n):
+            x[j] = b[j]
+            if first == n and b[j] != 0.0:
+                first = j
+        if n:
+            with nogil:
+                _tail_solve(self.L, &x[0], first)
+        return out
 
     def groups(self):
         """(forward, backward): how many groups of one, two and three columns CHOLMOD's

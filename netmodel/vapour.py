@@ -561,8 +561,10 @@ class _KeptOrder:
 #: (IncrementalVapour._touch); ``Factor.unit_solve`` computes them there only: the forward
 #: solve on j's path to the root of the elimination tree, the backward one on the ancestors
 #: of the rows read, in CHOLMOD's groups and order, so the same numbers bit for bit
-#: (tests/test_kept_factor.py). False: CHOLMOD's whole solves (benchmarks/kept_factor.py
-#: compares the two)
+#: (tests/test_kept_factor.py). psi0's solve at a factorisation (b zero but at the BL
+#: cells, eliminated last) begins its forward solve at b's first nonzero
+#: (``Factor.solve_tail``, the same numbers). False: CHOLMOD's whole solves for both
+#: (benchmarks/kept_factor.py compares the two)
 REACH_SOLVES = True
 #: right-hand sides solved together with the kept CHOLMOD factor when several unknowns join
 #: the update set at once: CHOLMOD's solves of up to three of them give each column bit
@@ -728,7 +730,9 @@ class IncrementalVapour:
         # (set_radii and restore give new arrays, and so does the caller of set_radii)
         self.base_radius = radius
         self.psi0 = np.zeros(self.n)
-        self.psi0[air_nodes] = self.factor.solve(self.rhs[air_nodes])
+        unit = self.factor.unit if REACH_SOLVES else None  # b is zero but at the BL cells
+        self.psi0[air_nodes] = self.factor.solve(self.rhs[air_nodes]) if unit is None \
+            else unit.solve_tail(self.rhs[air_nodes])
         self.solves += 1
         self.liquid = liquid_flat.copy()
         self.air = air.copy()  #: per unknown, air (or a BL cell) in the current pattern

@@ -267,9 +267,9 @@ def test_profile_native_times_each_stages_compiled_calls_and_leaves_the_run_as_i
 
 
 def test_profile_native_times_the_kept_factor_through_netmodels_cholmod():
-    """With netmodel._cholmod built, the kept factor's analysis, factorisation, solves and
-    unit solves go through it: --native must time each (in its own process: it wraps the
-    modules)."""
+    """With netmodel._cholmod built, the kept factor's analysis, factorisation, solves,
+    unit solves and psi0 solves go through it: --native must time each (in its own
+    process: it wraps the modules)."""
     from netmodel import compiled
 
     if compiled.cholmod is None:
@@ -295,8 +295,11 @@ factor.unit.reach_rows(np.array([1], np.int64))
 seen.append(native["x"])
 w = factor.unit.unit_solve(np.array([0], np.int64))
 seen.append(native["x"])
+y = factor.unit.solve_tail(np.array([0.0, 3.0]))
+seen.append(native["x"])
 print(all(b > a for a, b in zip(seen, seen[1:])),
-      np.allclose(x, [1.0, 1.0]) and np.allclose(w[:, 0], [4 / 15, 1 / 15]))
+      np.allclose(x, [1.0, 1.0]) and np.allclose(w[:, 0], [4 / 15, 1 / 15])
+      and np.allclose(y, [0.2, 0.8]))
 """
     out = subprocess.run([sys.executable, "-c", snippet], check=True, capture_output=True,
                          text=True).stdout

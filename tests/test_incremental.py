@@ -407,6 +407,10 @@ def test_psi_at_the_fronts_solves_only_for_unknowns_joining_the_update(monkeypat
             calls.append(inside[-1] if inside else None)
             return self.unit.unit_solve(cols)
 
+        def solve_tail(self, b):
+            calls.append(inside[-1] if inside else None)
+            return self.unit.solve_tail(b)
+
     kept = vapour._Factor.kept.__func__
 
     def kept_counted(cls, *a, **k):

@@ -143,6 +143,26 @@ def test_unit_solves_are_the_whole_solves_at_the_rows_they_give():
     assert (sizes > 0).all(), sizes  # every group size, forward and backward, was met
 
 
+def test_a_solve_begun_at_the_first_nonzero_is_the_whole_solve():
+    """Factor.solve_tail (the forward solve begun at the group of b's first nonzero row,
+    CHOLMOD's backward solve): the numbers of solve, bit for bit, for b zero but at the
+    factor's last rows (psi0's BL cells), zero up to a row anywhere (its group found
+    across chained columns: rows at every place in the factor's chains), and b with no
+    leading zero or all zero."""
+    rng = np.random.default_rng(7)
+    for matrix in _kept_matrices(every=13):
+        n = matrix.shape[0]
+        factor = compiled.cholmod.analyse(matrix.indptr, matrix.indices, n)
+        factor.factorise(matrix.data)
+        for first in [0, n - 20, n - 1, *rng.integers(0, n, 6).tolist()]:
+            b = rng.uniform(0.5, 2.0, n)
+            b[:first] = 0.0
+            np.testing.assert_array_equal(factor.solve_tail(b), factor.solve(b))
+        np.testing.assert_array_equal(factor.solve_tail(np.zeros(n)), np.zeros(n))
+    with pytest.raises(ValueError, match="rows for order"):
+        factor.solve_tail(np.zeros(n + 1))
+
+
 def test_unit_solves_refuse_what_they_cannot_give():
     """More than UNIT_SOLVES columns, none, a column or row outside the matrix, a factor
     in CHOLMOD's own order (its solves permute): a ValueError naming it."""
@@ -162,6 +182,8 @@ def test_unit_solves_refuse_what_they_cannot_give():
     reordered.factorise(matrix.data)
     with pytest.raises(ValueError, match="natural order"):
         reordered.unit_solve(np.array([0], dtype=np.int64))
+    with pytest.raises(ValueError, match="natural order"):
+        reordered.solve_tail(np.zeros(n))
 
 
 @pytest.mark.parametrize("sets", [{"mechanics__model": "paper", "vapour__radius_tolerance": 1e-3},
@@ -186,7 +208,8 @@ def test_runs_with_unit_solves_are_the_runs_with_whole_solves(monkeypatch, sets)
 
     def kept_counted(cls, *a, **k):  # counts the unit solves of each kept factor
         factor = kept(cls, *a, **k)
-        unit, factor.unit = factor.unit, SimpleNamespace(reach_rows=factor.unit.reach_rows)
+        unit, factor.unit = factor.unit, SimpleNamespace(reach_rows=factor.unit.reach_rows,
+                                                         solve_tail=factor.unit.solve_tail)
         factor.unit.unit_solve = lambda cols: unit_calls.append(len(cols)) or unit.unit_solve(cols)
         return factor
 
