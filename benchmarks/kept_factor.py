@@ -13,12 +13,13 @@ per mode per round, in turn (so that the machine's drift reaches each alike):
   (``netmodel.vapour.WORK_AHEAD = False``);
 - ``background``: through netmodel._cholmod, the analysis begun on a thread of its own
   when the pore empties (the default);
-- ``whole``: as ``binding``, but the low-rank update's solves of unit vectors are
-  CHOLMOD's whole solves (``netmodel.vapour.REACH_SOLVES = False``) instead of
-  ``unit_solve``'s, which compute them only at the rows read (the same numbers). Compare
-  it with ``binding`` on the paths that update, e.g. ``--set vapour.radius_tolerance=3e-3``
-  or ``--set mechanics.model=rigid``. ``binding`` and ``background`` use ``unit_solve``;
-  ``sksparse`` has whole solves.
+- ``whole``: as ``binding``, but the low-rank update's solves of unit vectors and psi0's
+  solve at each factorisation are CHOLMOD's whole solves (``netmodel.vapour.REACH_SOLVES
+  = False``) instead of ``unit_solve``'s, which compute them only at the rows read, and
+  ``solve_tail``'s, which begins at b's first nonzero (the same numbers). Compare it with
+  ``binding`` on the paths that update, e.g. ``--set vapour.radius_tolerance=3e-3`` or
+  ``--set mechanics.model=rigid``, and on the exact path for psi0's solve.
+  ``binding`` and ``background`` use both; ``sksparse`` has whole solves.
 
 Prints per mode the median wall time of the run (range), its CPU time (both threads),
 and per round the ratio of each mode's wall time to the first mode's, with the median
