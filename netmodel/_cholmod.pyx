@@ -222,6 +222,90 @@ ctypedef struct _Reach:
     int *Lnz
 
 
+cdef inline Py_ssize_t _forward_size(int *Lp, int *Li, int *Lnz, Py_ssize_t j) noexcept nogil:
+    """The size (1 to 3) of the forward group CHOLMOD's simplicial solve starts at column j:
+    a chain of columns each the next one's pattern plus itself (CHOLMOD's test, taken
+    greedily from column 0 up)."""
+    cdef Py_ssize_t p = Lp[j], lnz = Lnz[j]
+    if lnz < 4 or lnz != Lnz[j + 1] + 1 or Li[p + 1] != j + 1:
+        return 1
+    if lnz != Lnz[j + 2] + 2 or Li[p + 2] != j + 2:
+        return 2
+    return 3
+
+
+cdef inline Py_ssize_t _backward_size(int *Lp, int *Li, int *Lnz, Py_ssize_t j) noexcept nogil:
+    """The size (1 to 3) of the backward group that ends at column j (taken greedily from
+    column n - 1 down)."""
+    cdef Py_ssize_t lnz = Lnz[j]
+    if j < 4 or lnz != Lnz[j - 1] - 1 or Li[Lp[j - 1] + 1] != j:
+        return 1
+    if lnz != Lnz[j - 2] - 2 or Li[Lp[j - 2] + 2] != j:
+        return 2
+    return 3
+
+
+cdef inline void _forward_group(int *Lp, int *Li, double *Lx, int *Lnz, double *X,
+                                Py_ssize_t stride, Py_ssize_t j, Py_ssize_t s) noexcept nogil:
+    """L y = b on the forward group of ``s`` columns from column j, for the right-hand
+    side X[stride * row] (unit L): CHOLMOD's arithmetic, term by term."""
+    cdef Py_ssize_t p = Lp[j], lnz = Lnz[j], q, w, k
+    cdef double y0 = X[stride * j], y1, y2
+    if s == 1:
+        for k in range(p + 1, p + lnz):
+            X[stride * Li[k]] -= Lx[k] * y0
+    elif s == 2:
+        q = Lp[j + 1]
+        y1 = X[stride * (j + 1)] - Lx[p + 1] * y0
+        X[stride * (j + 1)] = y1
+        for k in range(2, lnz):
+            X[stride * Li[p + k]] -= Lx[p + k] * y0 + Lx[q + k - 1] * y1
+    else:
+        q, w = Lp[j + 1], Lp[j + 2]  # w: CHOLMOD's r
+        y1 = X[stride * (j + 1)] - Lx[p + 1] * y0
+        y2 = X[stride * (j + 2)] - Lx[p + 2] * y0 - Lx[q + 1] * y1
+        X[stride * (j + 1)] = y1
+        X[stride * (j + 2)] = y2
+        for k in range(3, lnz):
+            X[stride * Li[p + k]] -= Lx[p + k] * y0 + Lx[q + k - 1] * y1 + Lx[w + k - 2] * y2
+
+
+cdef inline void _backward_group(int *Lp, int *Li, double *Lx, int *Lnz, double *X,
+                                 Py_ssize_t stride, Py_ssize_t j, Py_ssize_t s) noexcept nogil:
+    """D L' x = y on the backward group of ``s`` columns ending at column j, for the
+    right-hand side X[stride * row]: CHOLMOD's arithmetic, term by term."""
+    cdef Py_ssize_t p = Lp[j], lnz = Lnz[j], q, w, k, i
+    cdef double y0 = X[stride * j] / Lx[p], y1, y2, t0, t1, t2
+    if s == 1:
+        for k in range(p + 1, p + lnz):
+            y0 -= Lx[k] * X[stride * Li[k]]
+    elif s == 2:
+        q = Lp[j - 1]
+        t0 = Lx[q + 1]
+        y1 = X[stride * (j - 1)] / Lx[q]
+        for k in range(1, lnz):
+            i = stride * Li[p + k]
+            y0 -= Lx[p + k] * X[i]
+            y1 -= Lx[q + k + 1] * X[i]
+        y1 -= t0 * y0
+        X[stride * (j - 1)] = y1
+    else:
+        q, w = Lp[j - 1], Lp[j - 2]
+        t0, t1, t2 = Lx[q + 1], Lx[w + 1], Lx[w + 2]
+        y1 = X[stride * (j - 1)] / Lx[q]
+        y2 = X[stride * (j - 2)] / Lx[w]
+        for k in range(1, lnz):
+            i = stride * Li[p + k]
+            y0 -= Lx[p + k] * X[i]
+            y1 -= Lx[q + k + 1] * X[i]
+            y2 -= Lx[w + k + 2] * X[i]
+        y1 -= t0 * y0
+        y2 -= t2 * y0 + t1 * y1
+        X[stride * (j - 2)] = y2
+        X[stride * (j - 1)] = y1
+    X[stride * j] = y0
+
+
 cdef void _free_reach(_Reach *r) noexcept:
     if r != NULL:
         free(r.parent); free(r.fhead); free(r.fsize); free(r.btop); free(r.bsize)
@@ -262,27 +346,15 @@ cdef _Reach *_new_reach(cholmod_factor *L, double *X) noexcept:
         p, lnz = Lp[j], Lnz[j]
         r.parent[j] = Li[p + 1] if lnz > 1 else -1
     j = 0
-    while j < n:  # the forward solve's groups (CHOLMOD's test, from column 0 up)
-        p, lnz = Lp[j], Lnz[j]
-        if lnz < 4 or lnz != Lnz[j + 1] + 1 or Li[p + 1] != j + 1:
-            s = 1
-        elif lnz != Lnz[j + 2] + 2 or Li[p + 2] != j + 2:
-            s = 2
-        else:
-            s = 3
+    while j < n:  # the forward solve's groups
+        s = _forward_size(Lp, Li, Lnz, j)
         r.fsize[j] = <int8_t>s
         for t in range(s):
             r.fhead[j + t] = <int32_t>j
         j += s
     j = n - 1
-    while j >= 0:  # the backward solve's groups (from column n - 1 down)
-        lnz = Lnz[j]
-        if j < 4 or lnz != Lnz[j - 1] - 1 or Li[Lp[j - 1] + 1] != j:
-            s = 1
-        elif lnz != Lnz[j - 2] - 2 or Li[Lp[j - 2] + 2] != j:
-            s = 2
-        else:
-            s = 3
+    while j >= 0:  # the backward solve's groups
+        s = _backward_size(Lp, Li, Lnz, j)
         r.bsize[j] = <int8_t>s
         for t in range(s):
             r.btop[j - t] = <int32_t>j
@@ -369,74 +441,18 @@ cdef void _gather_heads(_Reach *r, const int64_t *cols, Py_ssize_t m) noexcept:
 
 cdef void _solve(_Reach *r, Py_ssize_t m) noexcept nogil:
     """L D L' x = b: L y = b (unit diagonal) on r.heads' groups, then D L' x = y on r.tops'
-    groups (every row of the closure); CHOLMOD's arithmetic per column (a pass over a
-    group's rows per right-hand side measured faster here than one pass for all m)."""
-    cdef int *Lp = r.Lp
-    cdef int *Li = r.Li
-    cdef double *Lx = r.Lx
-    cdef double *X = r.X
-    cdef Py_ssize_t a, j, p, q, w, s, pend, c, i, k
-    cdef double y0, y1, y2, t0, t1, t2
+    groups (every row of the closure), for each of the m right-hand sides of X in turn (a
+    pass over a group's rows per right-hand side measured faster here than one pass for
+    all m)."""
+    cdef Py_ssize_t a, c, j
     for a in range(r.nheads):  # forward
         j = r.heads[a]
-        s = r.fsize[j]
-        p = Lp[j]
-        pend = p + r.Lnz[j]
-        q = Lp[j + 1] if s > 1 else 0
-        w = Lp[j + 2] if s > 2 else 0  # CHOLMOD's r
         for c in range(m):
-            y0 = X[_UNITS * j + c]
-            if s == 1:
-                for k in range(p + 1, pend):
-                    X[_UNITS * Li[k] + c] -= Lx[k] * y0
-            elif s == 2:
-                y1 = X[_UNITS * (j + 1) + c] - Lx[p + 1] * y0
-                X[_UNITS * (j + 1) + c] = y1
-                for k in range(2, pend - p):
-                    X[_UNITS * Li[p + k] + c] -= Lx[p + k] * y0 + Lx[q + k - 1] * y1
-            else:
-                y1 = X[_UNITS * (j + 1) + c] - Lx[p + 1] * y0
-                y2 = X[_UNITS * (j + 2) + c] - Lx[p + 2] * y0 - Lx[q + 1] * y1
-                X[_UNITS * (j + 1) + c] = y1
-                X[_UNITS * (j + 2) + c] = y2
-                for k in range(3, pend - p):
-                    X[_UNITS * Li[p + k] + c] -= (Lx[p + k] * y0 + Lx[q + k - 1] * y1
-                                                  + Lx[w + k - 2] * y2)
+            _forward_group(r.Lp, r.Li, r.Lx, r.Lnz, r.X + c, _UNITS, j, r.fsize[j])
     for a in range(r.ntops):  # backward
         j = r.tops[a]
-        s = r.bsize[j]
-        p = Lp[j]
-        pend = p + r.Lnz[j]
-        q = Lp[j - 1] if s > 1 else 0
-        w = Lp[j - 2] if s > 2 else 0
         for c in range(m):
-            y0 = X[_UNITS * j + c] / Lx[p]
-            if s == 1:
-                for k in range(p + 1, pend):
-                    y0 -= Lx[k] * X[_UNITS * Li[k] + c]
-            elif s == 2:
-                t0 = Lx[q + 1]
-                y1 = X[_UNITS * (j - 1) + c] / Lx[q]
-                for k in range(1, pend - p):
-                    i = _UNITS * Li[p + k] + c
-                    y0 -= Lx[p + k] * X[i]
-                    y1 -= Lx[q + k + 1] * X[i]
-                y1 -= t0 * y0
-                X[_UNITS * (j - 1) + c] = y1
-            else:
-                t0, t1, t2 = Lx[q + 1], Lx[w + 1], Lx[w + 2]
-                y1 = X[_UNITS * (j - 1) + c] / Lx[q]
-                y2 = X[_UNITS * (j - 2) + c] / Lx[w]
-                for k in range(1, pend - p):
-                    i = _UNITS * Li[p + k] + c
-                    y0 -= Lx[p + k] * X[i]
-                    y1 -= Lx[q + k + 1] * X[i]
-                    y2 -= Lx[w + k + 2] * X[i]
-                y1 -= t0 * y0
-                y2 -= t2 * y0 + t1 * y1
-                X[_UNITS * (j - 2) + c] = y2
-                X[_UNITS * (j - 1) + c] = y1
-            X[_UNITS * j + c] = y0
+            _backward_group(r.Lp, r.Li, r.Lx, r.Lnz, r.X + c, _UNITS, j, r.bsize[j])
 
 
 cdef inline bint _chained(int *Lp, int *Li, int *Lnz, Py_ssize_t j) noexcept nogil:
@@ -455,73 +471,18 @@ cdef void _tail_solve(cholmod_factor *L, double *X, Py_ssize_t first) noexcept n
     cdef int *Li = <int *>L.i
     cdef int *Lnz = <int *>L.nz
     cdef double *Lx = <double *>L.x
-    cdef Py_ssize_t n = L.n, j, p, q, w, pend, lnz, k, i
-    cdef double y0, y1, y2, t0, t1, t2
-    j = first
+    cdef Py_ssize_t n = L.n, j = first, s
     while 0 < j < n and _chained(Lp, Li, Lnz, j):
         j -= 1
-    while j < n:  # forward (unit L)
-        p, lnz = Lp[j], Lnz[j]
-        pend = p + lnz
-        y0 = X[j]
-        if lnz < 4 or lnz != Lnz[j + 1] + 1 or Li[p + 1] != j + 1:
-            for k in range(p + 1, pend):
-                X[Li[k]] -= Lx[k] * y0
-            j += 1
-        elif lnz != Lnz[j + 2] + 2 or Li[p + 2] != j + 2:
-            q = Lp[j + 1]
-            y1 = X[j + 1] - Lx[p + 1] * y0
-            X[j + 1] = y1
-            for k in range(2, lnz):
-                X[Li[p + k]] -= Lx[p + k] * y0 + Lx[q + k - 1] * y1
-            j += 2
-        else:
-            q, w = Lp[j + 1], Lp[j + 2]
-            y1 = X[j + 1] - Lx[p + 1] * y0
-            y2 = X[j + 2] - Lx[p + 2] * y0 - Lx[q + 1] * y1
-            X[j + 1] = y1
-            X[j + 2] = y2
-            for k in range(3, lnz):
-                X[Li[p + k]] -= Lx[p + k] * y0 + Lx[q + k - 1] * y1 + Lx[w + k - 2] * y2
-            j += 3
+    while j < n:  # forward
+        s = _forward_size(Lp, Li, Lnz, j)
+        _forward_group(Lp, Li, Lx, Lnz, X, 1, j, s)
+        j += s
     j = n - 1
-    while j >= 0:  # backward (D L')
-        p, lnz = Lp[j], Lnz[j]
-        pend = p + lnz
-        y0 = X[j] / Lx[p]
-        if j < 4 or lnz != Lnz[j - 1] - 1 or Li[Lp[j - 1] + 1] != j:
-            for k in range(p + 1, pend):
-                y0 -= Lx[k] * X[Li[k]]
-            X[j] = y0
-            j -= 1
-        elif lnz != Lnz[j - 2] - 2 or Li[Lp[j - 2] + 2] != j:
-            q = Lp[j - 1]
-            t0 = Lx[q + 1]
-            y1 = X[j - 1] / Lx[q]
-            for k in range(1, lnz):
-                i = Li[p + k]
-                y0 -= Lx[p + k] * X[i]
-                y1 -= Lx[q + k + 1] * X[i]
-            y1 -= t0 * y0
-            X[j] = y0
-            X[j - 1] = y1
-            j -= 2
-        else:
-            q, w = Lp[j - 1], Lp[j - 2]
-            t0, t1, t2 = Lx[q + 1], Lx[w + 1], Lx[w + 2]
-            y1 = X[j - 1] / Lx[q]
-            y2 = X[j - 2] / Lx[w]
-            for k in range(1, lnz):
-                i = Li[p + k]
-                y0 -= Lx[p + k] * X[i]
-                y1 -= Lx[q + k + 1] * X[i]
-                y2 -= Lx[w + k + 2] * X[i]
-            y1 -= t0 * y0
-            y2 -= t2 * y0 + t1 * y1
-            X[j - 2] = y2
-            X[j - 1] = y1
-            X[j] = y0
-            j -= 3
+    while j >= 0:  # backward
+        s = _backward_size(Lp, Li, Lnz, j)
+        _backward_group(Lp, Li, Lx, Lnz, X, 1, j, s)
+        j -= s
 
 
 cdef class Factor:
@@ -600,14 +561,20 @@ cdef class Factor:
             raise CholmodFailure(f"CHOLMOD status {self.c.status}")
         self.factorised = True
 
-    cdef _Reach *_reach(self) except NULL:
-        cdef double[:, ::1] work
+    cdef int _natural(self, str what) except -1:
+        """Raise unless the factor is factorised, simplicial LDL' and in natural order (the
+        form whose solves unit_solve and solve_tail redo)."""
         if not self.factorised:
             raise RuntimeError("solve before factorise")
+        if (self.L.is_super or self.L.is_ll or self.L.ordering != CHOLMOD_NATURAL
+                or self.L.xtype != CHOLMOD_REAL):
+            raise ValueError(f"{what} need a simplicial LDL' factor in natural order")
+        return 0
+
+    cdef _Reach *_reach(self) except NULL:
+        cdef double[:, ::1] work
         if self.reach == NULL:
-            if (self.L.is_super or self.L.is_ll or self.L.ordering != CHOLMOD_NATURAL
-                    or self.L.xtype != CHOLMOD_REAL):
-                raise ValueError("unit solves need a simplicial LDL' factor in natural order")
+            self._natural("unit solves")
             self.work = np.zeros((self.L.n, _UNITS))
             work = self.work
             self.reach = _new_reach(self.L, &work[0, 0])
@@ -634,11 +601,7 @@ cdef class Factor:
         right-hand side is zero but at the BL cells, which the kept order eliminates
         last."""
         cdef Py_ssize_t n, j, first
-        if not self.factorised:
-            raise RuntimeError("solve before factorise")
-        if (self.L.is_super or self.L.is_ll or self.L.ordering != CHOLMOD_NATURAL
-                or self.L.xtype != CHOLMOD_REAL):
-            raise ValueError("solve_tail needs a simplicial LDL' factor in natural order")
+        self._natural("solve_tail's solves")
         n = self.L.n
         if b.shape[0] != n:
             raise ValueError(f"solve_tail: {b.shape[0]} rows for order {n}")
