@@ -251,6 +251,25 @@ def test_the_command_line_does_not_load_numpys_fortran_wrapper_generator(tmp_pat
                            "unittest"}
 
 
+
+@pytest.mark.parametrize("model", ["rigid", "paper", "chain_exact"])
+def test_a_run_loads_scipys_linear_algebra_only_where_it_solves_with_it(tmp_path, model):
+    """The drying loop of these models factorises with CHOLMOD (or SuperLU, imported at
+    its factorisation) and solves its chains with netmodel's kernels: scipy.sparse.linalg
+    and scipy.linalg (~75 ms of a process's start-up) are imported only by the solvers
+    that call them (newton_2d, the NumPy chain path, SuperLU)."""
+    done = subprocess.run([sys.executable, "-X", "importtime", "-m", "netmodel", "run", "-q",
+                           "--out", str(tmp_path / "r.h5"), *SMALL,
+                           "--set", f"mechanics.model={model}",
+                           "--set", "vapour.factorisation=cholmod"],
+                          capture_output=True, text=True, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    imported = {line.rsplit("|", 1)[-1].strip() for line in done.stderr.splitlines()
+                if line.startswith("import time:")}
+    assert "scipy.sparse" in imported
+    assert not imported & {"scipy.sparse.linalg", "scipy.linalg"}
+
+
 _BLAS_THREADS = """
 import runpy, sys
 sys.argv = ["netmodel", "--version"]

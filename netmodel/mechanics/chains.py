@@ -25,7 +25,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
 
 from .hertz import hertz_coefficient, hertz_force
 
@@ -296,6 +295,8 @@ def taylor_chain_increment(
         diagonal = K[:, :-1] + K[:, 1:]                  # (n, m-1)
         coupling = np.zeros((n_chains, m - 1))
         coupling[:, :-1] = -K[:, 1:-1]                   # between interior I and I+1
+        from scipy.linalg import lapack  # imported where it runs
+
         _, _, solution, info = lapack.dptsv(diagonal.ravel(), coupling.ravel()[:-1],
                                             d_load.reshape(-1, 1))
         if info != 0:

@@ -33,7 +33,6 @@ from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import ArpackNoConvergence, eigsh, splu
 
 from .hertz import hertz_energy, hertz_force, hertz_stiffness
 from .lattice import Lattice
@@ -239,6 +238,8 @@ def min_eigenvalue(matrix, method: str = "auto", tolerance: float = 1e-10) -> fl
     # a fixed start vector: ARPACK's default is random, which makes the value differ in
     # its last bits between two runs of the same scene
     start = np.random.default_rng(0).standard_normal(size)
+    from scipy.sparse.linalg import ArpackNoConvergence, eigsh  # imported where it runs
+
     try:
         value = eigsh(matrix, k=1, sigma=sigma, which="LA", tol=tolerance, v0=start,
                       return_eigenvectors=False, ncv=min(size - 1, 40), maxiter=5000)
@@ -268,6 +269,8 @@ def softest_modes(matrix, count: int = 3, tolerance: float = 1e-10
     lower = _gershgorin_lower_bound(matrix)
     magnitude = float(np.max(np.abs(matrix.diagonal())))
     sigma = lower - 1e-3 * magnitude
+    from scipy.sparse.linalg import ArpackNoConvergence, eigsh  # imported where it runs
+
     try:
         values, vectors = eigsh(matrix, k=k, sigma=sigma, which="LA", tol=tolerance,
                                 ncv=min(size - 1, max(40, 2 * k + 1)), maxiter=5000)
@@ -298,6 +301,8 @@ def potential_energy(lattice: Lattice, displacement: np.ndarray, pressure_force:
 
 def _symmetric_ldl(matrix):
     """SuperLU with symmetric ordering and diagonal pivoting: (lu, n_negative, n_zero) or None."""
+    from scipy.sparse.linalg import splu  # imported where it runs
+
     try:
         lu = splu(sp.csc_matrix(matrix), permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                   options={"SymmetricMode": True})

@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse.linalg import splu
 import scipy.sparse as sp
 
 from .. import compiled
@@ -820,6 +819,8 @@ class Newton2DSolver(_Resumable):
         return r, geometry, stored_total - work, stored_total + abs(work)
 
     def _general_direction(self, tangent, residual):
+        from scipy.sparse.linalg import splu  # imported where it runs (newton_2d only)
+
         identity = None
         shifts = (0.0,) + _SINGULAR_SHIFTS
         if not np.all(abs(tangent).sum(axis=1)):
