@@ -26,13 +26,17 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from . import compiled
 from .errors import SolverError
 from .network import Network, Topology
+
+if TYPE_CHECKING:  # scipy.sparse is imported where a matrix object is built (not on the
+    # kept path of netmodel._cholmod, which passes arrays): ~60 ms of a command's start-up
+    import scipy.sparse as sp
 
 
 @dataclass
@@ -175,6 +179,8 @@ class VapourSolver:
         rows.append(np.arange(n))
         cols.append(np.arange(n))
         vals.append(diag)
+        import scipy.sparse as sp
+
         matrix = sp.csc_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n)
         )
@@ -265,6 +271,8 @@ class _Factor:
                 chm = compiled.cholmod
                 failures += (chm.CholmodFailure,)  # e.g. not positive definite
                 self.name, self.route = "cholmod", "netmodel._cholmod"
+                import scipy.sparse as sp
+
                 lower = sp.tril(matrix, format="csc")
                 lower.sort_indices()
                 self._f = chm.analyse(lower.indptr.astype(np.int32),
@@ -355,6 +363,8 @@ def make_vapour(network: Network, prefactor: float, liquid, r_v, r_h, solver: st
 
 def _csc_checked(data, indices, indptr, n: int) -> sp.csc_matrix:
     """SciPy's constructor: an n x n CSC matrix of these arrays (32-bit indices, sorted)."""
+    import scipy.sparse as sp
+
     matrix = sp.csc_matrix((data, indices, indptr), shape=(n, n))
     matrix.has_sorted_indices = True
     return matrix
@@ -366,6 +376,8 @@ def _csc_direct(data, indices, indptr, n: int) -> sp.csc_matrix:
     Python code is cold), which arrays built by this module in the right dtypes and order
     do not need. It sets attributes that SciPy keeps private, so :func:`csc_from_arrays`
     uses it only after checking that it gives what the constructor gives."""
+    import scipy.sparse as sp
+
     matrix = sp.csc_matrix.__new__(sp.csc_matrix)
     matrix.data, matrix.indices, matrix.indptr = data, indices, indptr
     matrix._shape = (n, n)
@@ -801,16 +813,17 @@ class IncrementalVapour:
                 kept.put_in_front(new)
                 return kept
         air_nodes = np.flatnonzero(air)
-        matrix = self._air_matrix(air, self._lattice_values(air, radius),
-                                  self._numbering(air_nodes))
         chm = compiled.cholmod
-        if chm is not None:  # CHOLMOD's order, as scikit-sparse's analyze gives it
-            order = chm.fill_reducing_order(matrix.indptr.astype(np.int32, copy=False),
-                                            matrix.indices.astype(np.int32, copy=False),
-                                            matrix.shape[0])
+        if chm is not None:  # CHOLMOD's order, as scikit-sparse's analyze gives it (of the
+            # pattern alone)
+            _, indices, indptr = self._air_arrays(air, None, self._numbering(air_nodes))
+            order = chm.fill_reducing_order(indptr.astype(np.int32), indices.astype(np.int32),
+                                            len(indptr) - 1)
         else:
             from sksparse.cholmod import analyze
 
+            matrix = self._air_matrix(air, self._lattice_values(air, radius),
+                                      self._numbering(air_nodes))
             order = analyze(matrix, mode="simplicial").P()
         kept.renew(air_nodes[order])
         return kept
@@ -1000,15 +1013,22 @@ class IncrementalVapour:
         """A on the air unknowns (``compact`` numbers them, in increasing order) from its
         values ``data`` in the lattice pattern (:meth:`_lattice_values`: every throat's
         entries plus the condensed BL block, summed in a pattern sorted once, so that each
-        factorisation costs one weighted bincount instead of a COO -> CSC conversion).
-        A is symmetric, so its CSR arrays are its CSC arrays."""
+        factorisation costs one weighted bincount instead of a COO -> CSC conversion)."""
+        import scipy.sparse as sp
+
+        values, indices, indptr = self._air_arrays(air, data, compact)
+        return sp.csc_matrix((values, indices, indptr), shape=(len(indptr) - 1,) * 2)
+
+    def _air_arrays(self, air: np.ndarray, data: np.ndarray | None, compact: np.ndarray):
+        """The CSC arrays (values, indices, indptr; int64) of :meth:`_air_matrix`, values
+        None for ``data`` None (the pattern alone). A is symmetric, so its CSR arrays are
+        its CSC arrays."""
         _, entry_row, entry_col = self._pattern
         keep = air[entry_row] & air[entry_col]  # a liquid row of A0 is not factorised
         n_air = int(np.count_nonzero(air))
         indptr = np.zeros(n_air + 1, dtype=np.int64)
         np.cumsum(np.bincount(compact[entry_row[keep]], minlength=n_air), out=indptr[1:])
-        return sp.csc_matrix((data[keep], compact[entry_col[keep]], indptr),
-                             shape=(n_air, n_air))
+        return None if data is None else data[keep], compact[entry_col[keep]], indptr
 
     # --------------------------------------------------------------- changes
     def _touch(self, nodes) -> None:

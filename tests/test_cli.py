@@ -9,6 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
+from netmodel import compiled
 from netmodel.scene import KEYS, keys_table, resolve_scene, scene_to_toml
 
 from conftest import SMALL_ARGS, assert_error_line, run_cli
@@ -241,7 +242,8 @@ def test_the_command_line_does_not_load_numpys_fortran_wrapper_generator(tmp_pat
     """python -m netmodel run: SciPy's import no longer runs numpy.f2py (~0.15 s a
     process); -X importtime lists every module the process imported."""
     done = subprocess.run([sys.executable, "-X", "importtime", "-m", "netmodel", "run", "-q",
-                           "--out", str(tmp_path / "r.h5"), *SMALL],
+                           "--out", str(tmp_path / "r.h5"), *SMALL,
+                           "--set", "vapour.factorisation=superlu"],  # a run that loads SciPy
                           capture_output=True, text=True, cwd=tmp_path)
     assert done.returncode == 0, done.stderr[-2000:]
     imported = {line.rsplit("|", 1)[-1].strip() for line in done.stderr.splitlines()
@@ -252,12 +254,14 @@ def test_the_command_line_does_not_load_numpys_fortran_wrapper_generator(tmp_pat
 
 
 
+@pytest.mark.skipif(compiled.cholmod is None or compiled.events is None,
+                    reason="the kept factor through netmodel._cholmod (built by pip install)")
 @pytest.mark.parametrize("model", ["rigid", "paper", "chain_exact"])
-def test_a_run_loads_scipys_linear_algebra_only_where_it_solves_with_it(tmp_path, model):
-    """The drying loop of these models factorises with CHOLMOD (or SuperLU, imported at
-    its factorisation) and solves its chains with netmodel's kernels: scipy.sparse.linalg
-    and scipy.linalg (~75 ms of a process's start-up) are imported only by the solvers
-    that call them (newton_2d, the NumPy chain path, SuperLU)."""
+def test_a_cholmod_run_does_not_load_scipy(tmp_path, model):
+    """These models' drying loops factorise with CHOLMOD through netmodel._cholmod (arrays,
+    no matrix object) and solve their chains with netmodel's kernels: SciPy (~0.14 s of a
+    process's start-up) is imported only where it runs (SuperLU, scikit-sparse, newton_2d,
+    the NumPy chain path)."""
     done = subprocess.run([sys.executable, "-X", "importtime", "-m", "netmodel", "run", "-q",
                            "--out", str(tmp_path / "r.h5"), *SMALL,
                            "--set", f"mechanics.model={model}",
@@ -266,9 +270,8 @@ def test_a_run_loads_scipys_linear_algebra_only_where_it_solves_with_it(tmp_path
     assert done.returncode == 0, done.stderr[-2000:]
     imported = {line.rsplit("|", 1)[-1].strip() for line in done.stderr.splitlines()
                 if line.startswith("import time:")}
-    assert "scipy.sparse" in imported
-    assert not imported & {"scipy.sparse.linalg", "scipy.linalg"}
-
+    assert "h5py" in imported and "netmodel.vapour" in imported
+    assert not {name for name in imported if name.split(".")[0] == "scipy"}
 
 _BLAS_THREADS = """
 import runpy, sys

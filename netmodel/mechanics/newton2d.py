@@ -30,12 +30,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numpy as np
-import scipy.sparse as sp
 
 from .hertz import hertz_energy, hertz_force, hertz_stiffness
 from .lattice import Lattice
+
+if TYPE_CHECKING:  # imported where a sparse matrix is built: the newton_2d model's
+    # solves, not a paper or chain_exact run (a command's start-up)
+    import scipy.sparse as sp
 
 __all__ = [
     "DENSE_EIGEN_LIMIT",
@@ -203,6 +207,8 @@ def tangent_matrix(lattice: Lattice, displacement: np.ndarray,
     block[:, 3] = axial * n[:, 1] * n[:, 1] - geometric
     data = topo.entry_sign * block[topo.entry_contact, topo.entry_ab]
     n_free = topo.free_dofs.size
+    import scipy.sparse as sp
+
     return sp.csc_matrix((data, (topo.rows, topo.cols)), shape=(n_free, n_free))
 
 
@@ -225,6 +231,8 @@ def min_eigenvalue(matrix, method: str = "auto", tolerance: float = 1e-10) -> fl
         return float("nan")
     if method == "auto":
         method = "dense" if size <= DENSE_EIGEN_LIMIT else "sparse"
+    import scipy.sparse as sp
+
     if method == "dense" or size < 3:
         dense = matrix.toarray() if sp.issparse(matrix) else np.asarray(matrix)
         return float(np.linalg.eigvalsh(dense)[0])
@@ -261,6 +269,8 @@ def softest_modes(matrix, count: int = 3, tolerance: float = 1e-10
     k = min(int(count), size)
     if k <= 0:
         return np.zeros(0), np.zeros((size, 0))
+    import scipy.sparse as sp
+
     if size <= DENSE_EIGEN_LIMIT or k >= size - 1:
         dense = matrix.toarray() if sp.issparse(matrix) else np.asarray(matrix)
         values, vectors = np.linalg.eigh(dense)
@@ -301,6 +311,7 @@ def potential_energy(lattice: Lattice, displacement: np.ndarray, pressure_force:
 
 def _symmetric_ldl(matrix):
     """SuperLU with symmetric ordering and diagonal pivoting: (lu, n_negative, n_zero) or None."""
+    import scipy.sparse as sp
     from scipy.sparse.linalg import splu  # imported where it runs
 
     try:

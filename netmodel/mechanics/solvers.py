@@ -24,7 +24,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.sparse as sp
 
 from .. import compiled
 from .chains import (TIE_TOLERANCE, ChainSolution, chain_displacement, chain_force_residual,
@@ -819,7 +818,8 @@ class Newton2DSolver(_Resumable):
         return r, geometry, stored_total - work, stored_total + abs(work)
 
     def _general_direction(self, tangent, residual):
-        from scipy.sparse.linalg import splu  # imported where it runs (newton_2d only)
+        import scipy.sparse as sp  # imported where they run (newton_2d only)
+        from scipy.sparse.linalg import splu
 
         identity = None
         shifts = (0.0,) + _SINGULAR_SHIFTS
@@ -848,6 +848,8 @@ class Newton2DSolver(_Resumable):
         if lu is None:
             lu = spd_factor(tangent)
         if lu is None:
+            import scipy.sparse as sp  # imported where it runs (newton_2d only)
+
             identity = sp.identity(tangent.shape[0], format="csc")
             for shift in _ENERGY_SHIFTS:
                 lu = spd_factor((tangent + shift * self.lattice.initial_contact_stiffness
@@ -872,6 +874,8 @@ class Newton2DSolver(_Resumable):
         free = self._topology.free_dofs
         k0 = lat.initial_contact_stiffness
         force_scale = lat.initial_contact_force
+        import scipy.sparse as sp  # imported where it runs (newton_2d only)
+
         identity = sp.identity(free.size, format="csc")
         r, geometry, energy, magnitude = self._evaluate(u, pressure_force_free)
         mu = 0.0
