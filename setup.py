@@ -11,6 +11,7 @@ numba (tests/mechanics/test_chain_kernels.py). ``-ffp-contract=off``: no fused
 multiply-adds, so that each operation rounds as NumPy's (and numba's) does.
 """
 
+import numpy
 from Cython.Build import cythonize
 from setuptools import Extension, setup
 
@@ -30,8 +31,12 @@ CHOLMOD = Extension("netmodel._cholmod", ["netmodel/_cholmod.pyx"],
                     include_dirs=["/usr/include/suitesparse"], libraries=["cholmod", "pthread"],
                     extra_compile_args=["-O2"] + STRICT, optional=True)
 
+#: netmodel._events takes its arrays through NumPy's C API (_arrays.pxi)
+NUMPY = {"include_dirs": [numpy.get_include()],
+         "define_macros": [("NPY_NO_DEPRECATED_API", "NPY_1_7_API_VERSION")]}
+
 setup(ext_modules=cythonize(
     [Extension(f"netmodel.{name}", [f"netmodel/{name}.pyx"], extra_compile_args=flags + STRICT,
-               optional=True)
+               optional=True, **(NUMPY if name == "_events" else {}))
      for name, flags in MODULES] + [CHOLMOD],
     compiler_directives={"language_level": "3"}))

@@ -13,6 +13,10 @@ in the same order (no contraction into fused multiply-adds: the module is built 
 ``-ffp-contract=off``), so the engine gives the same numbers bit for bit with or without
 them (tested; where the module is not built, :mod:`netmodel.compiled` holds None and the
 engine runs the NumPy rules).
+
+The kernels take their arrays as NumPy arrays by their data pointers (_arrays.pxi: the
+checks a typed memoryview makes, without its buffer request at every call); an array of
+uint8 may be a boolean one.
 """
 
 import numpy as np
@@ -20,21 +24,29 @@ import numpy as np
 from libc.math cimport sqrt
 from libc.stdint cimport int32_t, int64_t, uint8_t
 
+include "_arrays.pxi"
+
 cdef double INF = float("inf")
 
 
-def critical_deficits(const int64_t[::1] owner, const double[::1] radius,
-                      const int64_t[::1] throat, const double[::1] throat_radius4,
-                      const int64_t[::1] n_pores, const uint8_t[::1] alive,
-                      double pore_volume, double pi_6, double[::1] out):
+def critical_deficits(owner_a, radius_a, throat_a, throat_radius4_a, n_pores_a, alive_a,
+                      double pore_volume, double pi_6, out_a):
     """:func:`netmodel.clusters.critical_deficits` of menisci with owners ``owner``, radii
     ``radius`` (m) in throats ``throat`` whose r^4 is ``throat_radius4`` (m^4, per
     throat): V*_c (m^3) per cluster id into ``out``; ``pi_6`` = np.pi / 6. Per meniscus
     meniscus_volume(2 / rmax, r) as :mod:`netmodel.meniscus` evaluates it, summed per
     cluster in meniscus order (as np.bincount does)."""
-    cdef Py_ssize_t k, c, n = owner.shape[0], n_ids = n_pores.shape[0]
+    cdef const int64_t *owner = _i64(owner_a, "owner")
+    cdef const double *radius = _f64(radius_a, "radius")
+    cdef const int64_t *throat = _i64(throat_a, "throat")
+    cdef const double *throat_radius4 = _f64(throat_radius4_a, "throat_radius4")
+    cdef const int64_t *n_pores = _i64(n_pores_a, "n_pores")
+    cdef const uint8_t *alive = _u8(alive_a, "alive")
+    cdef double *out = _f64_out(out_a, "out")
+    cdef Py_ssize_t k, c, n = _n(owner_a), n_ids = _n(n_pores_a)
     cdef double r, x, cap, s, one_s
-    cdef double[::1] rmax = np.zeros(n_ids)  # the largest meniscus radius per id
+    rmax_a = np.zeros(n_ids)
+    cdef double *rmax = _f64_out(rmax_a, "rmax")  # the largest meniscus radius per id
     for k in range(n):
         if radius[k] > rmax[owner[k]]:
             rmax[owner[k]] = radius[k]
@@ -60,14 +72,17 @@ def critical_deficits(const int64_t[::1] owner, const double[::1] radius,
             out[c] = n_pores[c] * pore_volume
 
 
-def next_event(const uint8_t[::1] alive, const double[::1] deficit,
-               const double[::1] threshold, const double[::1] q, double critical_factor):
+def next_event(alive_a, deficit_a, threshold_a, q_a, double critical_factor):
     """(burst, c_next, dt): whether any live cluster is at its threshold (deficit >=
     threshold * critical_factor, :func:`netmodel.drying.critical_clusters`), else the
     cluster that reaches its threshold first at rates ``q`` (m^3/s) and the time (s) until
     then (:func:`netmodel.drying.time_to_thresholds` and its first minimum; inf when no
     cluster evaporates)."""
-    cdef Py_ssize_t c, n = alive.shape[0], best = 0
+    cdef const uint8_t *alive = _u8(alive_a, "alive")
+    cdef const double *deficit = _f64(deficit_a, "deficit")
+    cdef const double *threshold = _f64(threshold_a, "threshold")
+    cdef const double *q = _f64(q_a, "q")
+    cdef Py_ssize_t c, n = _n(alive_a), best = 0
     cdef double tau, dt = INF
     for c in range(n):
         if alive[c] and deficit[c] >= threshold[c] * critical_factor:
@@ -80,15 +95,20 @@ def next_event(const uint8_t[::1] alive, const double[::1] deficit,
     return False, best, dt
 
 
-def invasion_pore(const uint8_t[::1] alive, const double[::1] deficit,
-                  const double[::1] threshold, double critical_factor, Py_ssize_t forced,
-                  const int64_t[::1] owner, const double[::1] radius,
-                  const int64_t[::1] key, const int64_t[::1] liquid_pore):
+def invasion_pore(alive_a, deficit_a, threshold_a, double critical_factor, Py_ssize_t forced,
+                  owner_a, radius_a, key_a, liquid_pore_a):
     """(c, pore) when exactly one cluster is critical (``forced``, if >= 0, counts as
     critical): that cluster and the liquid pore behind its largest meniscus (tie: the
     smallest key), as :meth:`netmodel.drying.DryingModel.advance` picks it; (-1, -1)
     when several are (or none has a meniscus), for the general rule."""
-    cdef Py_ssize_t c, k, n = alive.shape[0], found = -1, best = -1
+    cdef const uint8_t *alive = _u8(alive_a, "alive")
+    cdef const double *deficit = _f64(deficit_a, "deficit")
+    cdef const double *threshold = _f64(threshold_a, "threshold")
+    cdef const int64_t *owner = _i64(owner_a, "owner")
+    cdef const double *radius = _f64(radius_a, "radius")
+    cdef const int64_t *key = _i64(key_a, "key")
+    cdef const int64_t *liquid_pore = _i64(liquid_pore_a, "liquid_pore")
+    cdef Py_ssize_t c, k, n = _n(alive_a), found = -1, best = -1
     cdef double r_best = -INF
     for c in range(n):
         if c == forced or (alive[c] and deficit[c] >= threshold[c] * critical_factor):
@@ -97,7 +117,7 @@ def invasion_pore(const uint8_t[::1] alive, const double[::1] deficit,
             found = c
     if found < 0:
         return -1, -1
-    for k in range(owner.shape[0]):
+    for k in range(_n(owner_a)):
         if owner[k] == found and (radius[k] > r_best or (
                 best >= 0 and radius[k] == r_best and key[k] < key[best])):
             r_best, best = radius[k], k
@@ -106,21 +126,31 @@ def invasion_pore(const uint8_t[::1] alive, const double[::1] deficit,
     return found, liquid_pore[best]
 
 
-def interface_empty(Py_ssize_t pore, const uint8_t[::1] liquid,
-                    const int64_t[:, ::1] pore_throat, const int64_t[:, ::1] pore_other,
-                    int64_t[::1] slot, int64_t[::1] throat, int64_t[::1] liquid_pore,
-                    int64_t[::1] air_pore, int64_t[::1] bl_column, Py_ssize_t count,
+def interface_empty(Py_ssize_t pore, liquid_a, pore_throat_a, pore_other_a, slot_a, throat_a,
+                    liquid_pore_a, air_pore_a, bl_column_a, Py_ssize_t count,
                     int64_t bl_code, int64_t wall_code):
     """:meth:`netmodel.interface.Interface.empty` on its arrays: pore ``pore`` just emptied
     (``liquid`` says so already); its menisci to air and the BL go (swapped with the
     last), its throats to liquid neighbours become menisci, throat by throat in the
     pore's order. The arrays must have room for 4 more; returns the new count."""
-    cdef Py_ssize_t j, t, o, k, last
-    if throat.shape[0] < count + 4:
+    cdef Py_ssize_t n_pores = 0, n_slots = 0, j, t, o, k, last
+    cdef const uint8_t *liquid = _u8(liquid_a, "liquid")
+    cdef const int64_t *pore_throat = <const int64_t *>_matrix(
+        pore_throat_a, cnp.NPY_INT64, False, "pore_throat", &n_pores, &n_slots)
+    cdef const int64_t *pore_other = <const int64_t *>_matrix(
+        pore_other_a, cnp.NPY_INT64, False, "pore_other", &n_pores, &n_slots)
+    cdef int64_t *slot = _i64_out(slot_a, "slot")
+    cdef int64_t *throat = _i64_out(throat_a, "throat")
+    cdef int64_t *liquid_pore = _i64_out(liquid_pore_a, "liquid_pore")
+    cdef int64_t *air_pore = _i64_out(air_pore_a, "air_pore")
+    cdef int64_t *bl_column = _i64_out(bl_column_a, "bl_column")
+    if n_slots != 4 or not 0 <= pore < n_pores:
+        raise ValueError("interface_empty: (n, 4) tables and a pore in them are needed")
+    if min(_n(throat_a), _n(liquid_pore_a), _n(air_pore_a), _n(bl_column_a)) < count + 4:
         raise ValueError("the interface arrays need room for 4 more menisci")
     for j in range(4):
-        t = pore_throat[pore, j]
-        o = pore_other[pore, j]
+        t = pore_throat[4 * pore + j]
+        o = pore_other[4 * pore + j]
         if t < 0 or o == wall_code:
             continue
         if o == bl_code or not liquid[o]:
@@ -141,14 +171,18 @@ def interface_empty(Py_ssize_t pore, const uint8_t[::1] liquid,
     return count
 
 
-def air_neighbours(Py_ssize_t pore, const int64_t[::1] throats, const int64_t[::1] t_u,
-                   const int64_t[::1] t_w, const uint8_t[::1] air, int64_t[::1] others):
+def air_neighbours(Py_ssize_t pore, throats_a, t_u_a, t_w_a, air_a, others_a):
     """The other ends of ``throats`` (a pore's, in its order) that are air, into
     ``others`` (room for each throat); returns how many."""
+    cdef const int64_t *throats = _i64(throats_a, "throats")
+    cdef const int64_t *t_u = _i64(t_u_a, "t_u")
+    cdef const int64_t *t_w = _i64(t_w_a, "t_w")
+    cdef const uint8_t *air = _u8(air_a, "air")
+    cdef int64_t *others = _i64_out(others_a, "others")
     cdef Py_ssize_t j, o, n = 0
-    if others.shape[0] < throats.shape[0]:
+    if _n(others_a) < _n(throats_a):
         raise ValueError("air_neighbours needs room for every throat")
-    for j in range(throats.shape[0]):
+    for j in range(_n(throats_a)):
         o = t_w[throats[j]] if t_u[throats[j]] == pore else t_u[throats[j]]
         if air[o]:
             others[n] = o
@@ -156,8 +190,8 @@ def air_neighbours(Py_ssize_t pore, const int64_t[::1] throats, const int64_t[::
     return n
 
 
-cdef Py_ssize_t _diagonal(int64_t[::1] rows, int64_t[::1] cols, double[::1] values,
-                          Py_ssize_t n, int64_t* nodes, double* terms, Py_ssize_t count):
+cdef Py_ssize_t _diagonal(int64_t *rows, int64_t *cols, double *values,
+                          Py_ssize_t n, int64_t* nodes, double* terms, Py_ssize_t count) noexcept:
     """Write ``count`` diagonal entries (nodes[j], nodes[j], terms[j]) from place ``n``."""
     cdef Py_ssize_t j
     for j in range(count):
@@ -166,10 +200,9 @@ cdef Py_ssize_t _diagonal(int64_t[::1] rows, int64_t[::1] cols, double[::1] valu
     return n
 
 
-def emptied_change(Py_ssize_t pore, const int64_t[::1] throats, const int64_t[::1] t_u,
-                   const int64_t[::1] t_w, const double[::1] radius, const uint8_t[::1] air,
-                   double scale, double two_a, double liquid_diagonal, int64_t[::1] rows,
-                   int64_t[::1] cols, double[::1] values):
+def emptied_change(Py_ssize_t pore, throats_a, t_u_a, t_w_a, radius_a, air_a,
+                   double scale, double two_a, double liquid_diagonal, rows_a, cols_a,
+                   values_a):
     """The vapour update's change of A when liquid pore ``pore`` empties
     (:meth:`netmodel.vapour.IncrementalVapour._emptied_change`: entries in its order, each
     throat's conductance g = scale r^2 / two_a as _link_conductance computes it) into
@@ -188,10 +221,18 @@ def emptied_change(Py_ssize_t pore, const int64_t[::1] throats, const int64_t[::
     cdef double before_ug[4]
     cdef double before_wg[4]
     cdef double g, r
-    if throats.shape[0] > 4 or min(rows.shape[0], cols.shape[0], values.shape[0]) < \
-            5 * throats.shape[0] + 1:
+    cdef const int64_t *throats = _i64(throats_a, "throats")
+    cdef const int64_t *t_u = _i64(t_u_a, "t_u")
+    cdef const int64_t *t_w = _i64(t_w_a, "t_w")
+    cdef const double *radius = _f64(radius_a, "radius")
+    cdef const uint8_t *air = _u8(air_a, "air")
+    cdef int64_t *rows = _i64_out(rows_a, "rows")
+    cdef int64_t *cols = _i64_out(cols_a, "cols")
+    cdef double *values = _f64_out(values_a, "values")
+    cdef Py_ssize_t n_throats = _n(throats_a)
+    if n_throats > 4 or min(_n(rows_a), _n(cols_a), _n(values_a)) < 5 * n_throats + 1:
         raise ValueError("emptied_change takes <= 4 throats and room for 5 entries each + 1")
-    for j in range(throats.shape[0]):
+    for j in range(n_throats):
         t = throats[j]
         u, w = t_u[t], t_w[t]
         r = radius[t]
@@ -227,29 +268,43 @@ def emptied_change(Py_ssize_t pore, const int64_t[::1] throats, const int64_t[::
     return n + 1
 
 
-def add_changes(double[:, ::1] d, const int64_t[::1] position, const int64_t[::1] rows,
-                const int64_t[::1] cols, const double[::1] values):
+def add_changes(d_a, position_a, rows_a, cols_a, values_a):
     """D[position[row], position[col]] += value, entry by entry in order (np.add.at)."""
-    cdef Py_ssize_t k
-    for k in range(rows.shape[0]):
-        d[position[rows[k]], position[cols[k]]] += values[k]
+    cdef Py_ssize_t k, n_d = 0, ld = 0
+    cdef double *d = <double *>_matrix(d_a, cnp.NPY_FLOAT64, True, "d", &n_d, &ld)
+    cdef const int64_t *position = _i64(position_a, "position")
+    cdef const int64_t *rows = _i64(rows_a, "rows")
+    cdef const int64_t *cols = _i64(cols_a, "cols")
+    cdef const double *values = _f64(values_a, "values")
+    if _n(cols_a) < _n(rows_a) or _n(values_a) < _n(rows_a):
+        raise ValueError("add_changes: rows, cols and values of one length are needed")
+    for k in range(_n(rows_a)):
+        d[position[rows[k]] * ld + position[cols[k]]] += values[k]
 
 
-def psi_at(const int64_t[::1] nodes, const double[::1] psi0, const int64_t[::1] front_pos,
-           const double[::1] front_correction, const int64_t[::1] position,
-           const int64_t[::1] s_row, const double[::1] z, double liquid_diagonal,
-           double[::1] out):
+def psi_at(nodes_a, psi0_a, front_pos_a, front_correction_a, position_a, s_row_a, z_a,
+           double liquid_diagonal, out_a):
     """psi at ``nodes`` from the low-rank update, as IncrementalVapour.psi assembles it:
     psi0 minus the correction, which is ``front_correction`` at A0's fronts (``front_pos``:
     their place, -1 elsewhere; empty when no unknown of S was air in A0), z_j /
     liquid_diagonal at the unknowns of S that were liquid rows (``s_row`` -1), 0
     elsewhere."""
-    cdef Py_ssize_t k, node, p
+    cdef const int64_t *nodes = _i64(nodes_a, "nodes")
+    cdef const double *psi0 = _f64(psi0_a, "psi0")
+    cdef const int64_t *front_pos = _i64(front_pos_a, "front_pos")
+    cdef const double *front_correction = _f64(front_correction_a, "front_correction")
+    cdef const int64_t *position = _i64(position_a, "position")
+    cdef const int64_t *s_row = _i64(s_row_a, "s_row")
+    cdef const double *z = _f64(z_a, "z")
+    cdef double *out = _f64_out(out_a, "out")
+    cdef Py_ssize_t k, node, p, n_front = _n(front_correction_a)
     cdef double correction
-    for k in range(nodes.shape[0]):
+    if _n(out_a) < _n(nodes_a):
+        raise ValueError("psi_at: room for every node is needed")
+    for k in range(_n(nodes_a)):
         node = nodes[k]
         correction = 0.0
-        if front_pos[node] >= 0 and front_correction.shape[0] > 0:
+        if front_pos[node] >= 0 and n_front > 0:
             correction = front_correction[front_pos[node]]
         else:
             p = position[node]
@@ -258,143 +313,187 @@ def psi_at(const int64_t[::1] nodes, const double[::1] psi0, const int64_t[::1] 
         out[k] = psi0[node] - correction
 
 
-def cluster_rates(const double[::1] radius, const double[::1] psi, const int64_t[::1] owner,
-                  double scale, double a, double liquid_density, double[::1] out):
+def cluster_rates(radius_a, psi_a, owner_a, double scale, double a, double liquid_density,
+                  out_a):
     """Q_c (m^3/s) per cluster id into ``out`` (zeros on entry): each meniscus's rate
     max(g_m psi, 0) / rho_l with g_m = scale r r / a (:func:`netmodel.vapour.meniscus_rates`,
     ``scale`` = rho_v_sat D pi), summed per cluster in meniscus order (np.bincount)."""
+    cdef const double *radius = _f64(radius_a, "radius")
+    cdef const double *psi = _f64(psi_a, "psi")
+    cdef const int64_t *owner = _i64(owner_a, "owner")
+    cdef double *out = _f64_out(out_a, "out")
     cdef Py_ssize_t k
     cdef double rate
-    for k in range(radius.shape[0]):
+    if _n(psi_a) < _n(radius_a) or _n(owner_a) < _n(radius_a):
+        raise ValueError("cluster_rates: radius, psi and owner of one length are needed")
+    for k in range(_n(radius_a)):
         rate = scale * radius[k] * radius[k] / a * psi[k]
         if rate < 0.0:  # np.maximum(rate, 0.0), which keeps a nan
             rate = 0.0
         out[owner[k]] += rate / liquid_density
 
 
-def fill_update(const int64_t[::1] new, const uint8_t[::1] base_air,
-                const int64_t[::1] compact, list solutions, Py_ssize_t k,
-                int64_t[::1] s_row, double[:, ::1] g, double[:, ::1] wf,
-                const int64_t[::1] front_row, Py_ssize_t n_wf, double inverse_diagonal,
-                int64_t[::1] s_air):
+def fill_update(new_a, base_air_a, compact_a, list solutions, Py_ssize_t k, s_row_a, g_a,
+                wf_a, front_row_a, Py_ssize_t n_wf, double inverse_diagonal, s_air_a):
     """IncrementalVapour._touch's bookkeeping after its solves: unknowns ``new`` join S
     at positions k, k + 1, ...; for one that was air in A0 (the next of ``solutions``, its
     A0^-1 e_row over the factor's rows) its row in the factor, its column and row of G
     and its row of W at A0's fronts (the n_wf-th); for one that was a liquid row, -1 and
     the unit column inverse_diagonal. Returns (k, n_wf) after them."""
-    cdef Py_ssize_t j, i, node, row, next_solution = 0
+    cdef Py_ssize_t j, i, node, row, next_solution = 0, n_g = 0, ld_g = 0
+    cdef Py_ssize_t n_rows_wf = 0, ld_wf = 0
     cdef const double[:] x
     cdef double value
-    for j in range(new.shape[0]):
+    cdef const int64_t *new = _i64(new_a, "new")
+    cdef const uint8_t *base_air = _u8(base_air_a, "base_air")
+    cdef const int64_t *compact = _i64(compact_a, "compact")
+    cdef int64_t *s_row = _i64_out(s_row_a, "s_row")
+    cdef double *g = <double *>_matrix(g_a, cnp.NPY_FLOAT64, True, "g", &n_g, &ld_g)
+    cdef double *wf = <double *>_matrix(wf_a, cnp.NPY_FLOAT64, True, "wf", &n_rows_wf, &ld_wf)
+    cdef const int64_t *front_row = _i64(front_row_a, "front_row")
+    cdef int64_t *s_air = _i64_out(s_air_a, "s_air")
+    cdef Py_ssize_t n_new = _n(new_a), n_front = _n(front_row_a)
+    if (k + n_new > min(n_g, ld_g, _n(s_row_a)) or n_wf + n_new > min(n_rows_wf, _n(s_air_a))
+            or n_front > ld_wf):
+        raise ValueError("fill_update: G, W, s_row and s_air need room for the new unknowns")
+    for j in range(n_new):
         node = new[j]
         if base_air[node]:
             row = compact[node]
             s_row[k] = row
-            x = solutions[next_solution]
+            x = solutions[next_solution]  # a memoryview: one to three an event
             next_solution += 1
             for i in range(k + 1):
                 value = x[s_row[i]] if s_row[i] >= 0 else 0.0
-                g[i, k] = value
+                g[i * ld_g + k] = value
                 if i < k:
-                    g[k, i] = value
-            for i in range(front_row.shape[0]):
-                wf[n_wf, i] = x[front_row[i]]
+                    g[k * ld_g + i] = value
+            for i in range(n_front):
+                wf[n_wf * ld_wf + i] = x[front_row[i]]
             s_air[n_wf] = k
             n_wf += 1
         else:
             s_row[k] = -1
             for i in range(k):
-                g[i, k] = 0.0
-                g[k, i] = 0.0
-            g[k, k] = inverse_diagonal
+                g[i * ld_g + k] = 0.0
+                g[k * ld_g + i] = 0.0
+            g[k * ld_g + k] = inverse_diagonal
         k += 1
     return k, n_wf
 
 
-cdef inline double _stored_value(int32_t source, const double[::1] radius,
+cdef inline double _stored_value(int32_t source, const double *radius, Py_ssize_t n_throats,
                                  double prefactor_pi, double length,
-                                 const double[::1] bl_values) noexcept:
+                                 const double *bl_values, Py_ssize_t n_bl) noexcept:
     """A stored off-diagonal entry: -g of throat ``source`` (g = prefactor_pi r r /
     length), the BL constant it names past the throats, or 0."""
-    cdef Py_ssize_t n_throats = radius.shape[0]
     cdef double r
     if source < n_throats:
         r = radius[source]
         return -(prefactor_pi * (r * r) / length)
-    if source < n_throats + bl_values.shape[0]:
+    if source < n_throats + n_bl:
         return bl_values[source - n_throats]
     return 0.0
 
 
-cdef inline double _throat_diagonal(const int32_t[:, ::1] diag_throat,
-                                    const int32_t[:, ::1] diag_other, Py_ssize_t row,
-                                    const double[::1] radius, double prefactor_pi,
-                                    double length, const uint8_t[::1] air) noexcept:
+cdef inline double _throat_diagonal(const int32_t *diag_throat, const int32_t *diag_other,
+                                    Py_ssize_t row, const double *radius,
+                                    Py_ssize_t n_throats, double prefactor_pi, double length,
+                                    const uint8_t *air) noexcept:
     """The throat terms of a diagonal entry, summed slot by slot: g per throat to an air
     neighbour, 2 g per meniscus (row ``row`` of the tables; a slot past the last throat
     adds 0)."""
     cdef Py_ssize_t slot, t
     cdef double r, term, diagonal = 0.0
     for slot in range(4):
-        t = diag_throat[row, slot]
-        if t >= radius.shape[0]:
+        t = diag_throat[4 * row + slot]
+        if t >= n_throats:
             term = 0.0
         else:
             r = radius[t]
-            term = (prefactor_pi * (r * r) / length) * (1.0 if air[diag_other[row, slot]]
+            term = (prefactor_pi * (r * r) / length) * (1.0 if air[diag_other[4 * row + slot]]
                                                         else 2.0)
         diagonal = term if slot == 0 else diagonal + term
     return diagonal
 
 
-def kept_values(const double[::1] radius, double prefactor_pi, double length,
-                const double[::1] bl_values, const int32_t[::1] entry_source,
-                const int32_t[::1] stored_entries, const int32_t[:, ::1] diag_throat,
-                const int32_t[:, ::1] diag_other, const uint8_t[::1] air,
-                const double[::1] bl_diagonal, const int32_t[::1] column_first,
-                const int64_t[::1] order, double[::1] out):
+cdef inline const int32_t *_table(object table, Py_ssize_t rows, const char *name) except? NULL:
+    """The data of a diagonal table (``rows`` x 4 int32: a throat or a node per slot)."""
+    cdef Py_ssize_t n = 0, slots = 0
+    cdef const int32_t *data = <const int32_t *>_matrix(table, cnp.NPY_INT32, False, name,
+                                                          &n, &slots)
+    if slots != 4 or n < rows:
+        raise ValueError(f"{name.decode()}: a table of 4 slots a row for every node is needed")
+    return data
+
+
+def kept_values(radius_a, double prefactor_pi, double length, bl_values_a, entry_source_a,
+                stored_entries_a, diag_throat_a, diag_other_a, air_a, bl_diagonal_a,
+                column_first_a, order_a, out_a):
     """IncrementalVapour._kept_values (the kept factor's stored entries) into ``out``, as
     netmodel.kernels.kept_values computes them: an off-diagonal entry -g of its throat
     (g = prefactor_pi r r / length) or a BL constant, a diagonal g per throat to an air
     neighbour and 2 g per meniscus, summed slot by slot, then its BL diagonal."""
-    cdef Py_ssize_t k, u
-    for k in range(stored_entries.shape[0]):
-        out[k] = _stored_value(entry_source[stored_entries[k]], radius, prefactor_pi, length,
-                               bl_values)
-    for k in range(order.shape[0]):
+    cdef const double *radius = _f64(radius_a, "radius")
+    cdef const double *bl_values = _f64(bl_values_a, "bl_values")
+    cdef const int32_t *entry_source = _i32(entry_source_a, "entry_source")
+    cdef const int32_t *stored_entries = _i32(stored_entries_a, "stored_entries")
+    cdef const uint8_t *air = _u8(air_a, "air")
+    cdef const int32_t *diag_throat = _table(diag_throat_a, _n(air_a), "diag_throat")
+    cdef const int32_t *diag_other = _table(diag_other_a, _n(air_a), "diag_other")
+    cdef const double *bl_diagonal = _f64(bl_diagonal_a, "bl_diagonal")
+    cdef const int32_t *column_first = _i32(column_first_a, "column_first")
+    cdef const int64_t *order = _i64(order_a, "order")
+    cdef double *out = _f64_out(out_a, "out")
+    cdef Py_ssize_t k, u, n_throats = _n(radius_a), n_bl = _n(bl_values_a)
+    for k in range(_n(stored_entries_a)):
+        out[k] = _stored_value(entry_source[stored_entries[k]], radius, n_throats,
+                               prefactor_pi, length, bl_values, n_bl)
+    for k in range(_n(order_a)):
         u = order[k]
-        out[column_first[k]] = _throat_diagonal(diag_throat, diag_other, u, radius,
+        out[column_first[k]] = _throat_diagonal(diag_throat, diag_other, u, radius, n_throats,
                                                 prefactor_pi, length, air) + bl_diagonal[u]
 
 
-def kept_arrays(const double[::1] radius, double prefactor_pi, double length,
-                const double[::1] bl_values, const int32_t[::1] sources,
-                const int32_t[::1] rows, Py_ssize_t first, Py_ssize_t start,
-                const int32_t[::1] column_start, const int32_t[:, ::1] diag_throat,
-                const int32_t[:, ::1] diag_other, const uint8_t[::1] air,
-                const double[::1] bl_diagonal, const int64_t[::1] order,
-                double[::1] data, int32_t[::1] indices, int32_t[::1] indptr):
+def kept_arrays(radius_a, double prefactor_pi, double length, bl_values_a, sources_a, rows_a,
+                Py_ssize_t first, Py_ssize_t start, column_start_a, diag_throat_a,
+                diag_other_a, air_a, bl_diagonal_a, order_a, data_a, indices_a, indptr_a):
     """The kept factor's CSC arrays in one pass (IncrementalVapour._kept_matrix): the
     values of kept_values above, from tables already in the kept order (``sources``: the
     entry_source of each stored entry; ``diag_throat``, ``diag_other``: the rows of each
     column's unknown; see _KeptOrder.tables), the row indices ``rows`` - ``first`` and
     the column pointers ``column_start[first:]`` - ``start`` (_KeptOrder.csc's arrays).
     The same operations in the same order as kept_values, so the same numbers."""
-    cdef Py_ssize_t k, n_air = order.shape[0]
-    for k in range(sources.shape[0]):
-        data[k] = _stored_value(sources[k], radius, prefactor_pi, length, bl_values)
+    cdef const double *radius = _f64(radius_a, "radius")
+    cdef const double *bl_values = _f64(bl_values_a, "bl_values")
+    cdef const int32_t *sources = _i32(sources_a, "sources")
+    cdef const int32_t *rows = _i32(rows_a, "rows")
+    cdef const int32_t *column_start = _i32(column_start_a, "column_start")
+    cdef const uint8_t *air = _u8(air_a, "air")
+    cdef const double *bl_diagonal = _f64(bl_diagonal_a, "bl_diagonal")
+    cdef const int64_t *order = _i64(order_a, "order")
+    cdef double *data = _f64_out(data_a, "data")
+    cdef int32_t *indices = _i32_out(indices_a, "indices")
+    cdef int32_t *indptr = _i32_out(indptr_a, "indptr")
+    cdef Py_ssize_t k, n_air = _n(order_a), n_throats = _n(radius_a), n_bl = _n(bl_values_a)
+    cdef const int32_t *diag_throat = _table(diag_throat_a, n_air, "diag_throat")
+    cdef const int32_t *diag_other = _table(diag_other_a, n_air, "diag_other")
+    if (_n(data_a) < _n(sources_a) or _n(indices_a) < _n(sources_a) or _n(indptr_a) < n_air + 1
+            or _n(rows_a) < _n(sources_a)):
+        raise ValueError("kept_arrays: room for every stored entry and column is needed")
+    for k in range(_n(sources_a)):
+        data[k] = _stored_value(sources[k], radius, n_throats, prefactor_pi, length, bl_values,
+                                n_bl)
         indices[k] = <int32_t>(rows[k] - first)
     for k in range(n_air + 1):
         indptr[k] = <int32_t>(column_start[first + k] - start)
     for k in range(n_air):
-        data[indptr[k]] = _throat_diagonal(diag_throat, diag_other, k, radius, prefactor_pi,
-                                           length, air) + bl_diagonal[order[k]]
+        data[indptr[k]] = _throat_diagonal(diag_throat, diag_other, k, radius, n_throats,
+                                           prefactor_pi, length, air) + bl_diagonal[order[k]]
 
 
-def put_in_front(const int64_t[::1] nodes, const int64_t[::1] lattice_indptr,
-                 const int64_t[::1] entry_col, int64_t[::1] rank, int32_t[::1] rows,
-                 int32_t[::1] entry, int32_t[::1] column_start, Py_ssize_t first,
-                 Py_ssize_t start):
+def put_in_front(nodes_a, lattice_indptr_a, entry_col_a, rank_a, rows_a, entry_a,
+                 column_start_a, Py_ssize_t first, Py_ssize_t start):
     """_KeptOrder._put_in_front for each of ``nodes`` in turn: the node gets the next
     lower rank, and its column of the lower triangle (its lattice entries to unknowns of
     this rank or later, by rank) is written in front of the stored ones. Returns
@@ -403,7 +502,14 @@ def put_in_front(const int64_t[::1] nodes, const int64_t[::1] lattice_indptr,
     cdef int64_t r
     cdef int64_t col_rank[8]
     cdef int64_t col_entry[8]
-    for j in range(nodes.shape[0]):
+    cdef const int64_t *nodes = _i64(nodes_a, "nodes")
+    cdef const int64_t *lattice_indptr = _i64(lattice_indptr_a, "lattice_indptr")
+    cdef const int64_t *entry_col = _i64(entry_col_a, "entry_col")
+    cdef int64_t *rank = _i64_out(rank_a, "rank")
+    cdef int32_t *rows = _i32_out(rows_a, "rows")
+    cdef int32_t *entry = _i32_out(entry_a, "entry")
+    cdef int32_t *column_start = _i32_out(column_start_a, "column_start")
+    for j in range(_n(nodes_a)):
         node = nodes[j]
         first -= 1
         rank[node] = first
@@ -427,17 +533,22 @@ def put_in_front(const int64_t[::1] nodes, const int64_t[::1] lattice_indptr,
     return first, start
 
 
-def tolerance_radii(const double[::1] actual, const double[::1] base,
-                    const double[::1] current, double tolerance, double[::1] effective,
-                    int64_t[::1] changed):
+def tolerance_radii(actual_a, base_a, current_a, double tolerance, effective_a, changed_a):
     """IncrementalVapour.set_radii's radii under a radius tolerance: ``effective`` = the
     ``actual`` radius where it moved from ``base`` by more than ``tolerance`` of it
     (|actual - base| > tolerance base), ``base`` elsewhere; ``changed`` gets the throats
     whose effective radius differs from ``current``, in increasing order. Returns their
     number."""
-    cdef Py_ssize_t t, n = 0
+    cdef const double *actual = _f64(actual_a, "actual")
+    cdef const double *base = _f64(base_a, "base")
+    cdef const double *current = _f64(current_a, "current")
+    cdef double *effective = _f64_out(effective_a, "effective")
+    cdef int64_t *changed = _i64_out(changed_a, "changed")
+    cdef Py_ssize_t t, n = 0, n_throats = _n(actual_a)
     cdef double value, difference
-    for t in range(actual.shape[0]):
+    if min(_n(base_a), _n(current_a), _n(effective_a), _n(changed_a)) < n_throats:
+        raise ValueError("tolerance_radii: arrays of one length are needed")
+    for t in range(n_throats):
         difference = actual[t] - base[t]
         if difference < 0.0:
             difference = -difference
@@ -449,18 +560,18 @@ def tolerance_radii(const double[::1] actual, const double[::1] base,
     return n
 
 
-cdef Py_ssize_t _throat_entries(const int64_t[::1] throats, const int64_t[::1] t_u,
-                                const int64_t[::1] t_w, const double[::1] radius,
-                                const uint8_t[::1] air, double scale, double two_a,
-                                double sign, int64_t[::1] rows, int64_t[::1] cols,
-                                double[::1] values, Py_ssize_t n):
+cdef Py_ssize_t _throat_entries(const int64_t *throats, Py_ssize_t n_throats,
+                                const int64_t *t_u, const int64_t *t_w, const double *radius,
+                                const uint8_t *air, double scale, double two_a,
+                                double sign, int64_t *rows, int64_t *cols,
+                                double *values, Py_ssize_t n) noexcept:
     """_contributions(throats, air, radius) times ``sign``, written from place ``n``:
     the air-air links' (u, u, g), then (w, w, g), (u, w, -g), (w, u, -g) blocks, then the
     menisci's (u, u, 2 g) with the air on the u side and (w, w, 2 g) on the w side."""
     cdef Py_ssize_t j, t, u, w, kind
     cdef double g
     for kind in range(6):
-        for j in range(throats.shape[0]):
+        for j in range(n_throats):
             t = throats[j]
             u, w = t_u[t], t_w[t]
             if kind < 4:
@@ -488,32 +599,46 @@ cdef Py_ssize_t _throat_entries(const int64_t[::1] throats, const int64_t[::1] t
     return n
 
 
-def radius_change(const int64_t[::1] throats, const int64_t[::1] t_u, const int64_t[::1] t_w,
-                  const double[::1] radius, const double[::1] radius_before,
-                  const uint8_t[::1] air, double scale, double two_a, int64_t[::1] rows,
-                  int64_t[::1] cols, double[::1] values):
+def radius_change(throats_a, t_u_a, t_w_a, radius_a, radius_before_a, air_a, double scale,
+                  double two_a, rows_a, cols_a, values_a):
     """IncrementalVapour._record_change's entries (the change of A on ``throats`` from
     ``radius_before`` to ``radius``, m, with occupancy ``air``): _contributions with the
     new radii, then with the old ones negated, in its order (each conductance g = scale
     r^2 / two_a as _link_conductance computes it), into ``rows``, ``cols``, ``values``
     (room for 8 entries a throat). Returns the number of entries."""
-    cdef Py_ssize_t n
-    if min(rows.shape[0], cols.shape[0], values.shape[0]) < 8 * throats.shape[0]:
+    cdef const int64_t *throats = _i64(throats_a, "throats")
+    cdef const int64_t *t_u = _i64(t_u_a, "t_u")
+    cdef const int64_t *t_w = _i64(t_w_a, "t_w")
+    cdef const double *radius = _f64(radius_a, "radius")
+    cdef const double *radius_before = _f64(radius_before_a, "radius_before")
+    cdef const uint8_t *air = _u8(air_a, "air")
+    cdef int64_t *rows = _i64_out(rows_a, "rows")
+    cdef int64_t *cols = _i64_out(cols_a, "cols")
+    cdef double *values = _f64_out(values_a, "values")
+    cdef Py_ssize_t n, n_throats = _n(throats_a)
+    if min(_n(rows_a), _n(cols_a), _n(values_a)) < 8 * n_throats:
         raise ValueError("radius_change needs room for 8 entries a throat")
-    n = _throat_entries(throats, t_u, t_w, radius, air, scale, two_a, 1.0, rows, cols,
-                        values, 0)
-    return _throat_entries(throats, t_u, t_w, radius_before, air, scale, two_a, -1.0, rows,
-                           cols, values, n)
+    n = _throat_entries(throats, n_throats, t_u, t_w, radius, air, scale, two_a, 1.0, rows,
+                        cols, values, 0)
+    return _throat_entries(throats, n_throats, t_u, t_w, radius_before, air, scale, two_a,
+                           -1.0, rows, cols, values, n)
 
 
-def air_ends(const int64_t[::1] throats, const int64_t[::1] t_u, const int64_t[::1] t_w,
-             const uint8_t[::1] air, uint8_t[::1] mark, int64_t[::1] out):
+def air_ends(throats_a, t_u_a, t_w_a, air_a, mark_a, out_a):
     """The ends of ``throats`` that are air, each once, into ``out`` (room for two a
     throat) in increasing order (np.unique of them); ``mark`` (one per node, all 0) is
     used and left all 0. Returns their number."""
+    cdef const int64_t *throats = _i64(throats_a, "throats")
+    cdef const int64_t *t_u = _i64(t_u_a, "t_u")
+    cdef const int64_t *t_w = _i64(t_w_a, "t_w")
+    cdef const uint8_t *air = _u8(air_a, "air")
+    cdef uint8_t *mark = _u8_out(mark_a, "mark")
+    cdef int64_t *out = _i64_out(out_a, "out")
     cdef Py_ssize_t j, i, node, n = 0, end
     cdef int64_t key
-    for j in range(throats.shape[0]):
+    if _n(out_a) < 2 * _n(throats_a):
+        raise ValueError("air_ends needs room for two ends a throat")
+    for j in range(_n(throats_a)):
         for end in range(2):
             node = t_u[throats[j]] if end == 0 else t_w[throats[j]]
             if air[node] and not mark[node]:
@@ -532,19 +657,25 @@ def air_ends(const int64_t[::1] throats, const int64_t[::1] t_u, const int64_t[:
     return n
 
 
-def front_nodes(const int64_t[::1] t_u, const int64_t[::1] t_w, const uint8_t[::1] air,
-                uint8_t[::1] mark, int64_t[::1] out):
+def front_nodes(t_u_a, t_w_a, air_a, mark_a, out_a):
     """IncrementalVapour._front_rows' fronts: the air end of every throat whose other end
     is liquid, each once, in increasing order (np.unique of them), into ``out`` (room for
     one a node); ``mark`` (one per node, all 0) is used and left all 0. Returns their
     number."""
+    cdef const int64_t *t_u = _i64(t_u_a, "t_u")
+    cdef const int64_t *t_w = _i64(t_w_a, "t_w")
+    cdef const uint8_t *air = _u8(air_a, "air")
+    cdef uint8_t *mark = _u8_out(mark_a, "mark")
+    cdef int64_t *out = _i64_out(out_a, "out")
     cdef Py_ssize_t j, node, n = 0
-    for j in range(t_u.shape[0]):
+    if _n(t_w_a) < _n(t_u_a) or _n(out_a) < _n(mark_a):
+        raise ValueError("front_nodes: both ends of every throat and room for every node")
+    for j in range(_n(t_u_a)):
         if air[t_u[j]] and not air[t_w[j]]:
             mark[t_u[j]] = 1
         elif air[t_w[j]] and not air[t_u[j]]:
             mark[t_w[j]] = 1
-    for node in range(mark.shape[0]):
+    for node in range(_n(mark_a)):
         if mark[node]:
             mark[node] = 0
             out[n] = node
@@ -552,15 +683,21 @@ def front_nodes(const int64_t[::1] t_u, const int64_t[::1] t_w, const uint8_t[::
     return n
 
 
-def join_update(const int64_t[::1] nodes, int64_t[::1] position, Py_ssize_t k,
-                const uint8_t[::1] base_air, const int64_t[::1] compact, int64_t[::1] new,
-                int64_t[::1] rows):
+def join_update(nodes_a, position_a, Py_ssize_t k, base_air_a, compact_a, new_a, rows_a):
     """IncrementalVapour._touch's selection: each of ``nodes`` not in S (position < 0; a
     node named twice joins once) joins it at position k, k + 1, ..., in order, into
     ``new``; of those, the ones air in the kept factor give their row of it (``compact``)
     into ``rows``. Returns (the number joining, the number of rows)."""
+    cdef const int64_t *nodes = _i64(nodes_a, "nodes")
+    cdef int64_t *position = _i64_out(position_a, "position")
+    cdef const uint8_t *base_air = _u8(base_air_a, "base_air")
+    cdef const int64_t *compact = _i64(compact_a, "compact")
+    cdef int64_t *new = _i64_out(new_a, "new")
+    cdef int64_t *rows = _i64_out(rows_a, "rows")
     cdef Py_ssize_t j, node, n_new = 0, n_rows = 0
-    for j in range(nodes.shape[0]):
+    if _n(new_a) < _n(nodes_a) or _n(rows_a) < _n(nodes_a):
+        raise ValueError("join_update needs room for every node")
+    for j in range(_n(nodes_a)):
         node = nodes[j]
         if position[node] < 0:
             position[node] = k + n_new

@@ -63,7 +63,7 @@ def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_en
     unknown)."""
     out = np.empty(stored_entries.size)
     _EVENTS.kept_values(radius, prefactor_pi, length, bl_values, entry_source,
-                        stored_entries, diag_throat, diag_other, air.view(np.uint8),
+                        stored_entries, diag_throat, diag_other, air,
                         bl_diagonal, column_first, order, out)
     return out
 
@@ -96,7 +96,7 @@ class ChainKernels:
         (``radius4`` = radius**4 per meniscus, m^4)."""
         out = np.empty(n_pores.size)
         _EVENTS.critical_deficits(owner, radius, np.arange(owner.size), radius4, n_pores,
-                                 alive.view(np.uint8), pore_volume, np.pi / 6.0, out)
+                                 alive, pore_volume, np.pi / 6.0, out)
         return out
 
     kept_values = staticmethod(kept_values)

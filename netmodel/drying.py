@@ -498,7 +498,7 @@ class DryingModel:
         if fast is not None:  # the same numbers, one compiled pass
             out = np.empty(s.n_ids)
             fast.critical_deficits(owner, m.radius, m.throat, self._radius4, s.n_pores,
-                                   s.alive.view(np.uint8), self.network.pore_volume,
+                                   s.alive, self.network.pore_volume,
                                    np.pi / 6.0, out)
             return out
         return critical_deficits(owner, m.radius, s.n_pores, s.alive, self.network.pore_volume,
@@ -564,7 +564,7 @@ class DryingModel:
         vstar = self.invasion_thresholds(m, owner)
         fast = compiled.events
         if fast is not None:  # the same rules in one compiled pass each
-            burst, c_next, dt = fast.next_event(s.alive.view(np.uint8), s.deficit, vstar, q,
+            burst, c_next, dt = fast.next_event(s.alive, s.deficit, vstar, q,
                                                 _CRITICAL_FACTOR)
         else:
             critical = critical_clusters(s.alive, s.deficit, vstar)
@@ -586,7 +586,7 @@ class DryingModel:
             for obs in self.observers:
                 obs.on_advance(self, sat_before, t_before_nd)
         if fast is not None:  # one critical cluster (the common case), else -1
-            c, pore = fast.invasion_pore(s.alive.view(np.uint8), s.deficit, vstar,
+            c, pore = fast.invasion_pore(s.alive, s.deficit, vstar,
                                          _CRITICAL_FACTOR, c_next, owner, m.radius, m.key,
                                          m.liquid_pore)
             if c >= 0:

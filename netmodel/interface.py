@@ -72,7 +72,7 @@ class Interface:
         if fast is not None:  # the same updates in the same order, compiled
             if self.count + 4 > len(self.throat):
                 self._grow()
-            self.count = fast.interface_empty(pore, liquid_flat.view(np.uint8),
+            self.count = fast.interface_empty(pore, liquid_flat,
                                               topo.pore_throat, topo.pore_other, self.slot,
                                               self.throat, self.liquid_pore, self.air_pore,
                                               self.bl_column, self.count, BL, WALL)

@@ -898,7 +898,7 @@ class IncrementalVapour:
         compiled.events.kept_arrays(
             radius, self.prefactor * np.pi, 2.0 * self.network.a, self._bl[2], sources,
             kept.rows[kept.start:], kept.first, kept.start, kept.column_start, diag_throat,
-            diag_other, air.view(np.uint8), self._bl_diagonal, kept.order, data, indices,
+            diag_other, air, self._bl_diagonal, kept.order, data, indices,
             indptr)
         return data, indices, indptr
 
@@ -1041,7 +1041,7 @@ class IncrementalVapour:
             nodes = np.asarray(nodes, dtype=np.int64)
             new, rows = np.empty(nodes.size, dtype=np.int64), np.empty(nodes.size, dtype=np.int64)
             n_new, n_rows = fast.join_update(nodes, self.position, len(self.update_nodes),
-                                             self.base_air.view(np.uint8), self.compact, new,
+                                             self.base_air, self.compact, new,
                                              rows)
             new, rows = new[:n_new].tolist(), rows[:n_rows]
         else:
@@ -1087,7 +1087,7 @@ class IncrementalVapour:
             k = len(self.update_nodes)
             self.update_nodes.extend(new)
             self._used, self._n_air = fast.fill_update(
-                np.array(new, dtype=np.int64), self.base_air.view(np.uint8), self.compact,
+                np.array(new, dtype=np.int64), self.base_air, self.compact,
                 solutions, k, self._s_row, g, wf, front_row, self._n_air,
                 1.0 / self.liquid_diagonal, self._s_air)
             return
@@ -1129,7 +1129,7 @@ class IncrementalVapour:
         fast = compiled.events
         if fast is not None:  # the same nodes, compiled
             front = np.empty(self.n, dtype=np.int64)
-            front = front[:fast.front_nodes(u, w, air.view(np.uint8), self._mark, front)]
+            front = front[:fast.front_nodes(u, w, air, self._mark, front)]
         else:
             front = np.unique(np.concatenate([u[air[u] & ~air[w]], w[~air[u] & air[w]]]))
         self._front = front
@@ -1172,7 +1172,7 @@ class IncrementalVapour:
         if fast is not None:  # the same neighbours in the same order, compiled
             buf = self._others
             others = buf[:fast.air_neighbours(pore, throats, self.t_u, self.t_w,
-                                              self.air.view(np.uint8), buf)].tolist()
+                                              self.air, buf)].tolist()
         else:
             others = np.where(self.t_u[throats] == pore, self.t_w[throats], self.t_u[throats])
             others = others[self.air[others]].tolist()
@@ -1200,7 +1200,7 @@ class IncrementalVapour:
             cols = np.empty(EMPTIED_ENTRIES, dtype=np.int64)
             values = np.empty(EMPTIED_ENTRIES)
             n = fast.emptied_change(pore, throats, self.t_u, self.t_w, self.radius,
-                                    self.air.view(np.uint8), self.prefactor * np.pi,
+                                    self.air, self.prefactor * np.pi,
                                     2.0 * self.network.a, self.liquid_diagonal, rows, cols,
                                     values)
             return rows[:n], cols[:n], values[:n]
@@ -1248,7 +1248,7 @@ class IncrementalVapour:
             rows, cols = np.empty(size, dtype=np.int64), np.empty(size, dtype=np.int64)
             values = np.empty(size)
             n = fast.radius_change(throats, self.t_u, self.t_w, self.radius, radius_before,
-                                   self.air.view(np.uint8), self.prefactor * np.pi,
+                                   self.air, self.prefactor * np.pi,
                                    2.0 * self.network.a, rows, cols, values)
             self._changes.append((rows[:n], cols[:n], values[:n]))
             return
@@ -1292,7 +1292,7 @@ class IncrementalVapour:
         air = self.air
         if fast is not None:
             ends = np.empty(2 * changed.size, dtype=np.int64)
-            ends = ends[:fast.air_ends(changed, self.t_u, self.t_w, air.view(np.uint8),
+            ends = ends[:fast.air_ends(changed, self.t_u, self.t_w, air,
                                        self._mark, ends)]
         else:
             ends = np.concatenate([self.t_u[changed], self.t_w[changed]])

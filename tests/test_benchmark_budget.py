@@ -360,3 +360,34 @@ def test_kept_factor_benchmark_runs_every_route_and_checks_they_agree():
                               "whole": {False}}
     assert compiled.cholmod is module and vapour.WORK_AHEAD == work_ahead
     assert vapour.REACH_SOLVES == reach
+
+
+TREES = Path(__file__).resolve().parents[1] / "benchmarks" / "trees.py"
+
+
+def test_trees_runs_two_trees_event_by_event_and_refuses_runs_that_differ(tmp_path):
+    """benchmarks/trees.py: the repository against itself gives the same results and a
+    ratio per round; against a copy whose kept vapour factor is renewed every 7 events
+    instead of 32 (the same run up to rounding, so not bit for bit) it stops, exit 1."""
+    import shutil
+
+    root = TREES.parents[1]
+    args = [sys.executable, str(TREES), str(root), "--tree", str(root), "--n", "10",
+            "--rounds", "2", "--model", "rigid"]
+    done = subprocess.run(args, capture_output=True, text=True, check=True)
+    lines = done.stdout.splitlines()
+    assert [line.split(":")[0] for line in lines[1:3]] == ["round 1 (tree first)",
+                                                          "round 2 (baseline first)"]
+    assert all(line.endswith("results the same") for line in lines[1:3])
+    assert lines[3].startswith("tree / baseline: median ")
+    copy = tmp_path / "copy"
+    shutil.copytree(root / "netmodel", copy / "netmodel",
+                    ignore=shutil.ignore_patterns("__pycache__", "*.c"))
+    vapour = copy / "netmodel" / "vapour.py"
+    text = vapour.read_text()
+    assert "\nREFACTOR_EVERY = 32\n" in text
+    vapour.write_text(text.replace("\nREFACTOR_EVERY = 32\n", "\nREFACTOR_EVERY = 7\n"))
+    args[2] = str(copy)
+    done = subprocess.run(args, capture_output=True, text=True)
+    assert done.returncode == 1 and "results DIFFER" in done.stdout
+    assert "the two trees' runs differ" in done.stderr

@@ -234,3 +234,34 @@ def test_fronts_and_the_updates_selection_equal_the_numpy_rules():
     assert rows[:n_rows].tolist() == [int(compact[node]) for node in joined if air[node]]
     assert 0 < n_rows < n_new
     np.testing.assert_array_equal(position, expected_position)
+
+
+def test_the_kernels_check_their_arrays_as_a_typed_memoryview_did():
+    """netmodel._events takes its arrays by their data pointers (_arrays.pxi): an argument
+    of another element type, not C-contiguous, of other dimensions, not an array, or an
+    output that is read-only is refused with a ValueError naming it, before anything is
+    written; a boolean array passes where uint8 is asked, and gives uint8's answer."""
+    alive = np.array([True, False, True])
+    deficit, threshold, q = np.array([1.0, 0.0, 2.0]), np.array([4.0, 1.0, 3.0]), np.ones(3)
+    expected = fast.next_event(alive.view(np.uint8), deficit, threshold, q, FACTOR)
+    assert fast.next_event(alive, deficit, threshold, q, FACTOR) == expected == (False, 2, 1.0)
+    bad = {"deficit": [deficit.astype(np.float32), np.ones(6)[::2], deficit.reshape(3, 1),
+                       [1.0, 0.0, 2.0]],
+           "alive": [alive.astype(np.int64), alive.astype(np.int8)]}
+    for name, values in bad.items():
+        for value in values:
+            args = {"alive": alive, "deficit": deficit}
+            args[name] = value
+            with pytest.raises(ValueError, match=rf"^{name}: "):
+                fast.next_event(args["alive"], args["deficit"], threshold, q, FACTOR)
+    out = np.zeros(3)
+    out.flags.writeable = False
+    owner = np.array([0, 0, 2])
+    with pytest.raises(ValueError, match=r"^out: a writable array"):
+        fast.cluster_rates(np.ones(3), np.ones(3), owner, 1.0, 1.0, 1.0, out)
+    assert not out.any()
+    with pytest.raises(ValueError, match=r"^d: a C-contiguous 2-D"):  # a matrix's order
+        fast.add_changes(np.zeros((3, 3)).T[:, :2], np.arange(3), owner, owner, np.ones(3))
+    d = np.zeros((3, 3))
+    fast.add_changes(d, np.array([2, 1, 0]), owner, np.array([1, 1, 2]), np.array([1.0, 2.0, 4.0]))
+    assert d.tolist() == [[4.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 3.0, 0.0]]
