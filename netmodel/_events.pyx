@@ -707,3 +707,63 @@ def join_update(nodes_a, position_a, Py_ssize_t k, base_air_a, compact_a, new_a,
                 rows[n_rows] = compact[node]
                 n_rows += 1
     return n_new, n_rows
+
+
+def menisci_arrays(Py_ssize_t count, throat_a, liquid_pore_a, air_pore_a, bl_column_a,
+                   radius_a, key_a, cluster_a):
+    """Interface.menisci and DryingModel.pattern's arrays in one pass: new arrays of the
+    first ``count`` entries of the interface's ``liquid_pore``, ``air_pore``,
+    ``bl_column`` and ``throat``, the radii ``radius[throat]`` (m) and tie-break keys
+    ``key[throat]`` of those throats, and each meniscus's owner ``cluster[liquid_pore]``
+    (``cluster``: the cluster id per pore, flat); returns the seven, in that order. An
+    index out of its array raises IndexError, as NumPy's indexing does."""
+    cdef const int64_t *throat = _i64(throat_a, "throat")
+    cdef const int64_t *liquid_pore = _i64(liquid_pore_a, "liquid_pore")
+    cdef const int64_t *air_pore = _i64(air_pore_a, "air_pore")
+    cdef const int64_t *bl_column = _i64(bl_column_a, "bl_column")
+    cdef const double *radius = _f64(radius_a, "radius")
+    cdef const int64_t *key = _i64(key_a, "key")
+    cdef const int64_t *cluster = _i64(cluster_a, "cluster")
+    cdef Py_ssize_t k, t, p, n_throats = min(_n(radius_a), _n(key_a)), n_pores = _n(cluster_a)
+    if count < 0 or count > min(_n(throat_a), _n(liquid_pore_a), _n(air_pore_a),
+                                _n(bl_column_a)):
+        raise ValueError("menisci_arrays: count past the interface arrays")
+    cdef cnp.npy_intp size = count
+    lp_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_INT64, 0)
+    ap_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_INT64, 0)
+    bl_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_INT64, 0)
+    r_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_FLOAT64, 0)
+    key_out_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_INT64, 0)
+    t_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_INT64, 0)
+    owner_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_INT64, 0)
+    cdef int64_t *lp = <int64_t *>cnp.PyArray_DATA(lp_a)
+    cdef int64_t *ap = <int64_t *>cnp.PyArray_DATA(ap_a)
+    cdef int64_t *bl = <int64_t *>cnp.PyArray_DATA(bl_a)
+    cdef double *r = <double *>cnp.PyArray_DATA(r_a)
+    cdef int64_t *key_out = <int64_t *>cnp.PyArray_DATA(key_out_a)
+    cdef int64_t *t_out = <int64_t *>cnp.PyArray_DATA(t_a)
+    cdef int64_t *owner = <int64_t *>cnp.PyArray_DATA(owner_a)
+    for k in range(count):
+        t = throat[k]
+        p = liquid_pore[k]
+        if not (0 <= t < n_throats and 0 <= p < n_pores):
+            raise IndexError(f"menisci_arrays: meniscus {k} names throat {t}, pore {p}")
+        lp[k], ap[k], bl[k], t_out[k] = p, air_pore[k], bl_column[k], t
+        r[k] = radius[t]
+        key_out[k] = key[t]
+        owner[k] = cluster[p]
+    return lp_a, ap_a, bl_a, r_a, key_out_a, t_a, owner_a
+
+
+def count_joins(nodes_a, position_a, base_air_a):
+    """IncrementalVapour._joins: how many of ``nodes`` are not in S (position < 0) and
+    were air in the kept factor."""
+    cdef const int64_t *nodes = _i64(nodes_a, "nodes")
+    cdef const int64_t *position = _i64(position_a, "position")
+    cdef const uint8_t *base_air = _u8(base_air_a, "base_air")
+    cdef Py_ssize_t j, n = 0, n_nodes = min(_n(position_a), _n(base_air_a))
+    for j in range(_n(nodes_a)):
+        if not 0 <= nodes[j] < n_nodes:
+            raise IndexError(f"count_joins: node {nodes[j]} out of range")
+        n += position[nodes[j]] < 0 and base_air[nodes[j]]
+    return n

@@ -396,6 +396,8 @@ class DryingModel:
         self.state = RunState.saturated(net.ny, net.nx, r_v, r_h)
         #: the current saturation while the loop's advance runs (its last record's), else None
         self._saturation_now: float | None = None
+        #: during advance from the loop: q[alive].sum() of its rates (m^3/s), else None
+        self._live_rate = None
         self.topology = Topology(net)
         self.key_v, self.key_h = self.topology.key_v, self.topology.key_h  # tie-break keys
         self.sync()
@@ -464,8 +466,7 @@ class DryingModel:
     def pattern(self) -> Pattern:
         """Interface throats of the current occupancy and radii, with their owners
         (from the interface kept up to date by :meth:`invade`)."""
-        m = self.interface.menisci(self._radius)
-        return Pattern(m, self.state.cluster.ravel()[m.liquid_pore])
+        return Pattern(*self.interface.owned_menisci(self._radius, self.state.cluster.ravel()))
 
     def _with_radii(self, pattern: Pattern) -> Pattern:
         """``pattern`` (from :meth:`pattern`) with its menisci's radii taken anew from the
@@ -527,9 +528,11 @@ class DryingModel:
         liquid = np.sum(s.n_pores[s.alive] * self.network.pore_volume - s.deficit[s.alive])
         return float(liquid / self.total_volume)
 
-    def rate_nd(self, q: np.ndarray) -> float:
-        """e~ = (sum Q_c / open area) / e0 (-)."""
-        return float(q[self.state.alive].sum() / self.open_area / self.e0)
+    def rate_nd(self, q: np.ndarray, live_rate: float | None = None) -> float:
+        """e~ = (sum Q_c / open area) / e0 (-); ``live_rate``: sum Q_c over the live
+        clusters (m^3/s, ``q[alive].sum()``) where the caller has it."""
+        total = q[self.state.alive].sum() if live_rate is None else live_rate
+        return float(total / self.open_area / self.e0)
 
     # ------------------------------------------------------------ (i) rates
     def rates(self, m: Menisci, owner: np.ndarray) -> np.ndarray:
@@ -581,7 +584,8 @@ class DryingModel:
                 else self._saturation_now
             t_before_nd = s.time / self.t0
             s.deficit = np.where(s.alive, s.deficit + q * dt, s.deficit)
-            s.evaporated += float(q[s.alive].sum()) * dt
+            live = q[s.alive].sum() if self._live_rate is None else self._live_rate
+            s.evaporated += float(live) * dt
             s.time += dt
             for obs in self.observers:
                 obs.on_advance(self, sat_before, t_before_nd)
@@ -824,10 +828,11 @@ class DryingModel:
         return Snapshot(kind, saturation, time_nd, s.liquid.copy(), self.pressures(),
                         s.cluster.copy(), front_depth(s.liquid), extra)
 
-    def _commit(self, q: np.ndarray) -> EventRecord:
-        """Complete the pending record with the rates of the pattern it left; notify."""
+    def _commit(self, q: np.ndarray, live_rate: float | None = None) -> EventRecord:
+        """Complete the pending record with the rates of the pattern it left; notify.
+        ``live_rate``: as for :meth:`rate_nd`."""
         s = self.state
-        record = s.pending._replace(rate_nd=self.rate_nd(q))
+        record = s.pending._replace(rate_nd=self.rate_nd(q, live_rate))
         s.rows.append(record)
         s.pending = None
         net = self.network
@@ -951,7 +956,8 @@ class DryingModel:
             pattern = following if following is not None else self.pattern()
             following = None
             q = self.rates(*pattern)                                # (i)
-            record = s.rows[-1] if resumed else self._commit(q)
+            live = q[s.alive].sum()  # for the record and the time step: one sum
+            record = s.rows[-1] if resumed else self._commit(q, live)
             resumed = False
             reason = self._stop_reason(record)
             if reason is not None:
@@ -959,11 +965,11 @@ class DryingModel:
                 break
             if self.quasi_static is not None:  # grains follow the suction to the event
                 pattern = self.quasi_static.settle(self, pattern, q)
-            self._saturation_now = record.saturation
+            self._saturation_now, self._live_rate = record.saturation, live
             try:
                 step = self.advance(pattern, q)                     # (ii)
             finally:
-                self._saturation_now = None
+                self._saturation_now = self._live_rate = None
             self.invade(step.cluster, step.pore)                    # (iii)
             s.pending = EventRecord(s.time / self.t0, self.saturation(), float("nan"),
                                     step.pore, int(s.alive.sum()))

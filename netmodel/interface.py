@@ -105,3 +105,16 @@ class Interface:
         t = self.throat[:k].copy()
         return Menisci(self.liquid_pore[:k].copy(), self.air_pore[:k].copy(),
                        self.bl_column[:k].copy(), radius[t], self.topology.key[t], t)
+
+    def owned_menisci(self, radius: np.ndarray,
+                      cluster_flat: np.ndarray) -> tuple[Menisci, np.ndarray]:
+        """(:meth:`menisci`, each meniscus's owner ``cluster_flat[liquid_pore]``): compiled,
+        all seven arrays in one pass (the same values)."""
+        fast = compiled.events
+        if fast is None:
+            m = self.menisci(radius)
+            return m, cluster_flat[m.liquid_pore]
+        *arrays, owner = fast.menisci_arrays(self.count, self.throat, self.liquid_pore,
+                                             self.air_pore, self.bl_column, radius,
+                                             self.topology.key, cluster_flat)
+        return Menisci(*arrays), owner

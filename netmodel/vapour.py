@@ -1143,6 +1143,9 @@ class IncrementalVapour:
     def _joins(self, nodes: np.ndarray) -> int:
         """How many of ``nodes`` (distinct unknowns) would join S with a solve: not in S
         yet, and air in the kept factor (see :meth:`_touch`)."""
+        fast = compiled.events
+        if fast is not None:  # the same count, compiled
+            return fast.count_joins(nodes, self.position, self.base_air)
         return int(np.count_nonzero((self.position[nodes] < 0) & self.base_air[nodes]))
 
     def _due(self, extra: int) -> bool:
@@ -1387,7 +1390,7 @@ class IncrementalVapour:
         S = np.asarray(self.update_nodes)
         d = self._d[:k, :k]
         capacitance = d @ self._g[:k, :k]
-        capacitance.flat[::k + 1] += 1.0  # I + D G
+        capacitance.reshape(-1)[::k + 1] += 1.0  # I + D G (a view of its diagonal)
         z = np.linalg.solve(capacitance, d @ self.psi0[S])
         # W z = A0^-1 E_S z where psi can be asked for: at A0's fronts from their rows of
         # W (a liquid row of A0 has a zero there), z_j / liquid_diagonal at the unknowns of

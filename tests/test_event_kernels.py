@@ -234,6 +234,52 @@ def test_fronts_and_the_updates_selection_equal_the_numpy_rules():
     assert rows[:n_rows].tolist() == [int(compact[node]) for node in joined if air[node]]
     assert 0 < n_rows < n_new
     np.testing.assert_array_equal(position, expected_position)
+    # _joins: how many of them are not in S and air in the kept factor
+    count = int(np.count_nonzero((position[nodes] < 0) & air[nodes]))
+    assert fast.count_joins(nodes, position, air) == count
+    first = nodes[air[nodes]][0]  # an air node at position 0 of S is in S: no join
+    position[position == 0] = 1
+    position[first] = 0
+    count = int(np.count_nonzero((position[nodes] < 0) & air[nodes]))
+    assert fast.count_joins(nodes, position, air) == count
+    position[:] = -1
+    assert fast.count_joins(nodes, position, air) == int(np.count_nonzero(air[nodes])) > count
+    with pytest.raises(IndexError):
+        fast.count_joins(np.array([n_nodes]), position, air)
+
+
+def test_the_menisci_and_their_owners_equal_the_numpy_rule():
+    """Interface.owned_menisci (one compiled pass) against Interface.menisci and the
+    owners' gather, at every event of a run: the same arrays, values and dtypes; new
+    arrays, so that the interface's next change leaves a pattern as it was."""
+    from netmodel.interface import Interface
+
+    dm = DryingModel(small_scene(nx=14, ny=12))
+    seen = []
+
+    class Check:
+        def on_advance(self, model, saturation_before, time_before_nd):
+            pass
+
+        def on_record(self, model, record):
+            cluster = model.state.cluster.ravel()
+            m, owner = model.interface.owned_menisci(model._radius, cluster)
+            want = Interface.menisci(model.interface, model._radius)
+            for name in ("liquid_pore", "air_pore", "bl_column", "radius", "key", "throat"):
+                got, ref = getattr(m, name), getattr(want, name)
+                assert got.dtype == ref.dtype and got.tobytes() == ref.tobytes(), name
+                assert not np.shares_memory(got, getattr(model.interface, name, model._radius))
+            np.testing.assert_array_equal(owner, cluster[want.liquid_pore])
+            seen.append(len(m))
+
+    dm.observers.append(Check())
+    dm.run()
+    assert len(seen) > 50 and max(seen) > 10 and min(seen) < max(seen)
+    interface = dm.interface
+    with pytest.raises(IndexError):  # a throat past the radii
+        fast.menisci_arrays(interface.count, interface.throat, interface.liquid_pore,
+                            interface.air_pore, interface.bl_column, dm._radius[:1],
+                            dm.topology.key, dm.state.cluster.ravel())
 
 
 def test_the_kernels_check_their_arrays_as_a_typed_memoryview_did():
