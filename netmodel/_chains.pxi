@@ -36,9 +36,14 @@ def chain_loads(const double[:, ::1] pressure, double scale, double[:, ::1] out_
                 double[:, ::1] out_y):
     """:func:`netmodel.kernels.chain_loads`: cumulative chain loads (N) of pore pressures
     ``pressure`` (ny, nx) Pa into ``out_x`` (ny+1, nx) and ``out_y`` (nx+1, ny);
-    ``scale`` = A_p / sqrt 2 (m^2)."""
+    ``scale`` = A_p / sqrt 2 (m^2). Returns whether every pressure is finite (the solves'
+    check, made here in one pass; numba's kernel returns None)."""
     cdef Py_ssize_t ny = pressure.shape[0], nx = pressure.shape[1], J, I, b
     cdef double above, below, left, right
+    cdef bint finite = True
+    for J in range(ny):
+        for b in range(nx):
+            finite = finite & isfinite(pressure[J, b])
     for J in range(ny + 1):
         for b in range(nx):
             above = pressure[J - 1, 0] - pressure[J - 1, b] if J >= 1 else 0.0
@@ -49,6 +54,7 @@ def chain_loads(const double[:, ::1] pressure, double scale, double[:, ::1] out_
             left = pressure[0, I - 1] - pressure[b, I - 1] if I >= 1 else 0.0
             right = pressure[0, I] - pressure[b, I] if I < nx else 0.0
             out_y[I, b] = scale * (left + right)
+    return bool(finite)
 
 
 def paper_steps(overlap, const double[:, ::1] new,

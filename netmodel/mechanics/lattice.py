@@ -38,6 +38,9 @@ def _readonly(array: np.ndarray) -> np.ndarray:
     return array
 
 
+#: the refusal of a pressure field with a value that is not finite
+NON_FINITE_PRESSURE = "pore pressure must be finite everywhere"
+
 @dataclass(frozen=True)
 class Lattice:
     """Square block-spring lattice of nx x ny pores.
@@ -90,12 +93,12 @@ class Lattice:
         corner particle."""
         return self.pressure_area_factor * self.R * self.R
 
-    @property
+    @cached_property  # read at every event (the residual's normalisation)
     def initial_contact_force(self) -> float:
         """Hertz force at h0 (N); the normalisation of all force residuals."""
         return float(hertz_force(self.h0, self.R, self.E))
 
-    @property
+    @cached_property
     def initial_contact_stiffness(self) -> float:
         """Hertz tangent stiffness K(h0) (N/m); the normalisation of eigenvalues."""
         return float(hertz_stiffness(self.h0, self.R, self.E))
@@ -148,14 +151,15 @@ class Lattice:
                 np.full(self.vertical_contact_shape, self.h0))
 
     # ---- loads ---------------------------------------------------------------
-    def validate_pressure(self, pressure) -> np.ndarray:
-        """Return pressure as a float array of shape (ny, nx); ValueError otherwise."""
+    def validate_pressure(self, pressure, finite: bool = True) -> np.ndarray:
+        """Return pressure as a float array of shape (ny, nx); ValueError otherwise (also
+        where a value is not finite, unless ``finite`` is False: the caller checks that)."""
         p = np.asarray(pressure, dtype=float)
         if p.shape != self.pore_shape:
             raise ValueError(f"pore pressure must have shape (ny, nx) = {self.pore_shape}, "
                              f"got {p.shape}")
-        if not np.all(np.isfinite(p)):
-            raise ValueError("pore pressure must be finite everywhere")
+        if finite and not np.all(np.isfinite(p)):
+            raise ValueError(NON_FINITE_PRESSURE)
         return p
 
     def pressure_forces(self, pressure) -> np.ndarray:

@@ -29,7 +29,7 @@ from .. import compiled
 from .chains import (TIE_TOLERANCE, ChainSolution, chain_displacement, chain_force_residual,
                      indeterminate_particles, solve_chains_exact, taylor_chain_increment)
 from .hertz import hertz_coefficient, hertz_energy, hertz_stiffness
-from .lattice import Lattice
+from .lattice import NON_FINITE_PRESSURE, Lattice
 from .newton2d import (contact_geometry, contact_topology, force_residual, min_eigenvalue,
                        softest_modes, spd_factor, split_overlaps, tangent_inertia,
                        tangent_matrix)
@@ -299,8 +299,12 @@ class _ChainSolverBase(_Resumable):
             else:
                 blocks = [np.empty((n_x, lat.nx)), np.empty((n_y, lat.ny))]
                 x_chains, y_chains = blocks
-            self.kernels.chain_loads(pressure, lat.pressure_area / np.sqrt(2.0),
-                                     x_chains, y_chains)
+            finite = self.kernels.chain_loads(pressure, lat.pressure_area / np.sqrt(2.0),
+                                              x_chains, y_chains)
+            if finite is None:  # numba's kernel: NumPy's check (the compiled one checks)
+                finite = bool(np.all(np.isfinite(pressure)))
+            if not finite:  # the solves' validate_pressure left this check to the kernels
+                raise ValueError(NON_FINITE_PRESSURE)
             return blocks
         families = lat.chain_cumulative_loads(pressure)
         if len(self._blocks) == 1:
@@ -460,8 +464,8 @@ class ChainExactSolver(_ChainSolverBase):
     def solve(self, pressure) -> MechanicsResult:
         """Bring the state to the exact chain equilibrium under ``pressure`` (ny, nx), Pa."""
         lat = self.lattice
-        p = lat.validate_pressure(pressure)
-        cumulative = self._block_cumulative(p)
+        p = lat.validate_pressure(pressure, finite=self.kernels is None)
+        cumulative = self._block_cumulative(p)  # with kernels: checks that p is finite
         if self.kernels is not None:
             return self._solve_compiled(p, cumulative)
         updates = []
@@ -612,8 +616,8 @@ class PaperSolver(_ChainSolverBase):
     def solve(self, pressure) -> MechanicsResult:
         """Apply the load increment since the last solve; return the new state."""
         lat = self.lattice
-        p = lat.validate_pressure(pressure)
-        cumulative = self._block_cumulative(p)
+        p = lat.validate_pressure(pressure, finite=self.kernels is None)
+        cumulative = self._block_cumulative(p)  # with kernels: checks that p is finite
         if self.kernels is not None:
             return self._solve_compiled(p, cumulative)
         updates = []

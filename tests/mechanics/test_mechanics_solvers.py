@@ -126,3 +126,30 @@ def test_paper_and_chain_exact_agree_when_the_load_steps_are_small():
         paper = make_solver("paper", lat, substeps=substeps).solve(target)
         gaps.append(np.max(np.abs(paper.overlap_horizontal - exact.overlap_horizontal)))
     assert gaps[1] < gaps[0] / 4
+
+
+@pytest.mark.parametrize("model", ["paper", "chain_exact"])
+@pytest.mark.parametrize("kernel", ["numpy", "numba", "compiled"])
+def test_a_pressure_that_is_not_finite_is_refused_and_leaves_the_state(model, kernel):
+    """Every kernel set refuses a pressure field with a nan or an inf (the NumPy path in
+    Lattice.validate_pressure, the compiled one in its chain_loads pass, numba's with
+    NumPy's check after its loads): the same ValueError, before the state changes."""
+    from netmodel import compiled
+    from netmodel.mechanics.solvers import numba_available
+
+    if kernel == "compiled" and compiled.chains is None:
+        pytest.skip("netmodel._chains is not built")
+    if kernel == "numba" and not numba_available():
+        pytest.skip("numba is not installed")
+    lat = make_lattice(6, 0.05, ny=5)
+    solver = make_solver(model, lat, kernel=kernel)
+    p = finger_pressure(6, 5, 2, 1)
+    solver.solve(p)
+    before = solver.state
+    for bad in (np.nan, np.inf, -np.inf):
+        q = p.copy()
+        q[3, 2] = bad
+        with pytest.raises(ValueError, match="^pore pressure must be finite everywhere$"):
+            solver.solve(q)
+        assert solver.state is before
+    assert solver.solve(1.5 * p).converged
