@@ -149,8 +149,10 @@ FIELDS: tuple[Field, ...] = (
           "how the kept factor's last factorisation reached CHOLMOD: `netmodel._cholmod` "
           "(its C interface, an optional extension built by `pip install` where "
           "libsuitesparse-dev's headers are found), `netmodel._cholmod, early analysis` "
-          "(an exact deformable run: the symbolic analysis begun on a thread of its own "
-          "when the event's pore emptied; `NETMODEL_WORK_AHEAD=0` turns that off), "
+          "(the symbolic analysis begun on a thread of its own when the event's pore "
+          "emptied: every factorisation of an exact deformable run, and on the other "
+          "paths those due by the update's age or size when the pore empties; "
+          "`NETMODEL_WORK_AHEAD=0` turns that off), "
           "`scikit-sparse`, or `-` (SuperLU, or `vapour.solver = \"direct\"`); the same "
           "numbers bit for bit", D),
     Field("/timing@vapour_factorisations", "", "int", "-", "vapour factorisations", D),

@@ -212,11 +212,14 @@ MAX_UPDATE = 192
 #: an event; the bound took the run to 0.65-0.79 of its time, 32-96 alike within the
 #: noise, README Benchmarks); the default scene's events bring at most 64
 MAX_JOINS = 64
-#: exact deformable runs with netmodel._cholmod: as soon as an event's pore has emptied,
-#: begin the next factorisation's symbolic analysis on a thread of its own, while the
-#: event's curvatures and mechanics run (IncrementalVapour._begin_analysis; the same
-#: factor). ``NETMODEL_WORK_AHEAD=0`` in the environment turns it off (the analysis then
-#: runs at the factorisation, on the run's own thread). (The kept-factor solves of an
+#: with netmodel._cholmod: as soon as an event's pore has emptied and the next evaluation
+#: refactorises (every event of an exact deformable run; an update due by its age or size
+#: on the others), begin the next factorisation's symbolic analysis on a thread of its
+#: own, while the event's curvatures, mechanics (and the next pattern) run
+#: (IncrementalVapour._begin_analysis; the same factor; benchmarks/kept_factor.py
+#: --interleave, modes binding and background). ``NETMODEL_WORK_AHEAD=0`` in the
+#: environment turns it off (the analysis then runs at the factorisation, on the run's own
+#: thread). (The kept-factor solves of an
 #: emptied pore's air neighbours, begun the same way on the radius-tolerance path, were
 #: tried and gained nothing benchmarks/kept_factor.py --interleave could show; not kept)
 WORK_AHEAD = os.environ.get("NETMODEL_WORK_AHEAD", "1") != "0"
@@ -917,8 +920,9 @@ class IncrementalVapour:
 
     # ------------------------------------------------------ early analysis
     def _begin_analysis(self) -> None:
-        """An exact deformable run's pore just emptied and the next evaluation refactorises
-        (stale): put the pores emptied since the last factorisation in front of the kept
+        """A pore just emptied and the next evaluation refactorises (stale: an exact
+        deformable run's radii move at every event, or the update is due by its age or
+        size): put the pores emptied since the last factorisation in front of the kept
         order now, as that factorisation would (:meth:`_kept_order`), and start the
         symbolic analysis of the new pattern on a thread of its own, to run while the
         event's curvatures and mechanics move the radii (the analysis reads only the
@@ -1181,6 +1185,7 @@ class IncrementalVapour:
             others = others[self.air[others]].tolist()
         if self._due(1 + len(others)):
             self._stale = True
+            self._begin_analysis()  # the next factorisation's pattern is this one
             return
         self._pending.extend([pore, *others])
         self._changes.append(self._emptied_change(pore, throats))

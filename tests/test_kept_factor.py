@@ -30,6 +30,7 @@ class CountingCholmod:
 
     def __init__(self):
         self.module, self.analyses, self.background = compiled.cholmod, 0, 0
+        self.last_background = False  #: was the last analysis begun on a thread?
 
     def __getattr__(self, name):
         return getattr(self.module, name)
@@ -37,6 +38,7 @@ class CountingCholmod:
     def analyse(self, indptr, indices, n, background=False):
         self.analyses += 1
         self.background += bool(background)
+        self.last_background = bool(background)
         return self.module.analyse(indptr, indices, n, background)
 
 
@@ -233,7 +235,9 @@ def test_every_route_to_cholmod_writes_the_same_run(monkeypatch, sets):
     """Exact deformable, radius tolerance, rigid: the same series, final pattern and
     mechanics fields bit for bit through scikit-sparse, the binding, and the binding with
     the analysis begun early; the early analysis runs at (nearly) every factorisation of
-    the exact path (not where the kept order is renewed), at none of the others."""
+    the exact path (not where the kept order is renewed), and on the others at those due
+    when a pore empties (by the update's age or size), not at those a radius change or the
+    start brings; /timing names the last factorisation's route."""
     scene = small_scene(nx=24, ny=24, rows=12, seed=3, lam=0.2, **sets)
     reference, _ = _run(scene, "sksparse", monkeypatch)
     assert reference.timing["vapour_cholmod"] == "scikit-sparse"
@@ -242,16 +246,21 @@ def test_every_route_to_cholmod_writes_the_same_run(monkeypatch, sets):
         result, counting = _run(scene, route, monkeypatch)
         _same_result(reference, result)
         assert result.timing["vapour_cholmod"] == "netmodel._cholmod" + (
-            ", early analysis" if route == "background" and exact else "")
+            ", early analysis" if counting.last_background else "")
         factorisations = result.timing["vapour_factorisations"]
         assert counting.analyses == factorisations
-        if route == "background" and exact:
+        renewals = result.timing["events"] // (vapour.ORDER_RENEW_AFTER + 1)
+        if route == "binding":
+            assert counting.background == 0
+        elif exact:
             # analysed at the factorisation: the start's, the first event's (its pore
             # emptied before the first set_radii made the path exact) and the renewals'
-            renewals = result.timing["events"] // (vapour.ORDER_RENEW_AFTER + 1)
             assert counting.background == factorisations - 2 - renewals
-        else:
-            assert counting.background == 0
+        elif sets:  # with the tolerance: at the factorisation also where radii brought it
+            assert 0 < counting.background < factorisations - 1 - renewals
+        else:  # rigid: every factorisation but the start's and the renewals' is due when a
+            # pore empties (by the update's age or size)
+            assert counting.background == factorisations - 1 - renewals > 0
 
 
 def test_an_early_analysis_leaves_answers_and_saved_states_as_without(monkeypatch):
