@@ -5,27 +5,32 @@
 
 A change that only makes the engine faster by a few percent cannot be seen in whole
 commands run one after the other here: this machine's speed moves by 10-30 % within
-minutes (whole 100 x 100 runs of the same tree, paired A B A B, gave ratios from 0.81 to
-1.22). This script loads both trees' ``netmodel`` packages into one process (each from its
-folder, its compiled modules built in place: ``python setup.py build_ext --inplace``
-there) and runs the default scene at n x n pores with n BL rows, ``mechanics.model =
---model``, to breakthrough, in both at once, one thread each, handing over at every
+minutes (whole 100 x 100 commands of two trees a few percent apart, paired A B A B with
+farm-bench, gave pair ratios from 0.81 to 1.22). This script loads both trees'
+``netmodel`` packages into one process (each from its folder, its compiled modules built
+in place: ``python setup.py build_ext --inplace`` there) and runs the default scene at
+n x n pores with n BL rows, ``mechanics.model = --model``, to breakthrough (or the
+``--set`` stop), in both at once, one thread each, handing over at every
 recorded event: event k of the one tree, then event k of the other, and so on. Each
 tree's clock runs only during its own events (from taking its turn to handing it on, at
 the record of each event), so both meet the machine's drift alike, event by event, on the
 same sequence of states (a change that is only faster leaves the run as it was; the
-script checks that the two runs' series are the same, bit for bit). The tree that takes
+script checks that the two runs' series, final states and mechanics fields are the same,
+bit for bit, and stops with exit 1 where they are not). The tree that takes
 the first turn alternates from round to round. While a tree runs, ``sys.modules`` holds
 its own ``netmodel`` modules, so that an import inside a function finds its tree's.
 
 Prints per round each tree's loop time (the sum of its events' times, s) and the ratio
 of the tree's to the baseline's; then the median ratio over the rounds with its range.
-``--tree`` is the tree measured (default: the one this script is in).
+``--tree`` is the tree measured (default: the one this script is in). Two engines in
+one process share the caches, so each runs slower than alone (the 100 x 100 ``paper`` +
+3e-3 loop took 8-10 s a tree here, ~6.5 s alone); the ratio is of the two under the same
+conditions.
 
-Neither tree may start threads of its own that run during the other's turn: the exact
-path's early symbolic analysis does (``NETMODEL_WORK_AHEAD``), so it is turned off in both
-(``NETMODEL_WORK_AHEAD=0``, read at import); compare the radius-tolerance or rigid paths,
-or the exact path without that overlap.
+Neither tree may start threads of its own that run during the other's turn: the early
+symbolic analysis does (``NETMODEL_WORK_AHEAD``), so it is turned off in both
+(``NETMODEL_WORK_AHEAD=0``, read at import): what it gains is not in these ratios
+(benchmarks/kept_factor.py --interleave, modes binding and background, measures it).
 """
 
 from __future__ import annotations
@@ -157,8 +162,9 @@ def main() -> None:
     settings = [f"network.nx={args.n}", f"network.ny={args.n}",
                 f"boundary_layer.rows={args.n}", f"mechanics.model={args.model}",
                 "stop.at=breakthrough", *args.set]
-    print(f"{args.n} x {args.n}, {args.model}{''.join(', ' + s for s in args.set)}, to "
-          f"breakthrough; tree {args.tree} against baseline {args.baseline}")
+    stop = "" if any(s.startswith("stop.") for s in args.set) else ", to breakthrough"
+    print(f"{args.n} x {args.n}, {args.model}{''.join(', ' + s for s in args.set)}{stop}; "
+          f"tree {args.tree} against baseline {args.baseline}")
     ratios = []
     for r in range(args.rounds):
         spent, events, results = one_round(trees, r % 2, settings)

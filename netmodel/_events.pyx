@@ -21,12 +21,14 @@ uint8 may be a boolean one.
 
 import numpy as np
 
-from libc.math cimport sqrt
+from libc.math cimport fabs, isfinite, sqrt
 from libc.stdint cimport int32_t, int64_t, uint8_t
 
 include "_arrays.pxi"
 
 cdef double INF = float("inf")
+cdef double PI = np.pi
+cdef double PI_6 = np.pi / 6.0  #: as NumPy's np.pi / 6.0
 
 
 def critical_deficits(owner_a, radius_a, throat_a, throat_radius4_a, n_pores_a, alive_a,
@@ -767,3 +769,84 @@ def count_joins(nodes_a, position_a, base_air_a):
             raise IndexError(f"count_joins: node {nodes[j]} out of range")
         n += position[nodes[j]] < 0 and base_air[nodes[j]]
     return n
+
+
+def common_curvature(double deficit, radius_a, radius4_a, double rtol, long max_iter,
+                     sin, cos, arcsin):
+    """:func:`netmodel.meniscus.cluster_curvature` of one cluster (the split rule's union
+    of menisci, :func:`netmodel.clusters.split_deficit`): its curvature C (1/m) at
+    ``deficit`` (m^3) over the menisci of radii ``radius`` (m; ``radius4`` = radius**4 as
+    NumPy computes it, m^4). The same operations in the same order as the NumPy rule on
+    one cluster (its bincounts are sums in meniscus order), so the same number bit for
+    bit; the angle's sin, cos and arcsin are NumPy's own (``sin``, ``cos``, ``arcsin``:
+    np.sin, np.cos, np.arcsin, a call each per Newton step), as they need not be the C
+    library's."""
+    cdef const double *radius = _f64(radius_a, "radius")
+    cdef const double *radius4 = _f64(radius4_a, "radius4")
+    cdef Py_ssize_t k, it, m = _n(radius_a)
+    cdef double rmax = 0.0, c_hi, v_star = 0.0, r4_sum = 0.0, r, x, c, s, one_s, shape
+    cdef double ci, th, lo, hi, v, dv, f, df, step, th_new, tol
+    cdef double pi_6 = PI_6, half_pi = 0.5 * PI
+    cdef bint going, narrow
+    if _n(radius4_a) != m:
+        raise ValueError("common_curvature: radius and radius4 of one length are needed")
+    for k in range(m):  # np.maximum.at: a nan stays
+        r = radius[k]
+        if r > rmax or r != r:
+            rmax = r
+    if not rmax > 0.0:  # no meniscus: C = 0
+        return 0.0
+    c_hi = 2.0 / rmax
+    for k in range(m):  # meniscus_volume(C*, r): _cap's clip, then its product in order
+        r = radius[k]
+        x = c_hi * r / 2.0
+        x = 0.0 if x < 0.0 else x  # np.maximum(x, 0.0), then np.minimum(x, 1.0): a nan
+        x = 1.0 if x > 1.0 else x  # stays
+        c = 2.0 * x / r
+        s = sqrt((1.0 - x) * (1.0 + x))
+        v_star += pi_6 * c * radius4[k] * (2.0 + s) / ((1.0 + s) * (1.0 + s))
+    if deficit >= v_star:  # np.where(active, C, C* where deficit >= V*, else 0)
+        return c_hi
+    if not (deficit > 0.0 and deficit < v_star):
+        return 0.0
+    for k in range(m):
+        r4_sum += radius4[k]
+    c = 8.0 * deficit / (PI * (r4_sum if r4_sum > 0.0 else 1.0))
+    c = c_hi if c_hi < c else c  # np.minimum(c, c_hi)
+    tol = 4e-16 * deficit * <double>(m if m > 1 else 1)
+    x = c / c_hi
+    th = <double>arcsin(1.0 if 1.0 < x else x)
+    lo, hi = 0.0, half_pi
+    ci = c_hi * <double>sin(th)
+    for it in range(max_iter):
+        v = 0.0
+        dv = 0.0
+        for k in range(m):  # _volume_and_slope, the parts (0.5 r, (pi/6) r^4, 0.25 r^2)
+            r = radius[k]
+            x = ci * (0.5 * r)
+            x = 1.0 if 1.0 < x else x
+            s = sqrt((1.0 - x) * (1.0 + x))
+            one_s = 1.0 + s
+            shape = (2.0 + s) / (one_s * one_s)
+            v += (pi_6 * radius4[k]) * ci * shape
+            dv += (pi_6 * radius4[k]) * (shape + ci * (3.0 + s) / (one_s * one_s * one_s)
+                                         * (ci * (0.25 * (r * r))) / s)
+        f = v - deficit
+        going = not fabs(f) <= tol
+        if not going:
+            break
+        df = dv * (c_hi * <double>cos(th))
+        if f <= 0.0:
+            lo = th
+        if f > 0.0:
+            hi = th
+        step = th - f / df
+        th_new = 0.5 * (lo + hi) if (not isfinite(step) or step <= lo or step >= hi) else step
+        narrow = hi - lo <= rtol
+        if narrow:
+            th = 0.5 * (lo + hi)
+            ci = c_hi * <double>sin(th)
+            break
+        th = th_new
+        ci = c_hi * <double>sin(th)
+    return ci

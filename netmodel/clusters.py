@@ -34,7 +34,8 @@ def critical_deficits(owner, radius, n_pores, alive, pore_volume: float,
 
 
 def split_deficit(remaining: float, counts: np.ndarray, part: np.ndarray,
-                  radius: np.ndarray, key: np.ndarray, pore_volume: float) -> np.ndarray:
+                  radius: np.ndarray, key: np.ndarray, pore_volume: float,
+                  common_curvature=None) -> np.ndarray:
     """Share a split cluster's deficit among its parts (spec §3, splitting rules).
 
     remaining: the deficit left after redistribution (m^3); counts: pores per part;
@@ -49,6 +50,10 @@ def split_deficit(remaining: float, counts: np.ndarray, part: np.ndarray,
       again at the same time. A part cannot hold more deficit than its liquid (n_k V_p:
       a single pore dries at V_p), so any surplus passes on to the part with the
       next-largest throat. This keeps the volume balance exact.
+
+    ``common_curvature(deficit, radius)``: C' (1/m) of the union as
+    :func:`netmodel.meniscus.cluster_curvature` gives it for one cluster (the compiled
+    :func:`netmodel.compiled.common_curvature`, the same number), or None for that rule.
     """
     counts = np.asarray(counts)
     n_parts = len(counts)
@@ -71,8 +76,11 @@ def split_deficit(remaining: float, counts: np.ndarray, part: np.ndarray,
             if surplus <= 0:
                 break
         return shares
-    zero = np.zeros(len(radius), dtype=np.int64)
-    c_common = cluster_curvature(np.array([remaining]), zero, radius, 1)[0]
+    if common_curvature is None:
+        zero = np.zeros(len(radius), dtype=np.int64)
+        c_common = cluster_curvature(np.array([remaining]), zero, radius, 1)[0]
+    else:
+        c_common = common_curvature(remaining, radius)
     volumes = np.bincount(part, meniscus_volume(c_common, radius), minlength=n_parts)
     return remaining * volumes / volumes.sum()
 

@@ -68,6 +68,18 @@ def kept_values(radius, prefactor_pi, length, bl_values, entry_source, stored_en
     return out
 
 
+def common_curvature(deficit, radius):
+    """:func:`netmodel.meniscus.cluster_curvature` of one cluster holding ``deficit``
+    (m^3) behind menisci of radii ``radius`` (m), from :mod:`netmodel._events`: the same
+    number bit for bit (NumPy's sin, cos and arcsin; the split rule's common curvature,
+    :func:`netmodel.clusters.split_deficit`), 1/m."""
+    from .meniscus import CURVATURE_MAX_ITERATIONS, CURVATURE_RTOL
+
+    radius = np.ascontiguousarray(radius, dtype=float)
+    return _EVENTS.common_curvature(float(deficit), radius, radius ** 4, CURVATURE_RTOL,
+                                    CURVATURE_MAX_ITERATIONS, np.sin, np.cos, np.arcsin)
+
+
 class ChainKernels:
     """:mod:`netmodel.kernels`' functions, compiled without numba: the same arguments, the
     same results bit for bit (tests/mechanics/test_chain_kernels.py), the exact chain

@@ -743,7 +743,8 @@ class DryingModel:
         m, owner = self.pattern()
         sel = owner >= ids[0]  # the parts are the newest ids, ids[0], ids[0] + 1, ...
         return split_deficit(remaining, counts, owner[sel] - ids[0], m.radius[sel], m.key[sel],
-                             self.network.pore_volume)
+                             self.network.pore_volume,
+                             compiled.common_curvature if compiled.events is not None else None)
 
     # ------------------------------------------------- (iv) curvatures, pressures
     def curvatures(self, m: Menisci | None = None, owner: np.ndarray | None = None) -> np.ndarray:

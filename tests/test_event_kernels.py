@@ -311,3 +311,37 @@ def test_the_kernels_check_their_arrays_as_a_typed_memoryview_did():
     d = np.zeros((3, 3))
     fast.add_changes(d, np.array([2, 1, 0]), owner, np.array([1, 1, 2]), np.array([1.0, 2.0, 4.0]))
     assert d.tolist() == [[4.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 3.0, 0.0]]
+
+
+def test_the_split_rules_common_curvature_equals_the_numpy_rule_bit_for_bit():
+    """netmodel.compiled.common_curvature (the split rule's union of menisci, compiled)
+    against netmodel.meniscus.cluster_curvature on one cluster: the same number bit for
+    bit over random unions (1 to 300 menisci, radii uniform or spread up to 90 %) and
+    deficits inside (0, V*), just below V* (the square-root end, where the iteration
+    bisects), tiny, at and past V*, zero and negative; and the split rule's shares with
+    it equal the rule's own."""
+    from netmodel.clusters import split_deficit
+    from netmodel.meniscus import cluster_curvature, meniscus_volume
+
+    rng = np.random.default_rng(21)
+    cases = {"inside": 0, "at or past V*": 0, "none": 0}
+    for trial in range(3000):
+        m = int(rng.integers(1, 300))
+        r = 1e-5 * (1 + rng.choice([0.0, 0.1, 0.5, 0.9]) * rng.uniform(-1, 1, m))
+        v_star = meniscus_volume(2 / r.max(), r).sum()
+        share = [rng.uniform(0, 1), rng.uniform(0.999999, 1.0), rng.uniform(0, 1e-9), 1.0, 1.5,
+                 0.0, -0.2][trial % 7]
+        d = v_star * share
+        want = cluster_curvature(np.array([d]), np.zeros(m, dtype=np.int64), r, 1)[0]
+        got = compiled.common_curvature(d, r)
+        assert np.float64(got).tobytes() == want.tobytes(), (trial, m, share)
+        cases["inside" if 0 < d < v_star else "none" if d <= 0 else "at or past V*"] += 1
+    assert min(cases.values()) > 300
+    part = rng.integers(0, 3, 200)
+    r = 1e-5 * (1 + 0.5 * rng.uniform(-1, 1, 200))
+    key = rng.permutation(200)
+    remaining = 0.4 * meniscus_volume(2 / r.max(), r).sum()
+    counts = np.bincount(part, minlength=3)
+    np.testing.assert_array_equal(
+        split_deficit(remaining, counts, part, r, key, 1e-15, compiled.common_curvature),
+        split_deficit(remaining, counts, part, r, key, 1e-15))
