@@ -850,3 +850,70 @@ def common_curvature(double deficit, radius_a, radius4_a, double rtol, long max_
         th = th_new
         ci = c_hi * <double>sin(th)
     return ci
+
+
+cdef double _pairwise(const double *a, Py_ssize_t n) noexcept:
+    """NumPy's pairwise sum of a[0:n] (its float64 add.reduce loop: up to 7 values in turn,
+    up to 128 in eight running sums added pairwise, and halves, a multiple of 8 long,
+    above); np.sum of a contiguous array is 0.0 + this."""
+    cdef Py_ssize_t i, j, n2
+    cdef double res
+    cdef double r[8]
+    if n < 8:
+        res = -0.0
+        for i in range(n):
+            res += a[i]
+        return res
+    if n <= 128:
+        for j in range(8):
+            r[j] = a[j]
+        i = 8
+        while i < n - n % 8:
+            for j in range(8):
+                r[j] += a[i + j]
+            i += 8
+        res = ((r[0] + r[1]) + (r[2] + r[3])) + ((r[4] + r[5]) + (r[6] + r[7]))
+        while i < n:
+            res += a[i]
+            i += 1
+        return res
+    n2 = n // 2
+    n2 -= n2 % 8
+    return _pairwise(a, n2) + _pairwise(a + n2, n - n2)
+
+
+def live_sum(alive_a, values_a):
+    """``values[alive].sum()`` (np.sum's number bit for bit: 0.0 plus NumPy's pairwise sum
+    of the live ids' values, in id order); one value per cluster id."""
+    cdef const uint8_t *alive = _u8(alive_a, "alive")
+    cdef const double *values = _f64(values_a, "values")
+    cdef Py_ssize_t c, n = 0, n_ids = _n(alive_a)
+    if _n(values_a) != n_ids:
+        raise ValueError("live_sum: one value per cluster id is needed")
+    cdef cnp.npy_intp size = n_ids
+    gathered_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_FLOAT64, 0)
+    cdef double *gathered = <double *>cnp.PyArray_DATA(gathered_a)
+    for c in range(n_ids):
+        if alive[c]:
+            gathered[n] = values[c]
+            n += 1
+    return 0.0 + _pairwise(gathered, n)
+
+
+def live_liquid(alive_a, n_pores_a, deficit_a, double pore_volume):
+    """The liquid volume of the live clusters, ``(n_pores[alive] * pore_volume -
+    deficit[alive]).sum()`` (m^3; np.sum's number bit for bit, as :func:`live_sum`)."""
+    cdef const uint8_t *alive = _u8(alive_a, "alive")
+    cdef const int64_t *n_pores = _i64(n_pores_a, "n_pores")
+    cdef const double *deficit = _f64(deficit_a, "deficit")
+    cdef Py_ssize_t c, n = 0, n_ids = _n(alive_a)
+    if _n(n_pores_a) != n_ids or _n(deficit_a) != n_ids:
+        raise ValueError("live_liquid: one value per cluster id is needed")
+    cdef cnp.npy_intp size = n_ids
+    gathered_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_FLOAT64, 0)
+    cdef double *gathered = <double *>cnp.PyArray_DATA(gathered_a)
+    for c in range(n_ids):
+        if alive[c]:
+            gathered[n] = <double>n_pores[c] * pore_volume - deficit[c]
+            n += 1
+    return 0.0 + _pairwise(gathered, n)

@@ -525,14 +525,25 @@ class DryingModel:
     def saturation(self) -> float:
         """Liquid volume over total pore volume (-)."""
         s = self.state
-        liquid = np.sum(s.n_pores[s.alive] * self.network.pore_volume - s.deficit[s.alive])
+        fast = compiled.events
+        if fast is not None:  # np.sum's number, compiled
+            liquid = fast.live_liquid(s.alive, s.n_pores, s.deficit, self.network.pore_volume)
+        else:
+            liquid = np.sum(s.n_pores[s.alive] * self.network.pore_volume - s.deficit[s.alive])
         return float(liquid / self.total_volume)
 
     def rate_nd(self, q: np.ndarray, live_rate: float | None = None) -> float:
         """e~ = (sum Q_c / open area) / e0 (-); ``live_rate``: sum Q_c over the live
-        clusters (m^3/s, ``q[alive].sum()``) where the caller has it."""
-        total = q[self.state.alive].sum() if live_rate is None else live_rate
+        clusters (m^3/s, :meth:`_live_rate_of`) where the caller has it."""
+        total = self._live_rate_of(q) if live_rate is None else live_rate
         return float(total / self.open_area / self.e0)
+
+    def _live_rate_of(self, q: np.ndarray) -> float:
+        """sum Q_c over the live clusters (m^3/s), ``q[alive].sum()`` (compiled: the same
+        number)."""
+        fast = compiled.events
+        return fast.live_sum(self.state.alive, q) if fast is not None \
+            else q[self.state.alive].sum()
 
     # ------------------------------------------------------------ (i) rates
     def rates(self, m: Menisci, owner: np.ndarray) -> np.ndarray:
@@ -584,7 +595,7 @@ class DryingModel:
                 else self._saturation_now
             t_before_nd = s.time / self.t0
             s.deficit = np.where(s.alive, s.deficit + q * dt, s.deficit)
-            live = q[s.alive].sum() if self._live_rate is None else self._live_rate
+            live = self._live_rate_of(q) if self._live_rate is None else self._live_rate
             s.evaporated += float(live) * dt
             s.time += dt
             for obs in self.observers:
@@ -957,7 +968,7 @@ class DryingModel:
             pattern = following if following is not None else self.pattern()
             following = None
             q = self.rates(*pattern)                                # (i)
-            live = q[s.alive].sum()  # for the record and the time step: one sum
+            live = self._live_rate_of(q)  # for the record and the time step: one sum
             record = s.rows[-1] if resumed else self._commit(q, live)
             resumed = False
             reason = self._stop_reason(record)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -34,7 +35,7 @@ class Network:
         """Half the lattice spacing (m)."""
         return self.lattice_spacing / 2.0
 
-    @property
+    @cached_property  # read at every event
     def pore_volume(self) -> float:
         """V_p (m^3): by default the void of a cubic cell around a sphere of radius a,
         (8 - 4 pi / 3) a^3 (the paper gives none); ``void_volume`` when set."""

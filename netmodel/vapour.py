@@ -1314,7 +1314,9 @@ class IncrementalVapour:
     def conductance_radius(self, menisci: Menisci) -> np.ndarray:
         """The radii (m) the vapour solve uses for the menisci's conductances (with a
         radius tolerance: those of the last factorisation for throats that moved less)."""
-        return menisci.radius if menisci.throat is None else self.radius[menisci.throat]
+        if menisci.throat is None or self.radius_tolerance == 0.0:  # the radii themselves
+            return menisci.radius
+        return self.radius[menisci.throat]
 
     # ---------------------------------------------------------------- resume
     _COUNTERS = ("events", "factorisations", "solves", "_stale", "_radii_renew")

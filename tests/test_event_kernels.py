@@ -345,3 +345,29 @@ def test_the_split_rules_common_curvature_equals_the_numpy_rule_bit_for_bit():
     np.testing.assert_array_equal(
         split_deficit(remaining, counts, part, r, key, 1e-15, compiled.common_curvature),
         split_deficit(remaining, counts, part, r, key, 1e-15))
+
+
+def test_the_live_clusters_sums_are_numpys_bit_for_bit():
+    """live_sum and live_liquid (the loop's sum of the live clusters' rates, and their
+    liquid volume for the saturation) against np.sum of the same gathered values: every
+    length from 0 to 600 live ids and a few long ones (NumPy's pairwise blocks of 8, of
+    128 and their halves), values over ten decades of both signs, zeros of both signs,
+    and a nan or an inf."""
+    rng = np.random.default_rng(8)
+    sizes = list(range(0, 601)) + [1000, 1023, 1024, 1025, 4099]
+    for n_live in sizes:
+        n_ids = n_live + int(rng.integers(0, 40))
+        alive = np.zeros(n_ids, dtype=bool)
+        alive[rng.permutation(n_ids)[:n_live]] = True
+        q = rng.standard_normal(n_ids) * 10.0 ** rng.integers(-5, 5, n_ids)
+        if n_live % 7 == 3:
+            q[rng.integers(0, n_ids)] = rng.choice([0.0, -0.0, np.nan, np.inf])
+        n_pores = rng.integers(0, 50, n_ids)
+        deficit = rng.random(n_ids) * 1e-12
+        assert np.float64(fast.live_sum(alive, q)).tobytes() == q[alive].sum().tobytes(), n_live
+        want = np.sum(n_pores[alive] * 3.3e-14 - deficit[alive])
+        got = fast.live_liquid(alive, n_pores, deficit, 3.3e-14)
+        assert np.float64(got).tobytes() == want.tobytes(), n_live
+    zeros = -np.zeros(9)
+    assert np.float64(fast.live_sum(np.ones(9, dtype=bool), zeros)).tobytes() == \
+        zeros.sum().tobytes()
