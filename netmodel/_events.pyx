@@ -716,9 +716,11 @@ def menisci_arrays(Py_ssize_t count, throat_a, liquid_pore_a, air_pore_a, bl_col
     """Interface.menisci and DryingModel.pattern's arrays in one pass: new arrays of the
     first ``count`` entries of the interface's ``liquid_pore``, ``air_pore``,
     ``bl_column`` and ``throat``, the radii ``radius[throat]`` (m) and tie-break keys
-    ``key[throat]`` of those throats, and each meniscus's owner ``cluster[liquid_pore]``
-    (``cluster``: the cluster id per pore, flat); returns the seven, in that order. An
-    index out of its array raises IndexError, as NumPy's indexing does."""
+    ``key[throat]`` of those throats, each meniscus's owner ``cluster[liquid_pore]``
+    (``cluster``: the cluster id per pore, flat), and the vapour unknown in front of it
+    (its air pore, or n_pores + its BL column, n_pores = len(cluster)); returns the
+    eight, in that order. An index out of its array raises IndexError, as NumPy's
+    indexing does."""
     cdef const int64_t *throat = _i64(throat_a, "throat")
     cdef const int64_t *liquid_pore = _i64(liquid_pore_a, "liquid_pore")
     cdef const int64_t *air_pore = _i64(air_pore_a, "air_pore")
@@ -738,6 +740,8 @@ def menisci_arrays(Py_ssize_t count, throat_a, liquid_pore_a, air_pore_a, bl_col
     key_out_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_INT64, 0)
     t_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_INT64, 0)
     owner_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_INT64, 0)
+    front_a = cnp.PyArray_EMPTY(1, &size, cnp.NPY_INT64, 0)
+    cdef int64_t *front = <int64_t *>cnp.PyArray_DATA(front_a)
     cdef int64_t *lp = <int64_t *>cnp.PyArray_DATA(lp_a)
     cdef int64_t *ap = <int64_t *>cnp.PyArray_DATA(ap_a)
     cdef int64_t *bl = <int64_t *>cnp.PyArray_DATA(bl_a)
@@ -754,7 +758,8 @@ def menisci_arrays(Py_ssize_t count, throat_a, liquid_pore_a, air_pore_a, bl_col
         r[k] = radius[t]
         key_out[k] = key[t]
         owner[k] = cluster[p]
-    return lp_a, ap_a, bl_a, r_a, key_out_a, t_a, owner_a
+        front[k] = n_pores + bl_column[k] if bl_column[k] >= 0 else air_pore[k]
+    return lp_a, ap_a, bl_a, r_a, key_out_a, t_a, owner_a, front_a
 
 
 def count_joins(nodes_a, position_a, base_air_a):

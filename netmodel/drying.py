@@ -475,7 +475,7 @@ class DryingModel:
         writes into a pattern's arrays)."""
         m, owner = pattern
         return Pattern(Menisci(m.liquid_pore, m.air_pore, m.bl_column, self._radius[m.throat],
-                               m.key, m.throat), owner)
+                               m.key, m.throat, m.front), owner)
 
     def menisci(self) -> tuple[Menisci, np.ndarray]:
         """(menisci, owner) found from scratch in the current state (any hand-set state)."""

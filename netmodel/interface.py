@@ -109,12 +109,13 @@ class Interface:
     def owned_menisci(self, radius: np.ndarray,
                       cluster_flat: np.ndarray) -> tuple[Menisci, np.ndarray]:
         """(:meth:`menisci`, each meniscus's owner ``cluster_flat[liquid_pore]``): compiled,
-        all seven arrays in one pass (the same values)."""
+        all seven arrays in one pass (the same values), and each meniscus's vapour unknown
+        in front (``Menisci.front``)."""
         fast = compiled.events
         if fast is None:
             m = self.menisci(radius)
             return m, cluster_flat[m.liquid_pore]
-        *arrays, owner = fast.menisci_arrays(self.count, self.throat, self.liquid_pore,
-                                             self.air_pore, self.bl_column, radius,
-                                             self.topology.key, cluster_flat)
-        return Menisci(*arrays), owner
+        *arrays, owner, front = fast.menisci_arrays(self.count, self.throat, self.liquid_pore,
+                                                    self.air_pore, self.bl_column, radius,
+                                                    self.topology.key, cluster_flat)
+        return Menisci(*arrays, front=front), owner

@@ -49,6 +49,9 @@ class Menisci:
     radius: np.ndarray  #: throat radius, m
     key: np.ndarray  #: tie-break key of the throat (smaller wins), see Network.throat_keys
     throat: np.ndarray | None = None  #: throat numbers (netmodel.interface), if known
+    #: the vapour unknown in front of each meniscus (its air pore, or n_pores + its BL
+    #: column), if known (the compiled interface gives it with the rest)
+    front: np.ndarray | None = None
 
     def __len__(self) -> int:
         return len(self.radius)
@@ -1419,8 +1422,10 @@ class IncrementalVapour:
 
     def front_psi(self, menisci: Menisci) -> np.ndarray:
         """psi in front of every meniscus (the air pore or BL cell it faces)."""
-        nodes = np.where(menisci.bl_column >= 0, self.n_pores + menisci.bl_column,
-                         menisci.air_pore)
+        nodes = menisci.front
+        if nodes is None:
+            nodes = np.where(menisci.bl_column >= 0, self.n_pores + menisci.bl_column,
+                             menisci.air_pore)
         return self.psi(nodes)
 
 

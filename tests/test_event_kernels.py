@@ -251,7 +251,9 @@ def test_fronts_and_the_updates_selection_equal_the_numpy_rules():
 def test_the_menisci_and_their_owners_equal_the_numpy_rule():
     """Interface.owned_menisci (one compiled pass) against Interface.menisci and the
     owners' gather, at every event of a run: the same arrays, values and dtypes; new
-    arrays, so that the interface's next change leaves a pattern as it was."""
+    arrays, so that the interface's next change leaves a pattern as it was; and each
+    meniscus's vapour unknown in front (its air pore, or n_pores + its BL column; both
+    kinds met)."""
     from netmodel.interface import Interface
 
     dm = DryingModel(small_scene(nx=14, ny=12))
@@ -270,11 +272,16 @@ def test_the_menisci_and_their_owners_equal_the_numpy_rule():
                 assert got.dtype == ref.dtype and got.tobytes() == ref.tobytes(), name
                 assert not np.shares_memory(got, getattr(model.interface, name, model._radius))
             np.testing.assert_array_equal(owner, cluster[want.liquid_pore])
+            front = np.where(want.bl_column >= 0, cluster.size + want.bl_column, want.air_pore)
+            assert m.front.dtype == front.dtype and np.array_equal(m.front, front)
             seen.append(len(m))
+            bl.append(int(np.count_nonzero(want.bl_column >= 0)))
 
+    bl = []
     dm.observers.append(Check())
     dm.run()
     assert len(seen) > 50 and max(seen) > 10 and min(seen) < max(seen)
+    assert max(bl) > 0 and min(np.subtract(seen, bl)) < max(np.subtract(seen, bl))
     interface = dm.interface
     with pytest.raises(IndexError):  # a throat past the radii
         fast.menisci_arrays(interface.count, interface.throat, interface.liquid_pore,
