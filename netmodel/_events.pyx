@@ -922,3 +922,12 @@ def live_liquid(alive_a, n_pores_a, deficit_a, double pore_volume):
             gathered[n] = <double>n_pores[c] * pore_volume - deficit[c]
             n += 1
     return 0.0 + _pairwise(gathered, n)
+
+
+def count_alive(alive_a):
+    """How many cluster ids are alive (``int(alive.sum())``)."""
+    cdef const uint8_t *alive = _u8(alive_a, "alive")
+    cdef Py_ssize_t c, n = 0
+    for c in range(_n(alive_a)):
+        n += alive[c] != 0
+    return n

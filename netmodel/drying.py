@@ -538,6 +538,12 @@ class DryingModel:
         total = self._live_rate_of(q) if live_rate is None else live_rate
         return float(total / self.open_area / self.e0)
 
+    def _live_clusters(self) -> int:
+        """How many clusters are alive (compiled: the same count)."""
+        fast = compiled.events
+        return fast.count_alive(self.state.alive) if fast is not None \
+            else int(self.state.alive.sum())
+
     def _live_rate_of(self, q: np.ndarray) -> float:
         """sum Q_c over the live clusters (m^3/s), ``q[alive].sum()`` (compiled: the same
         number)."""
@@ -549,7 +555,7 @@ class DryingModel:
     def rates(self, m: Menisci, owner: np.ndarray) -> np.ndarray:
         """Stage (i): Q_c (m^3/s) per cluster id from a vapour solve of the pattern."""
         s = self.state
-        if not s.alive.any():
+        if not self._live_clusters():
             return np.zeros(s.n_ids)
         t = _time.perf_counter()
         psi = self.vapour.front_psi(m)
@@ -862,7 +868,7 @@ class DryingModel:
             return "failed"
         if stop["at"] == "breakthrough" and s.breakthrough is not None:
             return "breakthrough"
-        if not s.alive.any():
+        if not self._live_clusters():
             return "dry"
         if stop["at"] == "saturation" and record.saturation <= stop["saturation"]:
             return "saturation"
@@ -984,7 +990,7 @@ class DryingModel:
                 self._saturation_now = self._live_rate = None
             self.invade(step.cluster, step.pore)                    # (iii)
             s.pending = EventRecord(s.time / self.t0, self.saturation(), float("nan"),
-                                    step.pore, int(s.alive.sum()))
+                                    step.pore, self._live_clusters())
             if self.coupling is not None:
                 emptied = self.pattern()
                 try:

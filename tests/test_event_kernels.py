@@ -356,7 +356,7 @@ def test_the_split_rules_common_curvature_equals_the_numpy_rule_bit_for_bit():
 
 def test_the_live_clusters_sums_are_numpys_bit_for_bit():
     """live_sum and live_liquid (the loop's sum of the live clusters' rates, and their
-    liquid volume for the saturation) against np.sum of the same gathered values: every
+    liquid volume for the saturation; count_alive, their number) against np.sum of the same gathered values: every
     length from 0 to 600 live ids and a few long ones (NumPy's pairwise blocks of 8, of
     128 and their halves), values over ten decades of both signs, zeros of both signs,
     and a nan or an inf."""
@@ -372,6 +372,7 @@ def test_the_live_clusters_sums_are_numpys_bit_for_bit():
         n_pores = rng.integers(0, 50, n_ids)
         deficit = rng.random(n_ids) * 1e-12
         assert np.float64(fast.live_sum(alive, q)).tobytes() == q[alive].sum().tobytes(), n_live
+        assert fast.count_alive(alive) == n_live
         want = np.sum(n_pores[alive] * 3.3e-14 - deficit[alive])
         got = fast.live_liquid(alive, n_pores, deficit, 3.3e-14)
         assert np.float64(got).tobytes() == want.tobytes(), n_live
