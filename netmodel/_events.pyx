@@ -35,12 +35,13 @@ def critical_deficits(owner_a, radius_a, throat_a, throat_radius4_a, n_pores_a, 
                       double pore_volume, double pi_6, out_a):
     """:func:`netmodel.clusters.critical_deficits` of menisci with owners ``owner``, radii
     ``radius`` (m) in throats ``throat`` whose r^4 is ``throat_radius4`` (m^4, per
-    throat): V*_c (m^3) per cluster id into ``out``; ``pi_6`` = np.pi / 6. Per meniscus
+    throat; ``throat`` None: one r^4 per meniscus): V*_c (m^3) per cluster id into
+    ``out``; ``pi_6`` = np.pi / 6. Per meniscus
     meniscus_volume(2 / rmax, r) as :mod:`netmodel.meniscus` evaluates it, summed per
     cluster in meniscus order (as np.bincount does)."""
     cdef const int64_t *owner = _i64(owner_a, "owner")
     cdef const double *radius = _f64(radius_a, "radius")
-    cdef const int64_t *throat = _i64(throat_a, "throat")
+    cdef const int64_t *throat = NULL if throat_a is None else _i64(throat_a, "throat")
     cdef const double *throat_radius4 = _f64(throat_radius4_a, "throat_radius4")
     cdef const int64_t *n_pores = _i64(n_pores_a, "n_pores")
     cdef const uint8_t *alive = _u8(alive_a, "alive")
@@ -64,7 +65,8 @@ def critical_deficits(owner_a, radius_a, throat_a, throat_radius4_a, n_pores_a, 
         cap = 2.0 * x / r
         s = sqrt((1.0 - x) * (1.0 + x))
         one_s = 1.0 + s
-        out[owner[k]] += pi_6 * cap * throat_radius4[throat[k]] * (2.0 + s) / (one_s * one_s)
+        out[owner[k]] += pi_6 * cap * throat_radius4[k if throat == NULL else throat[k]] \
+            * (2.0 + s) / (one_s * one_s)
     for c in range(n_ids):
         if not alive[c]:
             out[c] = INF

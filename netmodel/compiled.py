@@ -107,8 +107,8 @@ class ChainKernels:
         """V*_c (m^3) per cluster id, as :func:`netmodel.kernels.critical_deficits`
         (``radius4`` = radius**4 per meniscus, m^4)."""
         out = np.empty(n_pores.size)
-        _EVENTS.critical_deficits(owner, radius, np.arange(owner.size), radius4, n_pores,
-                                 alive, pore_volume, np.pi / 6.0, out)
+        _EVENTS.critical_deficits(owner, radius, None, radius4, n_pores, alive, pore_volume,
+                                 np.pi / 6.0, out)  # None: radius4 is per meniscus
         return out
 
     kept_values = staticmethod(kept_values)

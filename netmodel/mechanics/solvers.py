@@ -405,7 +405,8 @@ class _ChainSolverBase(_Resumable):
 
     def _result(self, *, fallbacks: int, converged: bool, iterations: int) -> MechanicsResult:
         state = self.state
-        worst = max(float(r.max(initial=0.0)) for r in self._chain_residual)
+        # ndarray.max's reduction, called directly (the same number)
+        worst = max(float(np.maximum.reduce(r, initial=0.0)) for r in self._chain_residual)
         residual = worst / self.lattice.initial_contact_force
         if self.kernels is not None:  # the summary the compiled _publish took
             open_contacts, largest, finite = self._summary
@@ -518,7 +519,7 @@ class ChainExactSolver(_ChainSolverBase):
                     TIE_TOLERANCE)
             self._compliance[block], self._wall_force[block] = compliance, wall_force
             # every chain stored afresh, as in PaperSolver._solve_compiled
-            updates.append((self._all_chains[block] if changed.any() else _NONE, overlap))
+            updates.append((self._all_chains[block] if np.count_nonzero(changed) else _NONE, overlap))
             converged &= bool(fine)
             iterations = max(iterations, int(its))
         self._update(p, cumulative, updates)
@@ -661,7 +662,7 @@ class PaperSolver(_ChainSolverBase):
             after, changed, flagged = self.kernels.paper_steps(
                 self._overlap[block], cumul, self._cumulative[block], self.substeps,
                 self.linear_range, lat.E, lat.R)
-            if flagged.any():
+            if np.count_nonzero(flagged):  # (any: the same answer, fewer steps)
                 chains = np.flatnonzero(flagged)
                 exact = self._exact(cumul[chains])
                 after[chains] = exact.overlap
@@ -669,7 +670,7 @@ class PaperSolver(_ChainSolverBase):
                 fallbacks += int(chains.size)
             # every chain is stored afresh: an unchanged one's overlaps are copied exactly,
             # and its displacements and residual, recomputed from them, are its old ones
-            updates.append((self._all_chains[block] if changed.any() else _NONE, after))
+            updates.append((self._all_chains[block] if np.count_nonzero(changed) else _NONE, after))
         self._update(p, cumulative, updates)
         return self._result(fallbacks=fallbacks, converged=converged,
                             iterations=self.substeps)
