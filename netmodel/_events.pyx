@@ -31,6 +31,22 @@ cdef double PI = np.pi
 cdef double PI_6 = np.pi / 6.0  #: as NumPy's np.pi / 6.0
 
 
+cdef inline double _cap_volume(double curvature, double r, double r4,
+                               double pi_6) noexcept:
+    """meniscus_volume(curvature, r) (m^3) as :mod:`netmodel.meniscus` evaluates it, with
+    r4 = r**4 (m^4) and pi_6 = np.pi / 6: C r / 2 clipped to [0, 1] (np.maximum, then
+    np.minimum, which keep a nan), then its product in order."""
+    cdef double x = curvature * r / 2.0
+    if x < 0.0:
+        x = 0.0
+    if x > 1.0:
+        x = 1.0
+    cdef double cap = 2.0 * x / r
+    cdef double s = sqrt((1.0 - x) * (1.0 + x))
+    cdef double one_s = 1.0 + s
+    return pi_6 * cap * r4 * (2.0 + s) / (one_s * one_s)
+
+
 def critical_deficits(owner_a, radius_a, throat_a, throat_radius4_a, n_pores_a, alive_a,
                       double pore_volume, double pi_6, out_a):
     """:func:`netmodel.clusters.critical_deficits` of menisci with owners ``owner``, radii
@@ -47,7 +63,6 @@ def critical_deficits(owner_a, radius_a, throat_a, throat_radius4_a, n_pores_a, 
     cdef const uint8_t *alive = _u8(alive_a, "alive")
     cdef double *out = _f64_out(out_a, "out")
     cdef Py_ssize_t k, c, n = _n(owner_a), n_ids = _n(n_pores_a)
-    cdef double r, x, cap, s, one_s
     rmax_a = np.zeros(n_ids)
     cdef double *rmax = _f64_out(rmax_a, "rmax")  # the largest meniscus radius per id
     for k in range(n):
@@ -56,17 +71,8 @@ def critical_deficits(owner_a, radius_a, throat_a, throat_radius4_a, n_pores_a, 
     for c in range(n_ids):
         out[c] = 0.0
     for k in range(n):
-        r = radius[k]
-        x = (2.0 / rmax[owner[k]]) * r / 2.0
-        if x < 0.0:  # np.maximum / np.minimum, which keep a nan
-            x = 0.0
-        if x > 1.0:
-            x = 1.0
-        cap = 2.0 * x / r
-        s = sqrt((1.0 - x) * (1.0 + x))
-        one_s = 1.0 + s
-        out[owner[k]] += pi_6 * cap * throat_radius4[k if throat == NULL else throat[k]] \
-            * (2.0 + s) / (one_s * one_s)
+        out[owner[k]] += _cap_volume(2.0 / rmax[owner[k]], radius[k],
+                                     throat_radius4[k if throat == NULL else throat[k]], pi_6)
     for c in range(n_ids):
         if not alive[c]:
             out[c] = INF
@@ -804,14 +810,8 @@ def common_curvature(double deficit, radius_a, radius4_a, double rtol, long max_
     if not rmax > 0.0:  # no meniscus: C = 0
         return 0.0
     c_hi = 2.0 / rmax
-    for k in range(m):  # meniscus_volume(C*, r): _cap's clip, then its product in order
-        r = radius[k]
-        x = c_hi * r / 2.0
-        x = 0.0 if x < 0.0 else x  # np.maximum(x, 0.0), then np.minimum(x, 1.0): a nan
-        x = 1.0 if x > 1.0 else x  # stays
-        c = 2.0 * x / r
-        s = sqrt((1.0 - x) * (1.0 + x))
-        v_star += pi_6 * c * radius4[k] * (2.0 + s) / ((1.0 + s) * (1.0 + s))
+    for k in range(m):  # V* of the union: meniscus_volume(C*, r), summed in order
+        v_star += _cap_volume(c_hi, radius[k], radius4[k], pi_6)
     if deficit >= v_star:  # np.where(active, C, C* where deficit >= V*, else 0)
         return c_hi
     if not (deficit > 0.0 and deficit < v_star):

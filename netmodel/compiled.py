@@ -20,6 +20,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .meniscus import CURVATURE_MAX_ITERATIONS, CURVATURE_RTOL
+
 try:
     from . import _events as events
 except ImportError:  # pragma: no cover - a build without a C compiler
@@ -73,8 +75,6 @@ def common_curvature(deficit, radius):
     (m^3) behind menisci of radii ``radius`` (m), from :mod:`netmodel._events`: the same
     number bit for bit (NumPy's sin, cos and arcsin; the split rule's common curvature,
     :func:`netmodel.clusters.split_deficit`), 1/m."""
-    from .meniscus import CURVATURE_MAX_ITERATIONS, CURVATURE_RTOL
-
     radius = np.ascontiguousarray(radius, dtype=float)
     return _EVENTS.common_curvature(float(deficit), radius, radius ** 4, CURVATURE_RTOL,
                                     CURVATURE_MAX_ITERATIONS, np.sin, np.cos, np.arcsin)

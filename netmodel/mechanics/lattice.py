@@ -41,6 +41,7 @@ def _readonly(array: np.ndarray) -> np.ndarray:
 #: the refusal of a pressure field with a value that is not finite
 NON_FINITE_PRESSURE = "pore pressure must be finite everywhere"
 
+
 @dataclass(frozen=True)
 class Lattice:
     """Square block-spring lattice of nx x ny pores.
