@@ -555,18 +555,19 @@ def tolerance_radii(actual_a, base_a, current_a, double tolerance, effective_a, 
     cdef double *effective = _f64_out(effective_a, "effective")
     cdef int64_t *changed = _i64_out(changed_a, "changed")
     cdef Py_ssize_t t, n = 0, n_throats = _n(actual_a)
-    cdef double value, difference
+    cdef double value, a, b
     if min(_n(base_a), _n(current_a), _n(effective_a), _n(changed_a)) < n_throats:
         raise ValueError("tolerance_radii: arrays of one length are needed")
+    # without branches (a select, and the throat written at the next place whether or not
+    # the count moves on: changed has a place per throat): a run's arrays are cold in the
+    # caches here, and a branch on each throat's values held back the loads behind it
+    # (cache-cold, 75 against 33 us a call at 100 x 100; the same results)
     for t in range(n_throats):
-        difference = actual[t] - base[t]
-        if difference < 0.0:
-            difference = -difference
-        value = actual[t] if difference > tolerance * base[t] else base[t]
+        a, b = actual[t], base[t]
+        value = a if fabs(a - b) > tolerance * b else b
         effective[t] = value
-        if value != current[t]:
-            changed[n] = t
-            n += 1
+        changed[n] = t
+        n += value != current[t]
     return n
 
 

@@ -23,19 +23,26 @@ class Interface:
     def __init__(self, topology: Topology, liquid: np.ndarray):
         self.topology = topo = topology
         self.slot = np.full(topo.n_throats, -1, dtype=np.int64)
-        size = max(16, 2 * topo.nx)
-        self.throat = np.empty(size, dtype=np.int64)
-        self.liquid_pore = np.empty(size, dtype=np.int64)
-        self.air_pore = np.empty(size, dtype=np.int64)
-        self.bl_column = np.empty(size, dtype=np.int64)
-        self.count = 0
-        flat = liquid.ravel()
-        for pore in np.flatnonzero(flat):
-            for t, o in zip(topo.pore_throat[pore], topo.pore_other[pore]):
-                if o == BL:
-                    self._add(t, pore, -1, pore % topo.nx)
-                elif o >= 0 and not flat[o]:
-                    self._add(t, pore, o, -1)
+        # every liquid pore's throats to the boundary layer or to an air pore, pore by pore
+        # and in each pore's throat order (up, down, left, right), as one pass of _add
+        # over them would place them
+        flat = np.asarray(liquid, dtype=bool).ravel()
+        pores = np.flatnonzero(flat)
+        other = topo.pore_other[pores]
+        to_bl = other == BL
+        kept, side = np.nonzero(to_bl | ((other >= 0) & ~flat[np.maximum(other, 0)]))
+        count, size = kept.size, max(16, 2 * topo.nx)
+        while size < count:  # the capacity the _add calls would have grown to
+            size *= 2
+        for name in self._ARRAYS:
+            setattr(self, name, np.empty(size, dtype=np.int64))
+        bl, pore = to_bl[kept, side], pores[kept]
+        self.throat[:count] = topo.pore_throat[pore, side]
+        self.liquid_pore[:count] = pore
+        self.air_pore[:count] = np.where(bl, -1, other[kept, side])
+        self.bl_column[:count] = np.where(bl, pore % topo.nx, -1)
+        self.slot[self.throat[:count]] = np.arange(count)
+        self.count = count
 
     def _grow(self) -> None:
         k = self.count

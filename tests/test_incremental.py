@@ -12,6 +12,8 @@ from scipy import ndimage
 
 from netmodel.drying import DryingModel
 from netmodel.errors import SceneError
+from netmodel.interface import Interface
+from netmodel.network import BL, Topology
 from netmodel.vapour import cholmod_available
 
 from conftest import small_scene
@@ -50,6 +52,43 @@ def test_interface_and_clusters_equal_a_from_scratch_recomputation(seed, lam):
     check = FromScratch()
     res = DryingModel(scene, observers=[check]).run()
     assert res.stop_reason == "dry" and check.events == 14 * 12 + 1
+
+
+def _interface_by_adds(topo, liquid):
+    """The menisci of ``liquid`` added one by one (Interface._add), liquid pore by liquid
+    pore in increasing order and each pore's throats in their order: the rule the
+    interface's construction follows."""
+    interface = Interface(topo, np.zeros_like(liquid))  # no liquid: nothing added
+    flat = liquid.ravel()
+    for pore in np.flatnonzero(flat):
+        for t, o in zip(topo.pore_throat[pore], topo.pore_other[pore]):
+            if o == BL:
+                interface._add(t, pore, -1, pore % topo.nx)
+            elif o >= 0 and not flat[o]:
+                interface._add(t, pore, o, -1)
+    return interface
+
+
+@pytest.mark.parametrize("nx, ny", [(9, 7), (40, 30), (1, 5), (6, 1)])
+def test_interface_construction_places_menisci_as_the_adds_would(nx, ny):
+    """The interface built from an occupancy at once (a run's start, a resume) holds the
+    menisci in the order, slots and capacity that adding them one by one gives: the
+    order is that of every sum over a cluster's menisci."""
+    from netmodel.network import Network
+
+    scene = small_scene(nx=nx, ny=ny, rows=3, seed=0, lam=0.1)
+    topo = Topology(Network.from_scene(scene))
+    rng = np.random.default_rng(nx * ny)
+    for share in (1.0, 0.0, 0.2, 0.5, 0.8, 0.97):
+        for _ in range(6):
+            liquid = rng.random((ny, nx)) < share
+            got, ref = Interface(topo, liquid), _interface_by_adds(topo, liquid)
+            assert got.count == ref.count
+            assert len(got.throat) == len(ref.throat)  # the capacity grown to
+            for name in Interface._ARRAYS:
+                np.testing.assert_array_equal(getattr(got, name)[:got.count],
+                                              getattr(ref, name)[:ref.count])
+            np.testing.assert_array_equal(got.slot, ref.slot)
 
 
 @pytest.mark.parametrize("seed, lam", [(5, 0.1), (6, 0.5)])
