@@ -561,7 +561,7 @@ def tolerance_radii(actual_a, base_a, current_a, double tolerance, effective_a, 
     # without branches (a select, and the throat written at the next place whether or not
     # the count moves on: changed has a place per throat): a run's arrays are cold in the
     # caches here, and a branch on each throat's values held back the loads behind it
-    # (cache-cold, 75 against 33 us a call at 100 x 100; the same results)
+    # (the same results; benchmarks/trees.py measures the change)
     for t in range(n_throats):
         a, b = actual[t], base[t]
         value = a if fabs(a - b) > tolerance * b else b
