@@ -934,3 +934,80 @@ def count_alive(alive_a):
     for c in range(_n(alive_a)):
         n += alive[c] != 0
     return n
+
+
+#: parts of one split at most (the ring test gives one seed per liquid neighbour: <= 4)
+cdef enum:
+    _MAX_PARTS = 8
+
+
+def split_flood(cluster_a, int64_t c, seeds_a, Py_ssize_t ny, Py_ssize_t nx,
+                Py_ssize_t capacity, members_a, counts_a):
+    """DryingModel._split's flood: the parts of cluster ``c`` flooded from ``seeds`` (flat
+    pores, one a part, 2 to 8 of them) in turn, one pore of each part a round in the
+    parts' order, through the 4-neighbours (up, down, left, right) of each pore taken in
+    the order it was reached, until all but one are complete. Each flooded pore of part k
+    gets -2 - k in ``cluster`` (the flat lattice of cluster ids, ny x nx); part k's pores,
+    in the order reached, are ``members[k * capacity:][:counts[k]]`` (``capacity``: at
+    least the pores of c). Returns the part left unfinished (its pores so far are
+    marked too)."""
+    cdef int64_t *flat = _i64_out(cluster_a, "cluster")
+    cdef const int64_t *seeds = _i64(seeds_a, "seeds")
+    cdef int64_t *members = _i64_out(members_a, "members")
+    cdef int64_t *counts = _i64_out(counts_a, "counts")
+    cdef Py_ssize_t n_parts = _n(seeds_a), k, a, b, n_going, n_round, p, q, j, i, side
+    cdef Py_ssize_t head[_MAX_PARTS]
+    cdef Py_ssize_t going[_MAX_PARTS]
+    cdef Py_ssize_t turn[_MAX_PARTS]
+    cdef bint inside
+    if not 2 <= n_parts <= _MAX_PARTS:
+        raise ValueError(f"split_flood: {n_parts} seeds, 2 to {_MAX_PARTS} allowed")
+    if (_n(cluster_a) < ny * nx or _n(counts_a) < n_parts
+            or _n(members_a) < n_parts * capacity or capacity < 1):
+        raise ValueError("split_flood: cluster, members or counts too short")
+    for k in range(n_parts):
+        p = seeds[k]
+        if not 0 <= p < ny * nx or flat[p] != c:
+            raise ValueError(f"split_flood: seed {p} is not a pore of cluster {c}")
+        flat[p] = -2 - k
+        members[k * capacity] = p
+        counts[k] = 1
+        head[k] = 0
+        going[k] = k
+    n_going = n_parts
+    while n_going > 1:
+        n_round = n_going  # the parts going at the round's start, in order
+        for a in range(n_round):
+            turn[a] = going[a]
+        for a in range(n_round):
+            k = turn[a]
+            if head[k] == counts[k]:  # part k is complete
+                b = 0
+                while going[b] != k:
+                    b += 1
+                while b + 1 < n_going:
+                    going[b] = going[b + 1]
+                    b += 1
+                n_going -= 1
+                if n_going == 1:
+                    break
+                continue
+            p = members[k * capacity + head[k]]
+            head[k] += 1
+            j, i = p // nx, p % nx
+            for side in range(4):
+                if side == 0:
+                    q, inside = p - nx, j > 0
+                elif side == 1:
+                    q, inside = p + nx, j < ny - 1
+                elif side == 2:
+                    q, inside = p - 1, i > 0
+                else:
+                    q, inside = p + 1, i < nx - 1
+                if inside and flat[q] == c:
+                    if counts[k] == capacity:
+                        raise ValueError("split_flood: a part outgrew the capacity")
+                    flat[q] = -2 - k
+                    members[k * capacity + counts[k]] = q
+                    counts[k] += 1
+    return going[0]

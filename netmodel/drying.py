@@ -303,6 +303,33 @@ def _four_neighbours(p: int, ny: int, nx: int):
     return ((p - nx, j > 0), (p + nx, j < ny - 1), (p - 1, i > 0), (p + 1, i < nx - 1))
 
 
+def _flood_parts(flat: np.ndarray, c: int, seeds: list[int], ny: int, nx: int):
+    """DryingModel._split's flood (see netmodel._events.split_flood, its compiled form):
+    the parts of cluster ``c`` flooded from ``seeds`` in turn, one pore each a round,
+    until all but one are complete; each flooded pore of part k gets -2 - k in ``flat``.
+    Returns (each part's pores in the order reached, the part left unfinished)."""
+    members = [[p] for p in seeds]
+    queues = [deque([p]) for p in seeds]
+    for k, p in enumerate(seeds):
+        flat[p] = -2 - k  # flooded by part k (air is -1)
+    going = list(range(len(seeds)))
+    while len(going) > 1:
+        for k in tuple(going):
+            queue = queues[k]
+            if not queue:  # part k is complete
+                going.remove(k)
+                if len(going) == 1:
+                    break
+                continue
+            p = queue.popleft()
+            for q, inside in _four_neighbours(p, ny, nx):
+                if inside and flat[q] == c:
+                    flat[q] = -2 - k
+                    queue.append(q)
+                    members[k].append(q)
+    return members, going[0]
+
+
 def front_depth(liquid: np.ndarray) -> np.ndarray:
     """Per column, the deepest air pore connected to the open face through air (-1: none)."""
     ny, nx = liquid.shape
@@ -665,26 +692,16 @@ class DryingModel:
         cluster = s.cluster
         flat = cluster.ravel()  # a view: marks and ids written here land in the lattice
         ny, nx = cluster.shape
-        members = [[p] for p in seeds]
-        queues = [deque([p]) for p in seeds]
-        for k, p in enumerate(seeds):
-            flat[p] = -2 - k  # flooded by part k (air is -1)
-        going = list(range(len(seeds)))
-        while len(going) > 1:
-            for k in tuple(going):
-                queue = queues[k]
-                if not queue:  # part k is complete
-                    going.remove(k)
-                    if len(going) == 1:
-                        break
-                    continue
-                p = queue.popleft()
-                for q, inside in _four_neighbours(p, ny, nx):
-                    if inside and flat[q] == c:
-                        flat[q] = -2 - k
-                        queue.append(q)
-                        members[k].append(q)
-        rest = going[0]
+        fast = compiled.events
+        if fast is not None:  # the same flood, compiled
+            capacity = int(s.n_pores[c])
+            flooded = np.empty(len(seeds) * capacity, dtype=np.int64)
+            counts = np.empty(len(seeds), dtype=np.int64)
+            rest = fast.split_flood(flat, c, np.asarray(seeds, dtype=np.int64), ny, nx,
+                                    capacity, flooded, counts)
+            members = [flooded[k * capacity:k * capacity + n] for k, n in enumerate(counts)]
+        else:
+            members, rest = _flood_parts(flat, c, seeds, ny, nx)
         flat[members[rest]] = c  # the unfinished part: every pore of c that is left
         y0, y1, x0, x1 = self._box[c]
         inside = cluster[y0:y1, x0:x1] == c
@@ -696,8 +713,9 @@ class DryingModel:
                 parts.append(((y0 + first[0]) * nx + x0 + first[1], k,
                               (y0 + rows[0], y0 + rows[-1] + 1, x0 + cols[0], x0 + cols[-1] + 1)))
             else:
-                jj, ii = np.divmod(np.array(pores), nx)
-                parts.append((min(pores), k, (jj.min(), jj.max() + 1, ii.min(), ii.max() + 1)))
+                jj, ii = np.divmod(np.asarray(pores), nx)
+                parts.append((int(np.min(pores)), k,
+                              (jj.min(), jj.max() + 1, ii.min(), ii.max() + 1)))
         parts.sort()
         ids = s.new_ids(len(parts))
         for new_id, (_, k, _) in zip(ids.tolist(), parts):

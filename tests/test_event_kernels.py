@@ -379,3 +379,56 @@ def test_the_live_clusters_sums_are_numpys_bit_for_bit():
     zeros = -np.zeros(9)
     assert np.float64(fast.live_sum(np.ones(9, dtype=bool), zeros)).tobytes() == \
         zeros.sum().tobytes()
+
+
+def test_the_split_flood_equals_the_python_flood():
+    """DryingModel._split's flood, compiled: on random lattices of cluster ids, from 2-4
+    seeds in different parts of one cluster (and from seeds in one part, where the floods
+    share it), the same marks, the same pores of each part in the order reached, and the
+    same part left unfinished as the Python flood."""
+    from scipy import ndimage
+
+    from netmodel.drying import _flood_parts
+
+    rng = np.random.default_rng(5)
+    cases = 0
+    for trial in range(300):
+        ny, nx = rng.integers(1, 14), rng.integers(1, 14)
+        liquid = rng.random((ny, nx)) < rng.uniform(0.4, 0.9)
+        labels, count = ndimage.label(liquid)
+        if count < 1:
+            continue
+        c = 7  # the cluster split: every liquid pore, whatever its component
+        cluster = np.where(liquid, c, -1).astype(np.int64)
+        cluster[liquid & (rng.random((ny, nx)) < 0.1)] = 3  # another cluster's pores
+        parts = [np.flatnonzero((labels.ravel() == k) & (cluster.ravel() == c))
+                 for k in range(1, count + 1)]
+        parts = [p for p in parts if p.size]
+        if trial % 5 == 0 and parts and parts[0].size >= 2:  # two seeds in one part
+            seeds = rng.choice(parts[0], 2, replace=False).tolist()
+        elif len(parts) >= 2:
+            picked = rng.choice(len(parts), min(len(parts), rng.integers(2, 5)), replace=False)
+            seeds = [int(rng.choice(parts[k])) for k in picked]
+        else:
+            continue
+        capacity = int(np.count_nonzero(cluster == c))
+        want_flat = cluster.ravel().copy()
+        members, rest = _flood_parts(want_flat, c, seeds, ny, nx)
+        got_flat = cluster.ravel().copy()
+        flooded = np.full(len(seeds) * capacity, -9, dtype=np.int64)
+        counts = np.empty(len(seeds), dtype=np.int64)
+        got_rest = fast.split_flood(got_flat, c, np.array(seeds, dtype=np.int64), ny, nx,
+                                    capacity, flooded, counts)
+        assert got_rest == rest
+        np.testing.assert_array_equal(got_flat, want_flat)
+        for k in range(len(seeds)):
+            np.testing.assert_array_equal(flooded[k * capacity:k * capacity + counts[k]],
+                                          members[k])
+        cases += 1
+    assert cases > 150
+    with pytest.raises(ValueError, match="seed"):  # a seed outside the cluster
+        fast.split_flood(np.array([7, 3, 7], dtype=np.int64), 7, np.array([0, 1]), 1, 3, 3,
+                         np.empty(6, dtype=np.int64), np.empty(2, dtype=np.int64))
+    with pytest.raises(ValueError, match="seeds"):  # one seed is no split
+        fast.split_flood(np.array([7, 7], dtype=np.int64), 7, np.array([0]), 1, 2, 2,
+                         np.empty(2, dtype=np.int64), np.empty(1, dtype=np.int64))
