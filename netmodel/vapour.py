@@ -266,8 +266,7 @@ class _Factor:
 
     def __init__(self, matrix: sp.csc_matrix, backend: str = "auto", ordering: str = "default"):
         if not np.all(np.isfinite(matrix.data)):
-            raise VapourFailure("the vapour conductance matrix holds non-finite values "
-                                f"({_radius_hint(matrix)})")
+            raise _non_finite(matrix)
         #: the kept factor's solves of unit vectors read at a few rows (see REACH_SOLVES), or
         #: None: not a kept factor of netmodel._cholmod
         self.unit = None
@@ -297,9 +296,7 @@ class _Factor:
                 self.name, self.route = "superlu", "-"
                 self._f = splu(matrix, permc_spec="MMD_AT_PLUS_A")
         except failures as exc:
-            raise VapourFailure(f"the vapour system cannot be factorised ({self.name}: "
-                                f"{' '.join(str(exc).split())}; {_radius_hint(matrix)})") \
-                from None
+            raise _not_factorised(self.name, exc, matrix) from None
 
     @classmethod
     def kept(cls, symbolic, data: np.ndarray, matrix) -> "_Factor":
@@ -313,11 +310,9 @@ class _Factor:
         try:
             symbolic.factorise(data)
         except chm.NonFinite:
-            raise VapourFailure("the vapour conductance matrix holds non-finite values "
-                                f"({_radius_hint(matrix())})") from None
+            raise _non_finite(matrix()) from None
         except chm.CholmodFailure as exc:
-            raise VapourFailure(f"the vapour system cannot be factorised (cholmod: {exc}; "
-                                f"{_radius_hint(matrix())})") from None
+            raise _not_factorised("cholmod", exc, matrix()) from None
         self._f = self.unit = symbolic
         return self
 
@@ -328,6 +323,18 @@ class _Factor:
 class VapourFailure(SolverError):
     """The vapour system of a pattern cannot be solved (singular or not positive definite:
     conductances far apart, e.g. after deformation moved throat radii by many orders)."""
+
+
+def _non_finite(matrix) -> VapourFailure:
+    """The failure of a conductance matrix with a non-finite value."""
+    return VapourFailure("the vapour conductance matrix holds non-finite values "
+                         f"({_radius_hint(matrix)})")
+
+
+def _not_factorised(name: str, exc: Exception, matrix) -> VapourFailure:
+    """The failure of backend ``name``'s factorisation of ``matrix`` (its error ``exc``)."""
+    return VapourFailure(f"the vapour system cannot be factorised ({name}: "
+                         f"{' '.join(str(exc).split())}; {_radius_hint(matrix)})")
 
 
 def _radius_hint(matrix) -> str:
