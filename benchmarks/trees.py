@@ -20,6 +20,12 @@ bit for bit, and stops with exit 1 where they are not). The tree that takes
 the first turn alternates from round to round. While a tree runs, ``sys.modules`` holds
 its own ``netmodel`` modules, so that an import inside a function finds its tree's.
 
+``--allow-differences`` times two trees whose runs are not the same (another rounding, or
+another refactorisation schedule) and prints, per round, where their invasion sequences
+part and how far their time and saturation series are apart before that, instead of
+stopping; where the sequences part, the two runs are no longer the same work event by
+event, and the ratio is of two runs of the scene.
+
 Prints per round each tree's loop time (the sum of its events' times, s) and the ratio
 of the tree's to the baseline's; then the median ratio over the rounds with its range.
 ``--tree`` is the tree measured (default: the one this script is in). Two engines in
@@ -148,6 +154,31 @@ def same_results(a, b) -> bool:
     return True
 
 
+def differences(a, b) -> str:
+    """How two runs' results differ (the tree's ``a`` against the baseline's ``b``): where
+    their invasion sequences part, the largest relative differences of the time and
+    saturation series over the events before that, and each run's vapour
+    factorisations."""
+    import numpy as np
+
+    pa, pb = np.asarray(a.series["invaded_pore"]), np.asarray(b.series["invaded_pore"])
+    n = min(len(pa), len(pb))
+    apart = np.flatnonzero(pa[:n] != pb[:n])
+    same = n if apart.size == 0 else int(apart[0])
+    sequence = (f"the same invasion sequence ({len(pa)} events)" if same == n == len(pa) == len(pb)
+                else f"invasion sequences part at event {same} ({len(pa)} / {len(pb)} events)")
+    worst = []
+    for name in ("time_nd", "saturation"):
+        x, y = np.asarray(a.series[name])[:same], np.asarray(b.series[name])[:same]
+        scale = np.maximum(np.abs(y), np.finfo(float).tiny)
+        worst.append(f"{name} within {float(np.max(np.abs(x - y) / scale, initial=0.0)):.1e}")
+    counts = ""
+    if "vapour_factorisations" in a.timing and "vapour_factorisations" in b.timing:
+        counts = (f"; vapour factorisations {a.timing['vapour_factorisations']} / "
+                  f"{b.timing['vapour_factorisations']}")
+    return f"{sequence}; before it {', '.join(worst)} (relative){counts}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("baseline", help="the baseline tree's folder")
@@ -156,6 +187,9 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=3)
     ap.add_argument("--model", default="paper")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--allow-differences", action="store_true",
+                    help="time trees whose runs differ (a change of rounding or of the "
+                         "refactorisation schedule): print how they differ, go on")
     args = ap.parse_args()
     os.environ["NETMODEL_WORK_AHEAD"] = "0"
     trees = [load(args.tree), load(args.baseline)]
@@ -174,7 +208,9 @@ def main() -> None:
               f"{spent[0]:.3f} s, baseline {spent[1]:.3f} s ({events[0]} / {events[1]} "
               f"events), ratio {ratios[-1]:.3f}; results {'the same' if same else 'DIFFER'}")
         if not same:
-            raise SystemExit("trees.py: the two trees' runs differ")
+            if not args.allow_differences:
+                raise SystemExit("trees.py: the two trees' runs differ")
+            print(f"  {differences(*results)}")
     print(f"tree / baseline: median {statistics.median(ratios):.3f} "
           f"({min(ratios):.3f}-{max(ratios):.3f}) over {args.rounds} rounds")
 

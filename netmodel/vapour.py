@@ -1315,7 +1315,8 @@ class IncrementalVapour:
         else:
             ends = np.concatenate([self.t_u[changed], self.t_w[changed]])
             ends = np.unique(ends[air[ends]])
-        if self._due(len(ends)) or self._joins(ends) > MAX_JOINS:
+        joins = self._joins(ends)  # the ends not in S yet: by these the update grows
+        if self._due(joins) or joins > MAX_JOINS:
             self._stale = True
             return
         self._pending.extend(ends.tolist())

@@ -391,3 +391,14 @@ def test_trees_runs_two_trees_event_by_event_and_refuses_runs_that_differ(tmp_pa
     done = subprocess.run(args, capture_output=True, text=True)
     assert done.returncode == 1 and "results DIFFER" in done.stdout
     assert "the two trees' runs differ" in done.stderr
+    # --allow-differences: the same pair timed, and how the runs differ said per round
+    # (another schedule of factorisations is the same rigid run up to rounding: the
+    # same invasion sequence, its series within the low-rank update's 1e-12)
+    done = subprocess.run(args + ["--allow-differences"], capture_output=True, text=True,
+                          check=True)
+    told = [line for line in done.stdout.splitlines() if "invasion sequence" in line]
+    assert len(told) == 2 and all("the same invasion sequence" in line for line in told)
+    for line in told:
+        for name in ("time_nd", "saturation"):
+            within = float(line.split(f"{name} within ")[1].split()[0].rstrip(","))
+            assert 0 < within < 1e-12 if name == "time_nd" else within < 1e-12, line

@@ -228,6 +228,48 @@ def test_an_update_that_would_need_many_solves_renews_the_factor_instead(monkeyp
     assert renewals_bounded > renewals_unbounded
 
 
+def test_the_updates_size_bound_counts_only_the_unknowns_a_radius_change_adds():
+    """vapour.radius_tolerance: a set_radii renews the factor for the update's size only
+    when the unknowns it would add take S past max_update. Throats that moved past the
+    tolerance before move again: their ends are in S already, so S does not grow and
+    the update goes on, even with S full; one more throat with an end not in S does take
+    it past, and renews it."""
+    scene = small_scene(nx=16, ny=16, rows=8, seed=2, lam=0.1, mechanics__model="paper",
+                        grains__eps0=0.02, vapour__radius_tolerance=1e-3,
+                        stop__at="saturation", stop__saturation=0.7)
+    model = DryingModel(scene)
+    model.run()
+    vap, s = model.vapour, model.state
+    menisci = model.pattern().menisci
+    vap.front_psi(menisci)  # every pending unknown joins S
+    air = vap.air
+    links = np.flatnonzero(air[vap.t_u] & air[vap.t_w])  # air-air throats
+    outside = links[(vap.position[vap.t_u[links]] < 0) | (vap.position[vap.t_w[links]] < 0)]
+    moved = outside[:3]  # each with an end not in S
+    ends = set(vap.t_u[moved].tolist() + vap.t_w[moved].tolist())
+    spare = next(t for t in outside[3:] if not {vap.t_u[t], vap.t_w[t]} & ends)
+    n_v = s.throat_radius_vertical.size
+
+    def set_radii(factors):
+        radius = vap.actual_radius.copy()
+        for throat, factor in factors:
+            radius[throat] = vap.base_radius[throat] * factor
+        vap.set_radii(radius[:n_v].reshape(s.throat_radius_vertical.shape),
+                      radius[n_v:].reshape(s.throat_radius_horizontal.shape))
+
+    set_radii([(t, 1.01) for t in moved])  # past the tolerance: their ends join S
+    assert not vap._stale
+    vap.front_psi(menisci)
+    assert np.all(vap.position[vap.t_u[moved]] >= 0)
+    full = vap.max_update = len(vap.update_nodes)  # S is full
+    set_radii([(t, 1.02) for t in moved])  # they move again: no unknown to add
+    assert not vap._stale
+    vap.front_psi(menisci)
+    assert len(vap.update_nodes) == full
+    set_radii([(t, 1.03) for t in moved] + [(spare, 1.01)])  # an unknown more: renewed
+    assert vap._stale
+
+
 @needs_cholmod
 def test_auto_factorisation_is_cholmod_when_installed():
     model = DryingModel(small_scene(nx=6, ny=6, rows=3))
